@@ -1,0 +1,91 @@
+"""Frame conversions between the ENU world / FLU body frames and the NED / FRD frames of the
+X-Cell model.
+
+Quaternions are scalar-first ``[w, x, y, z]`` arrays and rotate body vectors into the navigation
+frame: ``v_nav = R(q) v_body``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# Rotation from NED to ENU (and back: the matrix is its own inverse).
+NED_TO_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+
+
+@njit(cache=True)
+def ned_to_enu(v: np.ndarray) -> np.ndarray:
+    """Vector (3,) in NED -> the same vector in ENU (any unit)."""
+    return np.array([v[1], v[0], -v[2]])
+
+
+@njit(cache=True)
+def enu_to_ned(v: np.ndarray) -> np.ndarray:
+    """Vector (3,) in ENU -> the same vector in NED (any unit)."""
+    return np.array([v[1], v[0], -v[2]])
+
+
+@njit(cache=True)
+def yaw_ned_to_enu(psi_ned_rad: float) -> float:
+    """Heading from north, clockwise [rad] -> heading from east, counter-clockwise [rad],
+    wrapped to (-pi, pi]."""
+    return wrap_angle(0.5 * math.pi - psi_ned_rad)
+
+
+@njit(cache=True)
+def yaw_enu_to_ned(psi_enu_rad: float) -> float:
+    """Heading from east, counter-clockwise [rad] -> heading from north, clockwise [rad]."""
+    return wrap_angle(0.5 * math.pi - psi_enu_rad)
+
+
+@njit(cache=True)
+def wrap_angle(angle_rad: float) -> float:
+    """Wrap an angle to (-pi, pi] [rad]."""
+    a = math.fmod(angle_rad + math.pi, 2.0 * math.pi)
+    if a <= 0.0:
+        a += 2.0 * math.pi
+    return a - math.pi
+
+
+@njit(cache=True)
+def quat_to_rotmat(q: np.ndarray) -> np.ndarray:
+    """Scalar-first unit quaternion (4,) -> rotation matrix (3, 3), body to navigation frame."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return np.array(
+        [
+            [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
+            [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
+            [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+        ]
+    )
+
+
+@njit(cache=True)
+def euler_to_quat(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.ndarray:
+    """Z-Y-X Euler angles [rad] -> scalar-first quaternion (4,)."""
+    cr, sr = math.cos(0.5 * roll_rad), math.sin(0.5 * roll_rad)
+    cp, sp = math.cos(0.5 * pitch_rad), math.sin(0.5 * pitch_rad)
+    cy, sy = math.cos(0.5 * yaw_rad), math.sin(0.5 * yaw_rad)
+    return np.array(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ]
+    )
+
+
+@njit(cache=True)
+def quat_to_euler(q: np.ndarray) -> np.ndarray:
+    """Scalar-first quaternion (4,) -> Z-Y-X Euler angles [roll, pitch, yaw] [rad]."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    s = 2.0 * (w * y - z * x)
+    s = min(1.0, max(-1.0, s))
+    pitch = math.asin(s)
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return np.array([roll, pitch, yaw])

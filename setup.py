@@ -1,0 +1,30 @@
+"""ament_python package definition: colcon on a ROS 2 Jazzy machine and pip in the project venv."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "nsb_transport"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*", "sim_node", "controller_node", "adaptation_node"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/scenarios", glob("scenarios/*.yaml")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="nsb_transport developers",
+    maintainer_email="nsb-transport@example.com",
+    description="Null-space-based cooperative payload transport with several rotorcraft (ROS 2 Jazzy).",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            "nsb-transport-bench = nsb_transport.bench:main",
+        ],
+    },
+)

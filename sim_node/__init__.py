@@ -1,0 +1,1 @@
+"""ROS 2 wrapper (see the node-graph issue); kept empty until then."""
