@@ -44,10 +44,7 @@ def yaw_enu_to_ned(psi_enu_rad: float) -> float:
 @njit(cache=True)
 def wrap_angle(angle_rad: float) -> float:
     """Wrap an angle to (-pi, pi] [rad]."""
-    a = math.fmod(angle_rad + math.pi, 2.0 * math.pi)
-    if a <= 0.0:
-        a += 2.0 * math.pi
-    return a - math.pi
+    return angle_rad - 2.0 * math.pi * math.ceil((angle_rad - math.pi) / (2.0 * math.pi))
 
 
 @njit(cache=True)

@@ -1,0 +1,47 @@
+"""Frame conversions between ENU/FLU and the model's NED/FRD."""
+
+import math
+
+import numpy as np
+
+from nsb_transport import frames
+
+
+def test_ned_enu_round_trip_and_axes():
+    v = np.array([1.0, 2.0, 3.0])
+    assert np.allclose(frames.enu_to_ned(frames.ned_to_enu(v)), v)
+    # North (NED x) is ENU y; down (NED z) is ENU -z.
+    assert np.allclose(frames.ned_to_enu(np.array([1.0, 0.0, 0.0])), [0.0, 1.0, 0.0])
+    assert np.allclose(frames.ned_to_enu(np.array([0.0, 0.0, 1.0])), [0.0, 0.0, -1.0])
+    assert np.allclose(frames.NED_TO_ENU @ v, frames.ned_to_enu(v))
+
+
+def test_yaw_conversion_east_and_north():
+    # Facing east: NED heading 90 deg, ENU heading 0.
+    assert math.isclose(frames.yaw_ned_to_enu(math.pi / 2), 0.0, abs_tol=1e-12)
+    # Facing north: NED 0, ENU 90 deg.
+    assert math.isclose(frames.yaw_ned_to_enu(0.0), math.pi / 2, abs_tol=1e-12)
+    for psi in np.linspace(-3.0, 3.0, 13):
+        assert math.isclose(frames.yaw_enu_to_ned(frames.yaw_ned_to_enu(psi)), psi, abs_tol=1e-12)
+
+
+def test_quaternion_euler_round_trip_and_heading_rotation():
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        roll, pitch, yaw = rng.uniform(-1.2, 1.2, 3)
+        q = frames.euler_to_quat(roll, pitch, yaw)
+        assert math.isclose(float(np.linalg.norm(q)), 1.0, rel_tol=1e-12)
+        assert np.allclose(frames.quat_to_euler(q), [roll, pitch, yaw], atol=1e-10)
+        r = frames.quat_to_rotmat(q)
+        assert np.allclose(r @ r.T, np.eye(3), atol=1e-12)
+    # A 90 deg yaw turns body x (forward) into navigation y.
+    r = frames.quat_to_rotmat(frames.euler_to_quat(0.0, 0.0, math.pi / 2))
+    assert np.allclose(r @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], atol=1e-12)
+
+
+def test_wrap_angle_range():
+    for a in np.linspace(-20.0, 20.0, 101):
+        w = frames.wrap_angle(a)
+        assert -math.pi < w <= math.pi
+        assert math.isclose(math.cos(w), math.cos(a), abs_tol=1e-9)
+        assert math.isclose(math.sin(w), math.sin(a), abs_tol=1e-9)

@@ -1,0 +1,46 @@
+"""Wind models: the paper's onset wind and a discrete gust."""
+
+import math
+
+import numpy as np
+import pytest
+
+from nsb_transport.wind import ConstantWind, DiscreteGust, NoWind, WindSum
+
+
+def test_paper_wind_switches_on_at_150_s_toward_minus_x_minus_y():
+    wind = ConstantWind.toward((-1.0, -1.0, 0.0), 8.5, start_s=150.0)
+    assert np.allclose(wind.velocity_enu(149.999), 0.0)
+    v = wind.velocity_enu(150.0)
+    assert math.isclose(float(np.linalg.norm(v)), 8.5, rel_tol=1e-12)
+    assert v[0] < 0.0 and v[1] < 0.0 and v[2] == 0.0
+    assert math.isclose(v[0], v[1])
+
+
+def test_wind_ends_at_end_time():
+    wind = ConstantWind((3.0, 0.0, 0.0), start_s=1.0, end_s=2.0)
+    assert wind.velocity_enu(1.5)[0] == 3.0
+    assert np.allclose(wind.velocity_enu(2.0), 0.0)
+
+
+def test_gust_peaks_half_way_and_adds_to_mean_wind():
+    gust = DiscreteGust((0.0, 4.0, 0.0), start_s=10.0, duration_s=2.0)
+    total = WindSum((ConstantWind((1.0, 0.0, 0.0)), gust, NoWind()))
+    assert np.allclose(total.velocity_enu(11.0), [1.0, 4.0, 0.0])
+    assert np.allclose(total.velocity_enu(9.0), [1.0, 0.0, 0.0])
+    # The 1 - cos shape: a quarter of the way in, half the peak.
+    assert math.isclose(gust.velocity_enu(10.5)[1], 2.0, rel_tol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: ConstantWind((1.0, 2.0)),
+        lambda: ConstantWind((1.0, 0.0, 0.0), start_s=5.0, end_s=5.0),
+        lambda: ConstantWind.toward((0.0, 0.0, 0.0), 3.0),
+        lambda: DiscreteGust((1.0, 0.0, 0.0), start_s=0.0, duration_s=0.0),
+    ],
+)
+def test_bad_wind_parameters_are_rejected(make):
+    with pytest.raises(ValueError):
+        make()
