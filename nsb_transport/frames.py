@@ -86,3 +86,31 @@ def quat_to_euler(q: np.ndarray) -> np.ndarray:
     pitch = math.asin(s)
     yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     return np.array([roll, pitch, yaw])
+
+
+@njit(cache=True)
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product a * b of scalar-first quaternions (4,)."""
+    return np.array(
+        [
+            a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+            a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+            a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+            a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
+        ]
+    )
+
+
+# NED -> ENU is a half turn about (1, 1, 0)/sqrt(2); FLU -> FRD a half turn about x.
+_Q_ENU_FROM_NED = np.array([0.0, math.sqrt(0.5), math.sqrt(0.5), 0.0])
+_Q_FRD_FROM_FLU = np.array([0.0, 1.0, 0.0, 0.0])
+
+
+@njit(cache=True)
+def quat_ned_frd_to_enu_flu(q_ned_frd: np.ndarray) -> np.ndarray:
+    """Attitude as FRD body -> NED (4,) -> the same attitude as FLU body -> ENU (4,), with a
+    non-negative scalar part."""
+    q = quat_multiply(quat_multiply(_Q_ENU_FROM_NED, q_ned_frd), _Q_FRD_FROM_FLU)
+    if q[0] < 0.0:
+        q = -q
+    return q

@@ -45,3 +45,16 @@ def test_wrap_angle_range():
         assert -math.pi < w <= math.pi
         assert math.isclose(math.cos(w), math.cos(a), abs_tol=1e-9)
         assert math.isclose(math.sin(w), math.sin(a), abs_tol=1e-9)
+
+
+def test_attitude_conversion_to_enu_flu_matches_rotation_matrices():
+    rng = np.random.default_rng(2)
+    frd_from_flu = np.diag([1.0, -1.0, -1.0])
+    for _ in range(10):
+        q = frames.euler_to_quat(*rng.uniform(-1.0, 1.0, 3))
+        q_enu = frames.quat_ned_frd_to_enu_flu(q)
+        expected = frames.NED_TO_ENU @ frames.quat_to_rotmat(q) @ frd_from_flu
+        assert np.allclose(frames.quat_to_rotmat(q_enu), expected, atol=1e-12)
+    # Level, nose north in NED (yaw 0) is yaw +90 deg in ENU.
+    q_enu = frames.quat_ned_frd_to_enu_flu(frames.euler_to_quat(0.0, 0.0, 0.0))
+    assert np.allclose(frames.quat_to_euler(q_enu), [0.0, 0.0, math.pi / 2], atol=1e-12)

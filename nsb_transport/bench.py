@@ -1,0 +1,165 @@
+"""Benchmark of the physics testbed: real-time factor of n helicopters at hover trim carrying the
+payload on n cables of M masses, with the LiDAR at its default rate, on one core.
+
+    nsb-transport-bench [--sim-seconds 20] [--quick]
+
+The paper's configuration is 4 vehicles x 39 masses; the scaling rows vary the vehicles
+(2, 4, 8) at 39 masses and the masses per cable (10, 39, 80) at 4 vehicles. The servo commands
+are held at trim: an uncontrolled helicopter slowly leaves hover, so each run restarts from the
+trimmed state every ``--segment-seconds``; the cost of a step does not depend on where the
+vehicles are.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from nsb_transport.cables.cable_params import CableParams, CableSystemParams
+from nsb_transport.sensors.lidar import LidarParams
+from nsb_transport.sim.testbed import Testbed
+
+FORMATION_ALTITUDE_M = 15.0
+FORMATION_RADIUS_M = 2.0 * math.sqrt(2.0)
+
+
+def regular_polygon(n: int, side_m: float, altitude_m: float) -> np.ndarray:
+    """Vertices (n, 3) [m, ENU] of a regular polygon with sides of side_m [m] at altitude_m [m]
+    (two vehicles: side_m apart; one: the origin)."""
+    if n == 1:
+        return np.array([[0.0, 0.0, altitude_m]])
+    radius = side_m / (2.0 * math.sin(math.pi / n))
+    angles = 2.0 * math.pi * np.arange(n) / n + math.pi / n
+    return np.column_stack((radius * np.cos(angles), radius * np.sin(angles), np.full(n, altitude_m)))
+
+
+@dataclass(frozen=True)
+class BenchResult:
+    """One benchmark row: the configuration and its measured cost."""
+
+    n_vehicles: int
+    n_masses: int
+    cable_substeps: int
+    sim_s: float
+    wall_s: float
+    setup_s: float
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall-clock second."""
+        return self.sim_s / self.wall_s
+
+    @property
+    def us_per_step(self) -> float:
+        """Wall-clock microseconds per 1 ms physics step."""
+        return self.wall_s / (self.sim_s / 0.001) * 1e6
+
+
+def run_config(n_vehicles: int, n_masses: int, sim_s: float, segment_s: float) -> BenchResult:
+    """Time ``sim_s`` [s] of simulated hover for one configuration."""
+    t0 = time.perf_counter()
+    cable = CableParams(n_masses=n_masses)
+    # Every formation on the circle of the paper's 4 m square (circumradius 2 sqrt 2 m).
+    side_m = 2.0 * FORMATION_RADIUS_M * math.sin(math.pi / n_vehicles)
+    testbed = Testbed.hovering(
+        regular_polygon(n_vehicles, side_m, FORMATION_ALTITUDE_M),
+        cables=CableSystemParams(cable=cable),
+        lidar=LidarParams(),
+    )
+    initial = _snapshot(testbed)
+    testbed.step(n_steps=2)  # compile (or load from the cache) before timing
+    setup_s = time.perf_counter() - t0
+    steps_per_segment = max(1, round(segment_s / testbed.params.physics_step_s))
+    chunk = 2  # steps per call, as the 500 Hz adaptation stage will drive it
+    total_steps = round(sim_s / testbed.params.physics_step_s)
+    done = 0
+    wall = 0.0
+    while done < total_steps:
+        _restore(testbed, initial)
+        t_start = time.perf_counter()
+        seg_done = 0
+        while seg_done < steps_per_segment and done < total_steps:
+            testbed.step(n_steps=chunk)
+            seg_done += chunk
+            done += chunk
+        wall += time.perf_counter() - t_start
+    return BenchResult(
+        n_vehicles, n_masses, testbed._substeps, done * testbed.params.physics_step_s, wall, setup_s
+    )
+
+
+def _snapshot(testbed: Testbed) -> tuple:
+    c = testbed.cables
+    return (
+        testbed.heli_states.copy(),
+        testbed.cable_force_enu.copy(),
+        c.mass_pos_enu.copy(),
+        c.mass_vel_enu.copy(),
+        c.payload_pos_enu.copy(),
+        c.payload_vel_enu.copy(),
+    )
+
+
+def _restore(testbed: Testbed, snap: tuple) -> None:
+    c = testbed.cables
+    for target, value in zip(
+        (
+            testbed.heli_states,
+            testbed.cable_force_enu,
+            c.mass_pos_enu,
+            c.mass_vel_enu,
+            c.payload_pos_enu,
+            c.payload_vel_enu,
+        ),
+        snap,
+        strict=True,
+    ):
+        target[...] = value
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark and print its table; exit status 0, or 1 if the paper's configuration
+    misses the 20x real-time target."""
+    parser = argparse.ArgumentParser(prog="nsb-transport-bench", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--sim-seconds", type=float, default=20.0, help="simulated time per row [s]")
+    parser.add_argument("--segment-seconds", type=float, default=5.0, help="restart from trim this often [s]")
+    parser.add_argument("--quick", action="store_true", help="only the paper's configuration")
+    parser.add_argument("--cpu", type=int, default=None, help="pin to this core (default: the first allowed)")
+    args = parser.parse_args(argv)
+    if args.sim_seconds <= 0 or args.segment_seconds <= 0:
+        parser.error("--sim-seconds and --segment-seconds must be > 0")
+    allowed = sorted(os.sched_getaffinity(0))
+    cpu = allowed[0] if args.cpu is None else args.cpu
+    os.sched_setaffinity(0, {cpu})
+    configs = [(4, 39)] if args.quick else [(4, 39), (2, 39), (8, 39), (4, 10), (4, 80)]
+    print(
+        f"nsb_transport testbed benchmark: hover at trim, LiDAR {LidarParams().rate_hz:g} Hz, "
+        f"one core (cpu {cpu})"
+    )
+    columns = ("vehicles", "masses", "substeps", "sim [s]", "wall [s]", "us/step", "RTF")
+    print(" ".join(f"{c:>8}" for c in columns))
+    results = []
+    for n_vehicles, n_masses in configs:
+        r = run_config(n_vehicles, n_masses, args.sim_seconds, args.segment_seconds)
+        results.append(r)
+        print(
+            f"{r.n_vehicles:>8} {r.n_masses:>6} {r.cable_substeps:>8} {r.sim_s:>8.1f} {r.wall_s:>8.2f} "
+            f"{r.us_per_step:>8.1f} {r.real_time_factor:>6.1f}x",
+            flush=True,
+        )
+    paper = results[0]
+    print(f"set-up incl. trim, equilibrium and compile/cache load: {paper.setup_s:.2f} s")
+    if paper.real_time_factor < 20.0:
+        print(f"paper configuration below the 20x target: {paper.real_time_factor:.1f}x", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

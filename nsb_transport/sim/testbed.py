@@ -1,0 +1,370 @@
+"""The physics testbed of the paper's Section VI: n X-Cell helicopters carrying one payload on
+flexible cables, in wind, over the ground, among obstacles, each with a gimbaled 3D LiDAR.
+
+Everything the testbed exposes is in the ENU world frame (FLU body axes); the helicopter model
+keeps its own NED/FRD axes inside (``nsb_transport.frames`` converts at the boundary).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nsb_transport import frames
+from nsb_transport.cables.cable import CableSystem
+from nsb_transport.cables.cable_params import CableSystemParams
+from nsb_transport.sensors.lidar import Lidar, LidarParams, LidarScan
+from nsb_transport.sim import testbed_kernel as tk
+from nsb_transport.vehicles import xcell60_kernel as xk
+from nsb_transport.vehicles.trim import hover_trim
+from nsb_transport.vehicles.xcell60_params import XCellParams
+from nsb_transport.wind import NoWind, WindModel
+from nsb_transport.world.obstacles import World
+
+
+class SimulationDivergedError(RuntimeError):
+    """The simulation reached a non-finite or runaway state; ``vehicle`` (1-based, or None for
+    the payload), ``quantity`` and ``time_s`` say where and when."""
+
+    def __init__(self, message: str, vehicle: int | None, quantity: str, time_s: float) -> None:
+        super().__init__(message)
+        self.vehicle = vehicle
+        self.quantity = quantity
+        self.time_s = time_s
+
+
+@dataclass(frozen=True)
+class TestbedParams:
+    """Integration and safety settings of the testbed.
+
+    physics_step_s: outer fixed step [s]; 0.001 (paper VI-C: RK4 at 1 ms for the helicopters).
+    cable_substeps: velocity-Verlet sub-steps of the cables per outer step; 0 picks the stable
+        count of ``CableSystemParams.stable_substeps`` (4 for Table I at 1 ms; RK4 at 1 ms is
+        unstable for that cable, paper-notes.md).
+    max_body_speed_m_s: a helicopter faster than this [m/s] stops the run (runaway).
+    max_body_rate_rad_s: a helicopter turning faster than this [rad/s] stops the run; the
+        X-Cell's full-cyclic roll rate is ~3.4 rad/s.
+    rotor_speed_range_rad_s: (min, max) main-rotor speed [rad/s] outside which the run stops
+        (nominal 167 rad/s).
+    max_link_stretch: a cable link longer than this many rest lengths stops the run.
+    """
+
+    __test__ = False  # not a pytest test class despite its name
+
+    physics_step_s: float = 0.001
+    cable_substeps: int = 0
+    max_body_speed_m_s: float = 60.0
+    max_body_rate_rad_s: float = 30.0
+    rotor_speed_range_rad_s: tuple[float, float] = (60.0, 300.0)
+    max_link_stretch: float = 3.0
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.physics_step_s <= 0.01):
+            raise ValueError(f"physics_step_s must be in (0, 0.01] s, got {self.physics_step_s!r}")
+        if not (isinstance(self.cable_substeps, int) and self.cable_substeps >= 0):
+            raise ValueError(f"cable_substeps must be an integer >= 0, got {self.cable_substeps!r}")
+        lo, hi = self.rotor_speed_range_rad_s
+        if not 0.0 <= lo < hi:
+            raise ValueError(f"rotor_speed_range_rad_s must be (min, max) with 0 <= min < max, got {lo, hi}")
+        if self.max_body_speed_m_s <= 0.0 or self.max_body_rate_rad_s <= 0.0 or self.max_link_stretch <= 1.0:
+            raise ValueError("max_body_speed_m_s and max_body_rate_rad_s must be > 0, max_link_stretch > 1")
+
+    def limits(self) -> np.ndarray:
+        """The health limits as the kernel reads them."""
+        lo, hi = self.rotor_speed_range_rad_s
+        return np.array([self.max_body_speed_m_s, self.max_body_rate_rad_s, lo, hi, self.max_link_stretch])
+
+
+_HEALTH_QUANTITY = {
+    tk.HEALTH_VEHICLE_NOT_FINITE: ("state", "its state is not finite"),
+    tk.HEALTH_VEHICLE_SPEED: ("body speed", "its speed exceeds {speed} m/s"),
+    tk.HEALTH_VEHICLE_RATE: ("angular rate", "it is spinning faster than {rate} rad/s"),
+    tk.HEALTH_ROTOR_SPEED: ("rotor speed", "its rotor speed left {rotor} rad/s"),
+    tk.HEALTH_CABLE_NOT_FINITE: ("cable state", "its cable state is not finite"),
+    tk.HEALTH_CABLE_STRETCH: (
+        "cable stretch",
+        "a link of its cable is stretched beyond {stretch} rest lengths",
+    ),
+    tk.HEALTH_PAYLOAD_NOT_FINITE: ("payload state", "the payload state is not finite"),
+}
+
+
+@dataclass
+class Testbed:
+    """n helicopters, optionally carrying the payload, advanced in fixed steps.
+
+    Build it with ``Testbed.hovering`` (every vehicle at hover trim, the payload hanging at rest
+    in static equilibrium) or from explicit states. ``step`` advances the physics holding the
+    servo commands; LiDAR scans are taken at their rate and kept in ``latest_scans``.
+    """
+
+    __test__ = False
+
+    heli_states: np.ndarray  # (n, STATE_SIZE) model states (NED/FRD inside)
+    cables: CableSystem | None
+    heli: XCellParams = field(default_factory=XCellParams)
+    world: World = field(default_factory=World)
+    lidar: LidarParams | None = field(default_factory=LidarParams)
+    wind: WindModel = field(default_factory=NoWind)
+    params: TestbedParams = field(default_factory=TestbedParams)
+    time_s: float = 0.0
+    servo_cmd: np.ndarray = field(default=None)  # (n, 5), held between steps
+    latest_scans: list[LidarScan] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.heli_states = np.ascontiguousarray(self.heli_states, dtype=float)
+        n = self.heli_states.shape[0]
+        if self.heli_states.ndim != 2 or self.heli_states.shape[1] != xk.STATE_SIZE or n < 1:
+            raise ValueError(f"heli_states must be (n >= 1, {xk.STATE_SIZE}), got {self.heli_states.shape}")
+        if self.cables is not None and self.cables.n_cables != n:
+            raise ValueError(f"{self.cables.n_cables} cables for {n} vehicles: need one cable per vehicle")
+        if self.servo_cmd is None:
+            self.servo_cmd = np.zeros((n, xk.CMD_SIZE))
+        self.servo_cmd = np.array(self.servo_cmd, dtype=float).reshape(n, xk.CMD_SIZE)
+        self._heli_p = self.heli.kernel()
+        self._limits = self.params.limits()
+        dt = self.params.physics_step_s
+        if self.cables is not None:
+            self._cable_p = self.cables.params.kernel()
+            self._substeps = self.params.cable_substeps or self.cables.substeps_for(dt)
+            self._rest_length_m = self.cables.params.cable.rest_length_m
+            self.cable_force_enu = self.cables.cable_force_n.copy()
+        else:
+            # No cable: empty mass arrays make the kernel skip the cable stage.
+            self._cable_p = CableSystemParams().kernel()
+            self._substeps = 1
+            self._rest_length_m = 1.0
+            self.cable_force_enu = np.zeros((n, 3))
+            self._no_mass = np.zeros((n, 0, 3))
+            self._no_payload = np.zeros(3)
+        self._lidar = Lidar(self.lidar) if self.lidar is not None else None
+        self._next_scan_s = self.time_s
+        self._step_count = 0
+
+    # -- construction -------------------------------------------------------------------------
+
+    @classmethod
+    def hovering(
+        cls,
+        vehicle_pos_enu: np.ndarray,
+        vehicle_yaw_enu_rad: np.ndarray | None = None,
+        *,
+        heli: XCellParams | None = None,
+        cables: CableSystemParams | None = None,
+        carry_payload: bool = True,
+        world: World | None = None,
+        lidar: LidarParams | None = None,
+        wind: WindModel | None = None,
+        params: TestbedParams | None = None,
+        trim_iterations: int = 3,
+    ) -> Testbed:
+        """Vehicles with their c.g. at ``vehicle_pos_enu`` (n, 3) [m, ENU] and headings
+        ``vehicle_yaw_enu_rad`` (n,) [rad], each at hover trim; with ``carry_payload`` the payload
+        hangs in static equilibrium under their joints and every trim includes its cable force.
+        The trim and the equilibrium depend on each other (the joint moves with the trim
+        attitude), so they are iterated ``trim_iterations`` times."""
+        pos = np.asarray(vehicle_pos_enu, dtype=float)
+        if pos.ndim != 2 or pos.shape[1] != 3 or pos.shape[0] < 1 or not np.all(np.isfinite(pos)):
+            raise ValueError(f"vehicle_pos_enu must be finite with shape (n >= 1, 3), got {pos.shape}")
+        n = pos.shape[0]
+        yaw = np.zeros(n) if vehicle_yaw_enu_rad is None else np.asarray(vehicle_yaw_enu_rad, dtype=float)
+        if yaw.shape != (n,):
+            raise ValueError(f"vehicle_yaw_enu_rad must have shape ({n},), got {yaw.shape}")
+        heli = heli or XCellParams()
+        cable_params = cables or CableSystemParams()
+        heli_p = heli.kernel()
+        load_enu = np.zeros((n, 3))
+        states = np.zeros((n, xk.STATE_SIZE))
+        cmds = np.zeros((n, xk.CMD_SIZE))
+        system = None
+        for _ in range(max(1, trim_iterations) if carry_payload else 1):
+            for i in range(n):
+                trim = hover_trim(
+                    heli,
+                    load_force_ned=frames.enu_to_ned(load_enu[i]),
+                    yaw_ned_rad=frames.yaw_enu_to_ned(yaw[i]),
+                )
+                state = np.array(trim.state, dtype=float)
+                state[xk.I_POS : xk.I_POS + 3] = frames.enu_to_ned(pos[i])
+                states[i] = state
+                cmds[i] = trim.cmd
+            if carry_payload:
+                anchors = np.array([frames.ned_to_enu(xk.joint_position_ned(s, heli_p)) for s in states])
+                system = CableSystem.hanging(
+                    anchors, cable_params.cable, cable_params.payload, cable_params.env
+                )
+                load_enu = system.cable_force_n.copy()
+        return cls(
+            heli_states=states,
+            cables=system,
+            heli=heli,
+            world=world or World(),
+            lidar=lidar,
+            wind=wind or NoWind(),
+            params=params or TestbedParams(),
+            servo_cmd=cmds,
+        )
+
+    # -- stepping -----------------------------------------------------------------------------
+
+    @property
+    def n_vehicles(self) -> int:
+        """Number of helicopters."""
+        return self.heli_states.shape[0]
+
+    def step(self, servo_cmd: np.ndarray | None = None, n_steps: int = 1) -> None:
+        """Advance ``n_steps`` physics steps holding ``servo_cmd`` (n, 5) (default: the last
+        ones). Raises SimulationDivergedError on a non-finite or runaway state, naming the vehicle."""
+        if servo_cmd is not None:
+            cmd = np.asarray(servo_cmd, dtype=float)
+            if cmd.shape != self.servo_cmd.shape or not np.all(np.isfinite(cmd)):
+                raise ValueError(
+                    f"servo_cmd must be finite with shape {self.servo_cmd.shape}, got {cmd.shape}"
+                )
+            self.servo_cmd[:] = cmd
+        dt = self.params.physics_step_s
+        winds = np.empty((n_steps, 3))
+        for k in range(n_steps):
+            winds[k] = self.wind.velocity_enu(self.time_s + k * dt)
+        if self.cables is not None:
+            c = self.cables
+            arrays = (c.mass_pos_enu, c.mass_vel_enu, c.payload_pos_enu, c.payload_vel_enu)
+        else:
+            arrays = (self._no_mass, self._no_mass, self._no_payload, self._no_payload)
+        code, index, done = tk.advance(
+            self.heli_states,
+            self.servo_cmd,
+            winds,
+            self.cable_force_enu,
+            *arrays,
+            self._heli_p,
+            self._cable_p,
+            dt,
+            self._substeps,
+            self._limits,
+            self._rest_length_m,
+        )
+        self._step_count += done
+        self.time_s = self._step_count * dt
+        if code != tk.HEALTH_OK:
+            self._raise_diverged(code, index)
+        if self.cables is not None:
+            self.cables.cable_force_n[:] = self.cable_force_enu
+            self.cables.anchor_pos_enu = self.joint_position_enu()
+        if self._lidar is not None and self.time_s + 1e-12 >= self._next_scan_s:
+            self.latest_scans = self.scan()
+            self._next_scan_s += self._lidar.period_s
+
+    def _raise_diverged(self, code: int, index: int) -> None:
+        quantity, what = _HEALTH_QUANTITY[code]
+        lo, hi = self.params.rotor_speed_range_rad_s
+        what = what.format(
+            speed=self.params.max_body_speed_m_s,
+            rate=self.params.max_body_rate_rad_s,
+            rotor=f"[{lo}, {hi}]",
+            stretch=self.params.max_link_stretch,
+        )
+        vehicle = None if code == tk.HEALTH_PAYLOAD_NOT_FINITE else index + 1
+        who = "the payload" if vehicle is None else f"vehicle {vehicle}"
+        raise SimulationDivergedError(
+            f"simulation stopped at t = {self.time_s:.3f} s: {who}: {what}", vehicle, quantity, self.time_s
+        )
+
+    # -- sensors ------------------------------------------------------------------------------
+
+    def scan(self) -> list[LidarScan]:
+        """One LiDAR scan per vehicle at the current state (stamped with the current time)."""
+        if self._lidar is None:
+            return []
+        pos = self.position_enu()
+        yaw = self.yaw_enu()
+        payload = self.payload_position_enu()
+        edge = self.cables.params.payload.edge_m if self.cables is not None else 0.0
+        scans = []
+        for i in range(self.n_vehicles):
+            others = np.delete(pos, i, axis=0)
+            scans.append(
+                self._lidar.scan(
+                    pos[i], float(yaw[i]), self.world, others, payload, edge, stamp_s=self.time_s
+                )
+            )
+        return scans
+
+    # -- state in the world frame -------------------------------------------------------------
+
+    def position_enu(self) -> np.ndarray:
+        """Helicopter c.g. positions (n, 3) [m, ENU]."""
+        ned = self.heli_states[:, xk.I_POS : xk.I_POS + 3]
+        return np.column_stack((ned[:, 1], ned[:, 0], -ned[:, 2]))
+
+    def velocity_enu(self) -> np.ndarray:
+        """Helicopter c.g. velocities (n, 3) [m/s, ENU]."""
+        out = np.empty((self.n_vehicles, 3))
+        for i, s in enumerate(self.heli_states):
+            r = frames.quat_to_rotmat(s[xk.I_QUAT : xk.I_QUAT + 4])
+            out[i] = frames.ned_to_enu(r @ s[xk.I_VEL : xk.I_VEL + 3])
+        return out
+
+    def attitude_enu(self) -> np.ndarray:
+        """Attitudes (n, 4) as scalar-first quaternions FLU body -> ENU."""
+        return np.array(
+            [frames.quat_ned_frd_to_enu_flu(s[xk.I_QUAT : xk.I_QUAT + 4]) for s in self.heli_states]
+        )
+
+    def euler_ned(self) -> np.ndarray:
+        """Roll, pitch, yaw (n, 3) [rad] in the model's NED/FRD convention."""
+        return np.array([frames.quat_to_euler(s[xk.I_QUAT : xk.I_QUAT + 4]) for s in self.heli_states])
+
+    def yaw_enu(self) -> np.ndarray:
+        """Headings (n,) [rad] from +x (east), counter-clockwise."""
+        return np.array([frames.yaw_ned_to_enu(e[2]) for e in self.euler_ned()])
+
+    def body_rates_flu(self) -> np.ndarray:
+        """Body angular rates (n, 3) [rad/s] in FLU axes."""
+        pqr = self.heli_states[:, xk.I_RATES : xk.I_RATES + 3]
+        return pqr * np.array([1.0, -1.0, -1.0])
+
+    def rotor_speed_rad_s(self) -> np.ndarray:
+        """Main-rotor speeds (n,) [rad/s]."""
+        return self.heli_states[:, xk.I_OMEGA].copy()
+
+    def joint_position_enu(self) -> np.ndarray:
+        """Positions (n, 3) [m, ENU] of the spherical joints the cables hang from."""
+        return np.array([frames.ned_to_enu(xk.joint_position_ned(s, self._heli_p)) for s in self.heli_states])
+
+    def payload_position_enu(self) -> np.ndarray | None:
+        """Payload position (3,) [m, ENU], or None without payload."""
+        return None if self.cables is None else self.cables.payload_pos_enu.copy()
+
+    def payload_velocity_enu(self) -> np.ndarray | None:
+        """Payload velocity (3,) [m/s, ENU], or None without payload."""
+        return None if self.cables is None else self.cables.payload_vel_enu.copy()
+
+    def cable_force_norm_n(self) -> np.ndarray:
+        """Norms f_i (n,) [N] of the cable-force readings F_i."""
+        return np.linalg.norm(self.cable_force_enu, axis=1)
+
+    def wind_enu(self) -> np.ndarray:
+        """Air velocity (3,) [m/s, ENU] at the current time."""
+        return self.wind.velocity_enu(self.time_s)
+
+    def total_mass_kg(self) -> float:
+        """Payload plus all cable masses [kg] (zero without payload)."""
+        if self.cables is None:
+            return 0.0
+        p = self.cables.params
+        return p.payload.mass_kg + self.n_vehicles * p.cable.mass_kg
+
+
+def max_link_stretch(testbed: Testbed) -> float:
+    """Largest link length over rest length among all cables (1.0 = unstretched)."""
+    if testbed.cables is None:
+        return math.nan
+    c = testbed.cables
+    joints = testbed.joint_position_enu()[:, None, :]
+    payload = np.broadcast_to(c.payload_pos_enu, (testbed.n_vehicles, 1, 3))
+    chain = np.concatenate((joints, c.mass_pos_enu, payload), axis=1)
+    lengths = np.linalg.norm(np.diff(chain, axis=1), axis=2)
+    return float(lengths.max() / c.params.cable.rest_length_m)

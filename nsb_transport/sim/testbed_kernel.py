@@ -1,0 +1,135 @@
+"""The coupled physics step of the testbed: n helicopters (RK4) and the cable/payload system
+(sub-stepped, stable), exchanging the joint positions and the cable-force readings F_i.
+
+Coupling per outer step of ``dt`` (paper VI-C: RK4 at 1 ms): each helicopter advances by RK4
+holding the load force of the previous step constant; the cables then advance with their anchors
+moving linearly from the old to the new joint positions, and the mean first-link force over the
+sub-steps becomes the load of the next helicopter step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from nsb_transport.cables import cable_kernel as ck
+from nsb_transport.frames import enu_to_ned, ned_to_enu
+from nsb_transport.vehicles import xcell60_kernel as xk
+
+# Health codes returned by ``advance`` (0 = healthy); the vehicle index is returned beside them.
+HEALTH_OK = 0
+HEALTH_VEHICLE_NOT_FINITE = 1
+HEALTH_VEHICLE_SPEED = 2
+HEALTH_VEHICLE_RATE = 3
+HEALTH_ROTOR_SPEED = 4
+HEALTH_CABLE_NOT_FINITE = 5
+HEALTH_CABLE_STRETCH = 6
+HEALTH_PAYLOAD_NOT_FINITE = 7
+
+
+@njit(cache=True)
+def vehicle_health(state: np.ndarray, limits: np.ndarray) -> int:
+    """Health code of one helicopter state; limits = [max speed m/s, max rate rad/s,
+    min rotor speed rad/s, max rotor speed rad/s, max link stretch ratio]."""
+    for k in range(state.shape[0]):
+        if not math.isfinite(state[k]):
+            return HEALTH_VEHICLE_NOT_FINITE
+    u, v, w = state[xk.I_VEL], state[xk.I_VEL + 1], state[xk.I_VEL + 2]
+    if u * u + v * v + w * w > limits[0] * limits[0]:
+        return HEALTH_VEHICLE_SPEED
+    p, q, r = state[xk.I_RATES], state[xk.I_RATES + 1], state[xk.I_RATES + 2]
+    if p * p + q * q + r * r > limits[1] * limits[1]:
+        return HEALTH_VEHICLE_RATE
+    omega = state[xk.I_OMEGA]
+    if omega < limits[2] or omega > limits[3]:
+        return HEALTH_ROTOR_SPEED
+    return HEALTH_OK
+
+
+@njit(cache=True)
+def cable_health(
+    anchor_pos: np.ndarray,
+    mass_pos: np.ndarray,
+    payload_pos: np.ndarray,
+    rest_length_m: float,
+    max_stretch_ratio: float,
+) -> tuple[int, int]:
+    """(health code, cable index) of the cable/payload state."""
+    for a in range(3):
+        if not math.isfinite(payload_pos[a]):
+            return HEALTH_PAYLOAD_NOT_FINITE, -1
+    max_len = max_stretch_ratio * rest_length_m
+    n_cables, n_masses = mass_pos.shape[0], mass_pos.shape[1]
+    for c in range(n_cables):
+        prev = anchor_pos[c]
+        for m in range(n_masses + 1):
+            nxt = mass_pos[c, m] if m < n_masses else payload_pos
+            d2 = 0.0
+            for a in range(3):
+                if not math.isfinite(nxt[a]):
+                    return HEALTH_CABLE_NOT_FINITE, c
+                d2 += (nxt[a] - prev[a]) ** 2
+            if d2 > max_len * max_len:
+                return HEALTH_CABLE_STRETCH, c
+            prev = nxt
+    return HEALTH_OK, -1
+
+
+@njit(cache=True)
+def advance(
+    heli_states: np.ndarray,
+    cmds: np.ndarray,
+    winds_enu: np.ndarray,
+    load_force_enu: np.ndarray,
+    mass_pos: np.ndarray,
+    mass_vel: np.ndarray,
+    payload_pos: np.ndarray,
+    payload_vel: np.ndarray,
+    heli_p,
+    cable_p,
+    dt: float,
+    n_substeps: int,
+    limits: np.ndarray,
+    rest_length_m: float,
+) -> tuple[int, int, int]:
+    """Advance the whole testbed by ``winds_enu.shape[0]`` steps of ``dt`` [s], in place.
+
+    heli_states (n, STATE_SIZE) model states; cmds (n, 5) servo commands held over the call;
+    winds_enu (k, 3) air velocity for each step [m/s]; load_force_enu (n, 3) cable-force readings
+    F_i [N, ENU], read as the load of the first step and overwritten with the newest readings.
+    With cable_p None-like (n_masses 0) there is no cable. Returns (health code, index, steps done).
+    """
+    n = heli_states.shape[0]
+    anchor_start = np.empty((n, 3))
+    anchor_end = np.empty((n, 3))
+    for k in range(winds_enu.shape[0]):
+        wind_ned = enu_to_ned(winds_enu[k])
+        for i in range(n):
+            anchor_start[i] = ned_to_enu(xk.joint_position_ned(heli_states[i], heli_p))
+            heli_states[i] = xk.rk4_step(
+                heli_states[i], cmds[i], wind_ned, enu_to_ned(load_force_enu[i]), heli_p, dt
+            )
+            code = vehicle_health(heli_states[i], limits)
+            if code != HEALTH_OK:
+                return code, i, k
+            anchor_end[i] = ned_to_enu(xk.joint_position_ned(heli_states[i], heli_p))
+        if mass_pos.shape[1] > 0:
+            ck.advance(
+                anchor_start,
+                anchor_end,
+                mass_pos,
+                mass_vel,
+                payload_pos,
+                payload_vel,
+                winds_enu[k],
+                cable_p,
+                dt,
+                n_substeps,
+                load_force_enu,
+            )
+            code, c = cable_health(anchor_end, mass_pos, payload_pos, rest_length_m, limits[4])
+            if code != HEALTH_OK:
+                return code, c, k
+    return HEALTH_OK, -1, winds_enu.shape[0]
