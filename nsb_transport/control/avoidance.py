@@ -1,0 +1,96 @@
+"""External obstacle avoidance by fictitious forces (Section IV-E, eqs. 9-11).
+
+LiDAR hits are given in the gimbaled sensor frame of a vehicle: level, x along the vehicle
+heading, azimuth counter-clockwise from x (toward the vehicle's left) [rad], elevation up from
+the horizontal plane [rad], range [m]. The force FF_i = [F_lon, F_lat, F_ver] of (9) is expressed
+in that frame and rotated by the heading psi_i about the world z axis (gimbal: no roll/pitch).
+
+Sign: (9) sums beam directions, which point toward the obstacle; the paper leaves the sign to
+the constants k_lon, k_lat, k_ver. The defaults in ControllerParams are negative so that the
+fictitious force pushes away from the readings, and the design matrices of (10), (11) positive.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def beam_magnitudes(range_m: np.ndarray, range_min_m: float, range_max_m: float) -> np.ndarray:
+    """D_k = a - b d_k of (9) with a - b D_max = 0, a - b D_min = 1 (k,) [-]; readings outside
+    [D_min, D_max] give 0 (below D_min: the formation itself, footnote 1)."""
+    d = np.asarray(range_m, dtype=float)
+    inside = (d >= range_min_m) & (d <= range_max_m)
+    return np.where(inside, (range_max_m - d) / (range_max_m - range_min_m), 0.0)
+
+
+def fictitious_force(
+    range_m: np.ndarray,
+    azimuth_rad: np.ndarray,
+    elevation_rad: np.ndarray,
+    range_min_m: float,
+    range_max_m: float,
+    gain_lon: float,
+    gain_lat: float,
+    gain_ver: float,
+) -> np.ndarray:
+    """FF_i = [F_lon, F_lat, F_ver] (3,) of (9) in the gimbaled sensor frame, from one scan of k
+    hits (range [m], azimuth [rad], elevation [rad], each (k,)); gains k_lon, k_lat, k_ver
+    normalise the force (unit: force per beam of magnitude 1)."""
+    weight = beam_magnitudes(range_m, range_min_m, range_max_m)
+    azimuth = np.asarray(azimuth_rad, dtype=float)
+    elevation = np.asarray(elevation_rad, dtype=float)
+    cos_elevation = np.cos(elevation)
+    return np.array(
+        [
+            gain_lon * np.sum(weight * np.cos(azimuth) * cos_elevation),
+            gain_lat * np.sum(weight * np.sin(azimuth) * cos_elevation),
+            gain_ver * np.sum(weight * np.sin(elevation)),
+        ]
+    )
+
+
+def rotate_by_heading(force_sensor: np.ndarray, yaw_rad: float) -> np.ndarray:
+    """varsigma_i = R(psi_i) FF_i (3,): sensor-frame force to ENU world axes (rotation about z)."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    f = force_sensor
+    return np.array([c * f[0] - s * f[1], s * f[0] + c * f[1], f[2]])
+
+
+def path_offset_m(
+    forces_sensor: np.ndarray, yaw_rad: np.ndarray, offset_gain_m: np.ndarray, force_gain: np.ndarray
+) -> np.ndarray:
+    """K_xi,1 tanh(K_xi,2 varsigma-bar) (3,) [m] of (10), added to xi*(s(t)).
+
+    ``forces_sensor`` (n, 3): FF_i of each vehicle; their frontal components F_lon are discarded
+    before the rotation (Section IV-E). ``offset_gain_m`` (3,) [m] and ``force_gain`` (3,) are the
+    diagonals of K_xi,1 and K_xi,2.
+    """
+    lateral_vertical = np.asarray(forces_sensor, dtype=float).copy()
+    lateral_vertical[:, 0] = 0.0
+    world = np.array([rotate_by_heading(f, float(y)) for f, y in zip(lateral_vertical, yaw_rad, strict=True)])
+    return np.asarray(offset_gain_m) * np.tanh(np.asarray(force_gain) * world.mean(axis=0))
+
+
+def formation_flex(
+    desired_offsets_m: np.ndarray, forces_world: np.ndarray, relative_xy_m: np.ndarray, flex_gain_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Flexed xi*_r,i,xy (n, 2) [m] of (11) and the mask (n,) of vehicles it was applied to.
+
+    xi*_r,i,xy,new = xi*_r,i,xy + K_xi_r varsigma_i,xy, with K_xi_r = ``flex_gain_m`` I_2 [m per
+    unit force], only where varsigma_i,xy^T xi_r,i,xy < 0: the force pulls the vehicle toward the
+    centroid. ``forces_world`` (n, 3) varsigma_i; ``relative_xy_m`` (n, 2) actual xi_r,i,xy [m].
+    """
+    force_xy = np.asarray(forces_world, dtype=float)[:, :2]
+    # Paper-notes (11): printed condition xi_i,xy^T xi_r,i,xy < 0; its explanation means
+    # varsigma_i,xy^T xi_r,i,xy < 0.
+    inward = np.sum(force_xy * relative_xy_m, axis=1) < 0.0
+    return desired_offsets_m + flex_gain_m * force_xy * inward[:, None], inward
+
+
+def speed_reduction_factor(mean_frontal_force: float, reduction_max: float, force_scale: float) -> float:
+    """Factor in [1 - reduction_max, 1] applied to nu* from the mean frontal force F_lon-bar
+    (Section IV-E, optional use of F_lon): 1 - reduction_max tanh(force_scale max(0, -F_lon-bar)).
+    With repulsive (negative) k_lon an obstacle ahead gives F_lon < 0."""
+    return 1.0 - reduction_max * math.tanh(force_scale * max(0.0, -mean_frontal_force))

@@ -1,0 +1,150 @@
+"""Gains and thresholds of the null-space formation controller (Sections IV-V), with defaults
+chosen for the paper's scenario (4 X-Cell helicopters, 4 m square, 6 m cables, ~49 N load,
+figure-eight at nu*_max = 2.5 m/s, LiDAR of 40 m range).
+
+The paper gives none of these values. Diagonal design matrices are given by their diagonals
+(tuples of 3) or, where all axes share a value, by a scalar. With the defaults every tanh term is
+bounded, so each commanded velocity axis stays below nu*_max + K_l,1 + 2 K_r,1 (n-1)/n (5.0 m/s
+for n = 4) plus the payload swing term |h-dot| and, when pairs are too close, task 1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Controller parameters; the equation each one belongs to is given in brackets."""
+
+    rate_hz: float = 60.0
+    """Controller update rate [Hz] (VI-C). Sets the moving-average window in time."""
+
+    # --- Path following (8) and payload task of (14)
+    speed_max_m_s: float = 2.5
+    """nu*_max, desired payload speed on the path [m/s] (8)."""
+    speed_gain_1: float = 1.0
+    """k_l,1 [-] (8): nu* drops to nu*_max / (1 + k_l,1) far from the path."""
+    speed_gain_2_1_m: float = 0.5
+    """k_l,2 [1/m] (8)."""
+    path_gain_m_s: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    """Diagonal of K_l,1 [m/s] (14): bound of the path-error correction per axis."""
+    path_gain_2_1_m: tuple[float, float, float] = (0.5, 0.5, 0.5)
+    """Diagonal of K_l,2 [1/m] (14); small-error gain K_l,1 K_l,2 = 0.5 1/s."""
+    swing_rate_gain: float = -1.0
+    """Factor of h-dot in the payload demand of (14), h = mean position - payload position [-]. The
+    paper prints -h-dot (default); inverting (3) exactly would give +h-dot, but with lagging vehicles
+    and a swinging payload +1 is violently unstable and -1 the better choice. 0 drops the term."""
+    end_slowdown_distance_m: float = 5.0
+    """On open paths nu* is scaled by min(1, (L - s) / this) so the payload stops at the end [m]
+    (not in the paper)."""
+    tracker_window_m: float = 5.0
+    """Arc length searched each side of the previous s(t) [m] (IV-C, local closest point)."""
+    tracker_step_m: float = 0.25
+    """Coarse sampling step of that search [m]."""
+    heading_rate_step_m: float = 0.5
+    """Arc-length step of the central difference giving d psi*/ds [m]; psi*-dot = (d psi*/ds) nu*."""
+
+    # --- Formation task of (14) and load distribution (7)
+    formation_gain_m_s: float = 1.0
+    """K_r,1 (scalar times identity) [m/s] (14)."""
+    formation_gain_2_1_m: float = 1.0
+    """K_r,2 [1/m] (14)."""
+    altitude_gain_m: float = 0.5
+    """k_w,1 [m] (7): largest altitude correction per update."""
+    force_gain_1_n: float = 0.1
+    """k_w,2 [1/N] (7); f_i/rho_i - sum f of 5 N (10 % off share of a 49 N load) gives 0.38 m."""
+    force_filter_window: int = 30
+    """Moving-average length for the cable force norms [samples] (IV-A): 0.5 s at 60 Hz."""
+
+    # --- Headings, task of (14)
+    heading_gain_rad_s: float = 0.5
+    """K_psi,1 [rad/s] (14)."""
+    heading_gain_2_1_rad: float = 2.0
+    """K_psi,2 [1/rad] (14)."""
+
+    # --- Inter-vehicle distances, task 1 (15)
+    distance_min_m: float = 2.5
+    """d_min [m] (15): pairs closer in x-y are active in task 1."""
+    distance_gain_1_s: float = 1.0
+    """K_d (scalar times identity) [1/s] (15)."""
+    singular_value_min: float = 0.05
+    """Singular values of J_1 below this are dropped in its pseudo-inverse (12)-(15) [-]."""
+    coincident_distance_m: float = 1e-6
+    """Below this x-y distance [m] the pair's gradient in J_d (4) falls back to the x axis."""
+
+    # --- Obstacle avoidance (9)-(11)
+    lidar_range_min_m: float = 7.0
+    """D_min [m] (9): readings closer are ignored; above the formation's own span (the 5.7 m
+    diagonal of the 4 m square) so other vehicles are not obstacles."""
+    lidar_range_max_m: float = 20.0
+    """D_max [m] (9): readings farther are ignored (within the paper's 40 m LiDAR range)."""
+    force_gain_lon: float = -0.01
+    """k_lon [per beam] (9); negative so the force points away from the readings."""
+    force_gain_lat: float = -0.01
+    """k_lat [per beam] (9)."""
+    force_gain_ver: float = -0.01
+    """k_ver [per beam] (9)."""
+    path_offset_gain_m: tuple[float, float, float] = (3.0, 3.0, 5.0)
+    """Diagonal of K_xi,1 [m] (10): largest shift of the path reference per axis."""
+    path_offset_force_gain: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    """Diagonal of K_xi,2 [per unit force] (10)."""
+    flex_gain_m: float = 0.2
+    """K_xi_r (scalar times I_2) [m per unit force] (11)."""
+    speed_reduction_max: float = 0.0
+    """Largest fraction of nu* removed by a frontal fictitious force (IV-E, optional; 0: off as in
+    the paper's simulation) [-]."""
+    speed_reduction_force_scale: float = 1.0
+    """Scale of the mean frontal force in that reduction [per unit force]."""
+
+    def __post_init__(self) -> None:
+        positive = (
+            "rate_hz",
+            "speed_max_m_s",
+            "speed_gain_1",
+            "speed_gain_2_1_m",
+            "end_slowdown_distance_m",
+            "tracker_window_m",
+            "tracker_step_m",
+            "heading_rate_step_m",
+            "formation_gain_m_s",
+            "formation_gain_2_1_m",
+            "altitude_gain_m",
+            "force_gain_1_n",
+            "heading_gain_rad_s",
+            "heading_gain_2_1_rad",
+            "distance_min_m",
+            "distance_gain_1_s",
+            "singular_value_min",
+            "coincident_distance_m",
+            "lidar_range_max_m",
+            "speed_reduction_force_scale",
+        )
+        for name in positive:
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"ControllerParams.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("path_gain_m_s", "path_gain_2_1_m", "path_offset_gain_m", "path_offset_force_gain"):
+            value = getattr(self, name)
+            if len(value) != 3 or min(value) < 0.0:
+                raise ValueError(f"ControllerParams.{name} must be 3 values >= 0, got {value}")
+        if not isinstance(self.force_filter_window, int) or self.force_filter_window < 1:
+            raise ValueError(
+                f"ControllerParams.force_filter_window must be an int >= 1, got {self.force_filter_window}"
+            )
+        if not 0.0 <= self.lidar_range_min_m < self.lidar_range_max_m:
+            raise ValueError(
+                "ControllerParams.lidar_range_min_m must be in [0, lidar_range_max_m), got "
+                f"{self.lidar_range_min_m} with lidar_range_max_m {self.lidar_range_max_m}"
+            )
+        if self.tracker_step_m > self.tracker_window_m:
+            raise ValueError("ControllerParams.tracker_step_m must not exceed tracker_window_m")
+        if self.swing_rate_gain not in (-1.0, 0.0, 1.0):
+            raise ValueError(
+                f"ControllerParams.swing_rate_gain must be -1, 0 or 1, got {self.swing_rate_gain}"
+            )
+        if not 0.0 <= self.speed_reduction_max <= 1.0:
+            raise ValueError(
+                f"ControllerParams.speed_reduction_max must be in [0, 1], got {self.speed_reduction_max}"
+            )
+        if self.flex_gain_m < 0.0:
+            raise ValueError(f"ControllerParams.flex_gain_m must be >= 0, got {self.flex_gain_m}")

@@ -1,0 +1,192 @@
+"""Control objectives (Section IV-A..D): load distribution (7), formation, path following (8) and
+headings. ENU world frame [m], headings from +x counter-clockwise [rad].
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+
+def validate_load_shares(shares: np.ndarray, n_vehicles: int, sum_tolerance: float = 1e-6) -> np.ndarray:
+    """Check rho (n,): finite, every share > 0, sum 1 within ``sum_tolerance``; returns a copy."""
+    rho = np.array(shares, dtype=float)
+    if rho.shape != (n_vehicles,):
+        raise ValueError(f"load shares rho: expected shape ({n_vehicles},), got {rho.shape}")
+    if not np.all(np.isfinite(rho)) or np.any(rho <= 0.0):
+        raise ValueError(f"load shares rho: every share must be finite and > 0, got {rho}")
+    if abs(rho.sum() - 1.0) > sum_tolerance:
+        raise ValueError(f"load shares rho: must sum to 1, got sum {rho.sum():.9g} for {rho}")
+    return rho
+
+
+class LoadShares:
+    """Desired load shares rho_i of (7), constant or time-varying.
+
+    ``shares``: a sequence of n floats, or a callable t [s] -> (n,) for shares that change in time
+    (on-board energy, ...). Every value is validated (positive, summing to 1) with ``ValueError``.
+    """
+
+    def __init__(
+        self, shares: np.ndarray | Callable[[float], np.ndarray], n_vehicles: int, sum_tolerance: float = 1e-6
+    ) -> None:
+        self.n_vehicles = n_vehicles
+        self.sum_tolerance = sum_tolerance
+        if callable(shares):
+            self._shares_of_time = shares
+            validate_load_shares(shares(0.0), n_vehicles, sum_tolerance)
+        else:
+            constant = validate_load_shares(shares, n_vehicles, sum_tolerance)
+            self._shares_of_time = lambda _t: constant
+
+    @classmethod
+    def even(cls, n_vehicles: int) -> LoadShares:
+        """rho_i = 1/n (the paper's scenario)."""
+        return cls(np.full(n_vehicles, 1.0 / n_vehicles), n_vehicles)
+
+    def at(self, t_s: float) -> np.ndarray:
+        """Validated rho (n,) at time t [s]."""
+        return validate_load_shares(self._shares_of_time(t_s), self.n_vehicles, self.sum_tolerance)
+
+
+class MovingAverage:
+    """Moving average over the last ``window`` samples of n channels (the low-pass filter of
+    Section IV-A for the cable force norms); averages what it has until the window is full."""
+
+    def __init__(self, n_channels: int, window: int) -> None:
+        if window < 1:
+            raise ValueError(f"MovingAverage: window must be >= 1 sample, got {window}")
+        self._buffer = np.zeros((window, n_channels))
+        self._count = 0
+        self._index = 0
+        self._sum = np.zeros(n_channels)
+
+    def update(self, sample: np.ndarray) -> np.ndarray:
+        """Add one sample (n,) and return the filtered value (n,) (same unit)."""
+        sample = np.asarray(sample, dtype=float)
+        self._sum += sample - self._buffer[self._index]
+        self._buffer[self._index] = sample
+        self._index = (self._index + 1) % len(self._buffer)
+        self._count = min(self._count + 1, len(self._buffer))
+        if self._index == 0:
+            # Re-sum once per wrap so round-off of the running sum does not accumulate.
+            self._sum = self._buffer.sum(axis=0)
+        return self._sum / self._count
+
+
+def desired_relative_altitudes(
+    relative_z_m: np.ndarray,
+    filtered_force_n: np.ndarray,
+    load_shares: np.ndarray,
+    altitude_gain_m: float,
+    force_gain_1_n: float,
+) -> np.ndarray:
+    """xi*_r,i,z (n,) [m] of (7): xi_r,i,z - k_w1 tanh(k_w2 (f_i / rho_i - sum_j f_j)).
+
+    ``relative_z_m`` (n,) [m], ``filtered_force_n`` (n,) [N], ``load_shares`` rho (n,),
+    ``altitude_gain_m`` k_w1 [m], ``force_gain_1_n`` k_w2 [1/N]. A vehicle carrying more than its
+    share (f_i / rho_i > sum f) is sent lower.
+    """
+    f = np.asarray(filtered_force_n, dtype=float)
+    excess_n = f / load_shares - f.sum()
+    return np.asarray(relative_z_m, dtype=float) - altitude_gain_m * np.tanh(force_gain_1_n * excess_n)
+
+
+class Formation:
+    """Desired relative x-y positions xi*_r,i,xy (Section IV-B), ENU world axes [m].
+
+    ``offsets``: (n, 2) [m] constant offsets, or a callable t [s] -> (n, 2) for a time-varying
+    formation. ``offset_rates``: optional callable t -> (n, 2) [m/s]; for a time-varying formation
+    without it, rates are central differences with step ``rate_step_s`` [s]. Offsets must have zero
+    mean: they are positions relative to the mean vehicle position.
+    """
+
+    def __init__(
+        self,
+        offsets: np.ndarray | Callable[[float], np.ndarray],
+        offset_rates: Callable[[float], np.ndarray] | None = None,
+        rate_step_s: float = 1e-3,
+        mean_tolerance_m: float = 1e-6,
+    ) -> None:
+        self.mean_tolerance_m = mean_tolerance_m
+        if callable(offsets):
+            self._offsets = offsets
+            self._rates = offset_rates
+            self._rate_step_s = rate_step_s
+            self.n_vehicles = self.offsets_m(0.0).shape[0]
+            self.constant = False
+        else:
+            constant = self._checked(np.asarray(offsets, dtype=float))
+            self._offsets = lambda _t: constant
+            self._rates = lambda _t: np.zeros_like(constant)
+            self.n_vehicles = constant.shape[0]
+            self.constant = True
+
+    @classmethod
+    def regular_polygon(
+        cls, n_vehicles: int, side_length_m: float, orientation_rad: float = 0.0
+    ) -> Formation:
+        """Regular n-gon of edge ``side_length_m`` [m] centred on the mean; vertex 0 at angle
+        ``orientation_rad`` [rad] from +x (n = 2: two vehicles ``side_length_m`` apart). The
+        paper's 4 m square is ``regular_polygon(4, 4.0, pi/4)`` (edges along x and y)."""
+        if n_vehicles < 2:
+            raise ValueError(f"Formation.regular_polygon: n_vehicles must be >= 2, got {n_vehicles}")
+        if side_length_m <= 0.0:
+            raise ValueError(f"Formation.regular_polygon: side_length_m must be > 0, got {side_length_m}")
+        circumradius = side_length_m / (2.0 * math.sin(math.pi / n_vehicles))
+        angles = orientation_rad + 2.0 * math.pi * np.arange(n_vehicles) / n_vehicles
+        return cls(circumradius * np.column_stack((np.cos(angles), np.sin(angles))))
+
+    def _checked(self, offsets: np.ndarray) -> np.ndarray:
+        if offsets.ndim != 2 or offsets.shape[1] != 2:
+            raise ValueError(f"Formation: offsets must have shape (n, 2), got {offsets.shape}")
+        mean = offsets.mean(axis=0)
+        if np.any(np.abs(mean) > self.mean_tolerance_m):
+            raise ValueError(
+                f"Formation: offsets must have zero mean (relative to the centroid), mean {mean}"
+            )
+        return offsets
+
+    def offsets_m(self, t_s: float) -> np.ndarray:
+        """xi*_r,xy (n, 2) [m] at time t [s]."""
+        return self._checked(np.asarray(self._offsets(t_s), dtype=float))
+
+    def rates_m_s(self, t_s: float) -> np.ndarray:
+        """d xi*_r,xy / dt (n, 2) [m/s] at time t [s]."""
+        if self._rates is not None:
+            return np.asarray(self._rates(t_s), dtype=float)
+        h = self._rate_step_s
+        return (np.asarray(self._offsets(t_s + h)) - np.asarray(self._offsets(t_s - h))) / (2.0 * h)
+
+
+def desired_speed(speed_max_m_s: float, gain_1: float, gain_2_1_m: float, path_error_m: float) -> float:
+    """nu* [m/s] of (8): nu*_max / (1 + k_l1 tanh(k_l2 ||xi_l - xi*(s)||)); k_l2 in [1/m]."""
+    return speed_max_m_s / (1.0 + gain_1 * math.tanh(gain_2_1_m * path_error_m))
+
+
+def path_angles(tangent: np.ndarray) -> tuple[float, float]:
+    """(psi*, theta*) [rad] of Section IV-C from the unit tangent d xi*/ds (3,)."""
+    # Paper-notes: "d xi*/d y*" etc. in the definitions of psi*, theta* mean dy*/ds, dx*/ds, dz*/ds.
+    psi = math.atan2(tangent[1], tangent[0])
+    theta = math.atan2(tangent[2], math.hypot(tangent[0], tangent[1]))
+    return psi, theta
+
+
+def path_velocity(speed_m_s: float, heading_rad: float, climb_rad: float) -> np.ndarray:
+    """v* (3,) [m/s] of (14) for nu*, psi*, theta*."""
+    # Paper-notes (14): printed [nu s(theta), nu c(theta) c(psi), nu c(theta) s(psi)] is permuted;
+    # the tangent direction is [c(theta) c(psi), c(theta) s(psi), s(theta)].
+    c = math.cos(climb_rad)
+    return speed_m_s * np.array([c * math.cos(heading_rad), c * math.sin(heading_rad), math.sin(climb_rad)])
+
+
+def heading_errors(desired_rad: float, yaw_rad: np.ndarray) -> np.ndarray:
+    """psi* - psi_i (n,) [rad], wrapped to (-pi, pi]."""
+    return wrap_angles(desired_rad - np.asarray(yaw_rad, dtype=float))
+
+
+def wrap_angles(angle_rad: np.ndarray) -> np.ndarray:
+    """Angles [rad] wrapped to (-pi, pi], element-wise (vector form of ``frames.wrap_angle``)."""
+    return math.pi - np.mod(math.pi - np.asarray(angle_rad, dtype=float), 2.0 * math.pi)
