@@ -71,10 +71,19 @@ class TestbedParams:
         if self.max_body_speed_m_s <= 0.0 or self.max_body_rate_rad_s <= 0.0 or self.max_link_stretch <= 1.0:
             raise ValueError("max_body_speed_m_s and max_body_rate_rad_s must be > 0, max_link_stretch > 1")
 
-    def limits(self) -> np.ndarray:
-        """The health limits as the kernel reads them."""
+    def limits(self, ground_height_m: float) -> np.ndarray:
+        """The health limits as the kernel reads them, with the world's ground height [m]."""
         lo, hi = self.rotor_speed_range_rad_s
-        return np.array([self.max_body_speed_m_s, self.max_body_rate_rad_s, lo, hi, self.max_link_stretch])
+        return np.array(
+            [
+                self.max_body_speed_m_s,
+                self.max_body_rate_rad_s,
+                lo,
+                hi,
+                self.max_link_stretch,
+                ground_height_m,
+            ]
+        )
 
 
 _HEALTH_QUANTITY = {
@@ -88,6 +97,7 @@ _HEALTH_QUANTITY = {
         "a link of its cable is stretched beyond {stretch} rest lengths",
     ),
     tk.HEALTH_PAYLOAD_NOT_FINITE: ("payload state", "the payload state is not finite"),
+    tk.HEALTH_VEHICLE_GROUND: ("height", "its centre of gravity went below the ground"),
 }
 
 
@@ -124,13 +134,13 @@ class Testbed:
             self.servo_cmd = np.zeros((n, xk.CMD_SIZE))
         self.servo_cmd = np.array(self.servo_cmd, dtype=float).reshape(n, xk.CMD_SIZE)
         self._heli_p = self.heli.kernel()
-        self._limits = self.params.limits()
+        self._limits = self.params.limits(self.world.ground_height_m)
         dt = self.params.physics_step_s
         if self.cables is not None:
             self._cable_p = self.cables.params.kernel()
             self._substeps = self.params.cable_substeps or self.cables.substeps_for(dt)
             self._rest_length_m = self.cables.params.cable.rest_length_m
-            self.cable_force_enu = self.cables.cable_force_n.copy()
+            self.cable_force_enu = self.cables.cable_force_n  # shared: the kernel updates both
         else:
             # No cable: empty mass arrays make the kernel skip the cable stage.
             self._cable_p = CableSystemParams().kernel()
@@ -250,9 +260,6 @@ class Testbed:
         self.time_s = self._step_count * dt
         if code != tk.HEALTH_OK:
             self._raise_diverged(code, index)
-        if self.cables is not None:
-            self.cables.cable_force_n[:] = self.cable_force_enu
-            self.cables.anchor_pos_enu = self.joint_position_enu()
         if self._lidar is not None and self.time_s + 1e-12 >= self._next_scan_s:
             self.latest_scans = self.scan()
             self._next_scan_s += self._lidar.period_s

@@ -27,15 +27,18 @@ HEALTH_ROTOR_SPEED = 4
 HEALTH_CABLE_NOT_FINITE = 5
 HEALTH_CABLE_STRETCH = 6
 HEALTH_PAYLOAD_NOT_FINITE = 7
+HEALTH_VEHICLE_GROUND = 8
 
 
 @njit(cache=True)
 def vehicle_health(state: np.ndarray, limits: np.ndarray) -> int:
     """Health code of one helicopter state; limits = [max speed m/s, max rate rad/s,
-    min rotor speed rad/s, max rotor speed rad/s, max link stretch ratio]."""
+    min rotor speed rad/s, max rotor speed rad/s, max link stretch ratio, ground height m (ENU)]."""
     for k in range(state.shape[0]):
         if not math.isfinite(state[k]):
             return HEALTH_VEHICLE_NOT_FINITE
+    if -state[xk.I_POS + 2] < limits[5]:  # NED down -> ENU height of the c.g.
+        return HEALTH_VEHICLE_GROUND
     u, v, w = state[xk.I_VEL], state[xk.I_VEL + 1], state[xk.I_VEL + 2]
     if u * u + v * v + w * w > limits[0] * limits[0]:
         return HEALTH_VEHICLE_SPEED
