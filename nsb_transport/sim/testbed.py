@@ -152,6 +152,8 @@ class Testbed:
         self._lidar = Lidar(self.lidar) if self.lidar is not None else None
         self._next_scan_s = self.time_s
         self._step_count = 0
+        self._obs = np.zeros((n, tk.OBS_SIZE))
+        self._obs_step = -1
 
     # -- construction -------------------------------------------------------------------------
 
@@ -301,41 +303,40 @@ class Testbed:
 
     # -- state in the world frame -------------------------------------------------------------
 
+    def _observation(self) -> np.ndarray:
+        """(n, OBS_SIZE) world-frame view of the helicopter states, computed once per step."""
+        if self._obs_step != self._step_count:
+            tk.observe(self.heli_states, self._obs)
+            self._obs_step = self._step_count
+        return self._obs
+
     def position_enu(self) -> np.ndarray:
         """Helicopter c.g. positions (n, 3) [m, ENU]."""
-        ned = self.heli_states[:, xk.I_POS : xk.I_POS + 3]
-        return np.column_stack((ned[:, 1], ned[:, 0], -ned[:, 2]))
+        return self._observation()[:, tk.OBS_POS : tk.OBS_POS + 3].copy()
 
     def velocity_enu(self) -> np.ndarray:
         """Helicopter c.g. velocities (n, 3) [m/s, ENU]."""
-        out = np.empty((self.n_vehicles, 3))
-        for i, s in enumerate(self.heli_states):
-            r = frames.quat_to_rotmat(s[xk.I_QUAT : xk.I_QUAT + 4])
-            out[i] = frames.ned_to_enu(r @ s[xk.I_VEL : xk.I_VEL + 3])
-        return out
+        return self._observation()[:, tk.OBS_VEL : tk.OBS_VEL + 3].copy()
 
     def attitude_enu(self) -> np.ndarray:
         """Attitudes (n, 4) as scalar-first quaternions FLU body -> ENU."""
-        return np.array(
-            [frames.quat_ned_frd_to_enu_flu(s[xk.I_QUAT : xk.I_QUAT + 4]) for s in self.heli_states]
-        )
+        return np.array([frames.quat_ned_frd_to_enu_flu(s[xk.I_QUAT : xk.I_QUAT + 4]) for s in self.heli_states])
 
     def euler_ned(self) -> np.ndarray:
         """Roll, pitch, yaw (n, 3) [rad] in the model's NED/FRD convention."""
-        return np.array([frames.quat_to_euler(s[xk.I_QUAT : xk.I_QUAT + 4]) for s in self.heli_states])
+        return self._observation()[:, tk.OBS_EULER_NED : tk.OBS_EULER_NED + 3].copy()
 
     def yaw_enu(self) -> np.ndarray:
         """Headings (n,) [rad] from +x (east), counter-clockwise."""
-        return np.array([frames.yaw_ned_to_enu(e[2]) for e in self.euler_ned()])
+        return self._observation()[:, tk.OBS_YAW_ENU].copy()
 
     def body_rates_flu(self) -> np.ndarray:
         """Body angular rates (n, 3) [rad/s] in FLU axes."""
-        pqr = self.heli_states[:, xk.I_RATES : xk.I_RATES + 3]
-        return pqr * np.array([1.0, -1.0, -1.0])
+        return self._observation()[:, tk.OBS_RATES_FLU : tk.OBS_RATES_FLU + 3].copy()
 
     def rotor_speed_rad_s(self) -> np.ndarray:
         """Main-rotor speeds (n,) [rad/s]."""
-        return self.heli_states[:, xk.I_OMEGA].copy()
+        return self._observation()[:, tk.OBS_ROTOR].copy()
 
     def joint_position_enu(self) -> np.ndarray:
         """Positions (n, 3) [m, ENU] of the spherical joints the cables hang from."""

@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 
 from nsb_transport.cables import cable_kernel as ck
-from nsb_transport.frames import enu_to_ned, ned_to_enu
+from nsb_transport.frames import enu_to_ned, ned_to_enu, quat_to_euler, quat_to_rotmat, yaw_ned_to_enu
 from nsb_transport.vehicles import xcell60_kernel as xk
 
 # Health codes returned by ``advance`` (0 = healthy); the vehicle index is returned beside them.
@@ -136,3 +136,30 @@ def advance(
             if code != HEALTH_OK:
                 return code, c, k
     return HEALTH_OK, -1, winds_enu.shape[0]
+
+
+# Columns of ``observe``'s output.
+OBS_POS = 0  # c.g. position (3) [m, ENU]
+OBS_VEL = 3  # c.g. velocity (3) [m/s, ENU]
+OBS_EULER_NED = 6  # roll, pitch, yaw (3) [rad] of the FRD body in NED
+OBS_YAW_ENU = 9  # heading from +x, counter-clockwise [rad]
+OBS_RATES_FLU = 10  # body rates (3) [rad/s] in FLU axes
+OBS_ROTOR = 13  # main-rotor speed [rad/s]
+OBS_SIZE = 14
+
+
+@njit(cache=True)
+def observe(heli_states: np.ndarray, out: np.ndarray) -> None:
+    """World-frame observations (n, OBS_SIZE) of the helicopter states, in one pass."""
+    for i in range(heli_states.shape[0]):
+        s = heli_states[i]
+        q = s[xk.I_QUAT : xk.I_QUAT + 4]
+        out[i, OBS_POS : OBS_POS + 3] = ned_to_enu(s[xk.I_POS : xk.I_POS + 3])
+        out[i, OBS_VEL : OBS_VEL + 3] = ned_to_enu(quat_to_rotmat(q) @ s[xk.I_VEL : xk.I_VEL + 3])
+        euler = quat_to_euler(q)
+        out[i, OBS_EULER_NED : OBS_EULER_NED + 3] = euler
+        out[i, OBS_YAW_ENU] = yaw_ned_to_enu(euler[2])
+        out[i, OBS_RATES_FLU] = s[xk.I_RATES]
+        out[i, OBS_RATES_FLU + 1] = -s[xk.I_RATES + 1]
+        out[i, OBS_RATES_FLU + 2] = -s[xk.I_RATES + 2]
+        out[i, OBS_ROTOR] = s[xk.I_OMEGA]

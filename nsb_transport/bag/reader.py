@@ -1,0 +1,304 @@
+"""Reading a run's rosbag2 MCAP bag back into numpy arrays.
+
+``read_run(bag_dir)`` returns a ``RunBag``: a mapping topic -> ``TopicSeries`` with the stamps
+[s] and, per message type, the arrays that matter (all in the frames and units of the writer):
+
+=====================================  ==================================================
+type                                   fields
+=====================================  ==================================================
+nav_msgs/Odometry                      position_m (n, 3) ENU, quat_wxyz (n, 4) child->world,
+                                       velocity_m_s (n, 3) world ENU, rates_rad_s (n, 3) child
+nsb_transport_msgs/HelicopterState     position_m, velocity_m_s, quat_wxyz, rates_rad_s,
+                                       rotor_speed_rad_s (n,), flap_a1_rad, flap_b1_rad
+geometry_msgs/TwistStamped             linear_m_s (n, 3), angular_rad_s (n, 3),
+                                       v_c (n, 4) = [vx, vy, vz, yaw rate]
+geometry_msgs/WrenchStamped            force_n (n, 3), torque_n_m (n, 3)
+nsb_transport_msgs/CableForce          force_n (n, 3), norm_n (n,), filtered_norm_n (n,)
+nsb_transport_msgs/ServoCommand        command (n, 5), mode (n,)
+nsb_transport_msgs/ControllerStatus    path_error_m, s_m, nu_m_s, min_distance_m,
+                                       min_obstacle_distance_m (n,); formation_error_m,
+                                       load_share, load_share_target (n, vehicles); messages
+rosgraph_msgs/Clock                    (stamps only)
+sensor_msgs/PointCloud2, MarkerArray   messages (``decode_scan`` turns a cloud into arrays)
+=====================================  ==================================================
+
+Fixed-size messages are decoded all at once from their bytes (``FixedLayout``); a topic whose
+messages do not share one layout (other writers, changing frame ids) falls back to rosbags'
+per-message deserialisation with the same result.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import yaml
+from rosbags.rosbag2 import Reader, ReaderError
+from rosbags.serde import SerdeError
+from rosbags.typesys.store import Typestore
+
+from nsb_transport.bag.types import (
+    CONTROLLER_STATUS,
+    FIXED_FIELDS,
+    ODOMETRY,
+    TWIST_STAMPED,
+    BagError,
+    FixedLayout,
+    default_typestore,
+    fixed_paths,
+)
+from nsb_transport.bag.writer import COMPLETE_KEY, VEHICLES_KEY
+
+
+class BagNotFoundError(BagError, FileNotFoundError):
+    """No rosbag2 bag (directory with metadata.yaml) at the given path."""
+
+
+class CorruptBagError(BagError):
+    """The bag exists but its metadata or MCAP data cannot be read."""
+
+
+class TopicNotFoundError(BagError, KeyError):
+    """The bag has no such topic."""
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+@dataclass(frozen=True)
+class TopicSeries:
+    """All messages of one topic.
+
+    stamp_s: header stamp (the clock value for /clock) of each message (n,) [s].
+    log_time_s: bag (receive) time of each message (n,) [s].
+    fields: arrays by name, first axis n (see the module table).
+    messages: the deserialised messages for types without a fixed layout, else empty.
+    """
+
+    topic: str
+    msgtype: str
+    stamp_s: np.ndarray
+    log_time_s: np.ndarray
+    fields: Mapping[str, np.ndarray] = field(default_factory=dict)
+    messages: tuple = ()
+
+    def __len__(self) -> int:
+        return len(self.stamp_s)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.fields[name]
+        except KeyError:
+            raise KeyError(
+                f"topic {self.topic} ({self.msgtype}) has no field {name!r}; has {sorted(self.fields)}"
+            ) from None
+
+
+class RunBag(Mapping[str, TopicSeries]):
+    """A read run: topic -> TopicSeries, plus the bag's metadata."""
+
+    def __init__(self, path: Path, series: dict[str, TopicSeries], custom_data: dict[str, str]) -> None:
+        self.path = path
+        self._series = series
+        self.custom_data = custom_data
+
+    def __getitem__(self, topic: str) -> TopicSeries:
+        try:
+            return self._series[topic]
+        except KeyError:
+            raise TopicNotFoundError(
+                f"bag {self.path} has no topic {topic!r}; it has {sorted(self._series)}"
+            ) from None
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._series)
+
+    def __len__(self) -> int:
+        return len(self._series)
+
+    @property
+    def complete(self) -> bool:
+        """False if the writer was interrupted (exception or Ctrl-C) before the run ended."""
+        return self.custom_data.get(COMPLETE_KEY, "true") == "true"
+
+    @property
+    def n_vehicles(self) -> int | None:
+        """Number of vehicles the writer was made for, if it recorded it."""
+        value = self.custom_data.get(VEHICLES_KEY)
+        return None if value is None else int(value)
+
+
+class Scan(NamedTuple):
+    """One LiDAR scan: points (k, 3) [m] in the sensor frame, range (k,) [m], azimuth and
+    elevation (k,) [rad]."""
+
+    points_m: np.ndarray
+    range_m: np.ndarray
+    azimuth_rad: np.ndarray
+    elevation_rad: np.ndarray
+
+
+def decode_scan(cloud: object) -> Scan:
+    """The arrays of a sensor_msgs/PointCloud2 with float32 fields x, y, z, range, azimuth and
+    elevation (as RunBagWriter.write_scan writes). BagError if a field is missing."""
+    offsets = {f.name: f.offset for f in cloud.fields if f.datatype == 7 and f.count == 1}  # 7: FLOAT32
+    missing = [n for n in ("x", "y", "z", "range", "azimuth", "elevation") if n not in offsets]
+    if missing:
+        raise BagError(f"point cloud in {cloud.header.frame_id} lacks float32 fields {missing}")
+    order = ">" if cloud.is_bigendian else "<"
+    rows = np.asarray(cloud.data, dtype=np.uint8).reshape(cloud.height * cloud.width, cloud.point_step)
+
+    def column(name: str) -> np.ndarray:
+        start = offsets[name]
+        return rows[:, start : start + 4].copy().view(order + "f4")[:, 0].astype(np.float64)
+
+    points = np.stack([column("x"), column("y"), column("z")], axis=1)
+    return Scan(points, column("range"), column("azimuth"), column("elevation"))
+
+
+def _get(message: object, path: str) -> float:
+    for name in path.split("."):
+        message = getattr(message, name)
+    return message
+
+
+def _fixed_values(store: Typestore, typename: str, raws: list[bytes]) -> np.ndarray:
+    """(n, len(fixed_paths)) values of fixed-layout messages, vectorised when they share the
+    first message's layout."""
+    paths = fixed_paths(typename)
+    first = store.deserialize_cdr(raws[0], typename)
+    layout = FixedLayout(store, typename, first, paths)
+    if all(len(r) == layout.size for r in raws):
+        table = np.frombuffer(b"".join(raws), dtype=np.uint8).reshape(len(raws), layout.size)
+        if layout.matches(table):
+            return layout.unpack(table)
+    out = np.empty((len(raws), len(paths)))
+    for row, raw in enumerate(raws):
+        message = store.deserialize_cdr(raw, typename)
+        out[row] = [_get(message, p) for p in paths]
+    return out
+
+
+def _quat_rotate(q_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """R(q) v row by row: body vectors (n, 3) to the world frame."""
+    w = q_wxyz[:, :1]
+    u = q_wxyz[:, 1:]
+    c = np.cross(u, v)
+    return v + 2.0 * (w * c + np.cross(u, c))
+
+
+def _fixed_series(
+    store: Typestore, topic: str, typename: str, raws: list[bytes], log_ns: np.ndarray
+) -> TopicSeries:
+    values = _fixed_values(store, typename, raws)
+    stamp_s = values[:, 0] + 1e-9 * values[:, 1]
+    fields: dict[str, np.ndarray] = {}
+    column = 2
+    for name, paths in FIXED_FIELDS[typename]:
+        block = values[:, column : column + len(paths)]
+        fields[name] = block[:, 0].copy() if len(paths) == 1 else block.copy()
+        column += len(paths)
+    if "orientation_xyzw" in fields:
+        fields["quat_wxyz"] = np.roll(fields.pop("orientation_xyzw"), 1, axis=1)
+    if typename == ODOMETRY:
+        fields["velocity_m_s"] = _quat_rotate(fields["quat_wxyz"], fields.pop("velocity_child_m_s"))
+        fields["rates_rad_s"] = fields.pop("rates_child_rad_s")
+    if typename == TWIST_STAMPED:
+        fields["v_c"] = np.column_stack((fields["linear_m_s"], fields["angular_rad_s"][:, 2]))
+    if "mode" in fields:
+        fields["mode"] = fields["mode"].astype(np.uint8)
+    return TopicSeries(topic, typename, stamp_s, log_ns * 1e-9, fields)
+
+
+_STATUS_SCALARS = ("path_error_m", "s_m", "nu_m_s", "min_distance_m", "min_obstacle_distance_m")
+_STATUS_VECTORS = ("formation_error_m", "load_share", "load_share_target")
+
+
+def _message_series(
+    store: Typestore, topic: str, typename: str, raws: list[bytes], log_ns: np.ndarray
+) -> TopicSeries:
+    messages = tuple(store.deserialize_cdr(r, typename) for r in raws)
+    header = getattr(messages[0], "header", None)
+    if header is not None:
+        stamp_s = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in messages])
+    else:
+        stamp_s = log_ns * 1e-9
+    fields: dict[str, np.ndarray] = {}
+    if typename == CONTROLLER_STATUS:
+        for name in _STATUS_SCALARS:
+            fields[name] = np.array([getattr(m, name) for m in messages], dtype=float)
+        for name in _STATUS_VECTORS:
+            rows = [np.asarray(getattr(m, name), dtype=float) for m in messages]
+            if len({r.shape for r in rows}) == 1:
+                fields[name] = np.stack(rows)
+    return TopicSeries(topic, typename, stamp_s, log_ns * 1e-9, fields, messages)
+
+
+def read_run(
+    bag_dir: Path | str,
+    topics: Sequence[str] | None = None,
+    *,
+    typestore: Typestore | None = None,
+) -> RunBag:
+    """Read the rosbag2 bag ``bag_dir`` (all topics, or only ``topics``).
+
+    Raises BagNotFoundError (no bag there), CorruptBagError (unreadable metadata or MCAP data,
+    e.g. a writer killed before closing) or TopicNotFoundError (a requested topic is absent).
+    """
+    path = Path(bag_dir)
+    store = typestore or default_typestore()
+    if not (path / "metadata.yaml").is_file():
+        hint = (
+            " (an .mcap without metadata.yaml: the writer was killed before closing)"
+            if any(path.glob("*.mcap"))
+            else ""
+        )
+        raise BagNotFoundError(f"no rosbag2 bag at {path}: metadata.yaml missing{hint}")
+    try:
+        info = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))[
+            "rosbag2_bagfile_information"
+        ]
+        custom_data = {str(k): str(v) for k, v in (info.get("custom_data") or {}).items()}
+    except (yaml.YAMLError, KeyError, TypeError, AttributeError) as exc:
+        raise CorruptBagError(f"bag {path}: unreadable metadata.yaml: {exc}") from exc
+    raws: dict[str, list[bytes]] = {}
+    times: dict[str, list[int]] = {}
+    try:
+        with Reader(path) as reader:
+            present = {c.topic: c.msgtype for c in reader.connections}
+            wanted = list(present) if topics is None else list(topics)
+            missing = [t for t in wanted if t not in present]
+            if missing:
+                raise TopicNotFoundError(f"bag {path} has no topic(s) {missing}; it has {sorted(present)}")
+            connections = [c for c in reader.connections if c.topic in wanted]
+            for topic in wanted:
+                raws[topic], times[topic] = [], []
+            # An empty connection list would make rosbags read every topic.
+            for connection, time_ns, raw in reader.messages(connections=connections) if connections else ():
+                raws[connection.topic].append(raw)
+                times[connection.topic].append(time_ns)
+    except (ReaderError, OSError, ValueError, KeyError) as exc:
+        if isinstance(exc, BagError):
+            raise
+        raise CorruptBagError(f"cannot read bag {path}: {exc}") from exc
+
+    series: dict[str, TopicSeries] = {}
+    for topic in wanted:
+        typename = present[topic]
+        log_ns = np.asarray(times[topic], dtype=np.int64)
+        if not raws[topic]:
+            series[topic] = TopicSeries(topic, typename, np.empty(0), np.empty(0))
+            continue
+        if typename not in store.fielddefs:
+            raise CorruptBagError(f"bag {path}: topic {topic} has type {typename} unknown to the type store")
+        try:
+            if typename in FIXED_FIELDS:
+                series[topic] = _fixed_series(store, topic, typename, raws[topic], log_ns)
+            else:
+                series[topic] = _message_series(store, topic, typename, raws[topic], log_ns)
+        except SerdeError as exc:
+            raise CorruptBagError(f"bag {path}: cannot decode topic {topic} ({typename}): {exc}") from exc
+    return RunBag(path, series, custom_data)

@@ -1,0 +1,154 @@
+"""The multi-rate closed loop of the paper's Fig. 4 in one process: physics at 1 kHz, one
+adaptation stage per vehicle at 500 Hz, the kinematic formation controller at 60 Hz, each LiDAR
+at its own rate.
+
+Phasing (the paper leaves it open, VI-C): time advances in adaptation periods of 2 ms (two
+physics steps). At the start of every adaptation period the controller runs first if its
+60 Hz tick has come (the first 2 ms tick at or after k/60 s, so its period alternates between
+16 and 18 ms and averages 1/60 s), on the state measured at that instant and the scans taken
+since its previous run; then every adapter turns the newest v_c and its vehicle's state into
+servo commands, which the physics holds over the period.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from nsb_transport.control.adaptation import VehicleAdapter, vehicle_states
+from nsb_transport.control.controller import ControllerStatus, NsbController
+from nsb_transport.sim.testbed import Testbed
+
+# Velocity commands from somewhere other than the NSB controller (tests, manual flight):
+# (time [s], testbed) -> v_c (n, 4) [m/s, m/s, m/s, rad/s].
+VelocitySource = Callable[[float, Testbed], np.ndarray]
+
+
+@dataclass(frozen=True)
+class LoopRates:
+    """Rates of the loop stages [Hz]; the physics rate is the testbed's.
+
+    adaptation_hz: adaptation stage rate (VI-C: 500 Hz); the physics rate must be a whole
+        multiple of it.
+    controller_hz: formation controller rate (VI-C: 60 Hz); at most the adaptation rate.
+    """
+
+    adaptation_hz: float = 500.0
+    controller_hz: float = 60.0
+
+    def physics_steps_per_adaptation(self, physics_step_s: float) -> int:
+        """Physics steps in one adaptation period; raises ValueError if not a whole number."""
+        ratio = 1.0 / (self.adaptation_hz * physics_step_s)
+        steps = round(ratio)
+        if steps < 1 or abs(ratio - steps) > 1e-9:
+            raise ValueError(
+                f"adaptation_hz = {self.adaptation_hz} must divide the physics rate {1.0 / physics_step_s:g} Hz"
+            )
+        if not 0.0 < self.controller_hz <= self.adaptation_hz:
+            raise ValueError(f"controller_hz must be in (0, adaptation_hz], got {self.controller_hz}")
+        return steps
+
+
+@dataclass(frozen=True)
+class LoopTick:
+    """What one adaptation period started from: time [s], the commands in force and, when the
+    controller ran at this tick, its status (else None)."""
+
+    time_s: float
+    v_c: np.ndarray  # (n, 4) [m/s, m/s, m/s, rad/s]
+    servo_cmd: np.ndarray  # (n, command size)
+    status: ControllerStatus | None
+
+
+class ClosedLoop:
+    """Testbed + adapters + (NSB controller or another velocity source), stepped together."""
+
+    def __init__(
+        self,
+        testbed: Testbed,
+        adapters: Sequence[VehicleAdapter],
+        controller: NsbController | None = None,
+        velocity_source: VelocitySource | None = None,
+        rates: LoopRates | None = None,
+    ) -> None:
+        if (controller is None) == (velocity_source is None):
+            raise ValueError("ClosedLoop needs exactly one of controller and velocity_source")
+        if len(adapters) != testbed.n_vehicles:
+            raise ValueError(f"{len(adapters)} adapters for {testbed.n_vehicles} vehicles: need one each")
+        self.testbed = testbed
+        self.adapters = list(adapters)
+        self.controller = controller
+        self.velocity_source = velocity_source
+        self.rates = rates or LoopRates()
+        self._steps = self.rates.physics_steps_per_adaptation(testbed.params.physics_step_s)
+        self._adapt_dt = self._steps * testbed.params.physics_step_s
+        self._controller_period = 1.0 / self.rates.controller_hz
+        self._next_controller_s = testbed.time_s
+        self._scan_stamp_s = -np.inf
+        self.v_c = np.zeros((testbed.n_vehicles, 4))
+        self.status: ControllerStatus | None = None
+        for adapter, state in zip(self.adapters, vehicle_states(testbed), strict=True):
+            adapter.reset(state)
+
+    def _new_scans(self) -> list | None:
+        scans = self.testbed.latest_scans
+        if not scans or scans[0].stamp_s <= self._scan_stamp_s:
+            return None
+        self._scan_stamp_s = scans[0].stamp_s
+        return [(s.range_m, s.azimuth_rad, s.elevation_rad) for s in scans]
+
+    def _run_controller(self) -> ControllerStatus | None:
+        tb = self.testbed
+        if self.velocity_source is not None:
+            self.v_c = np.asarray(self.velocity_source(tb.time_s, tb), dtype=float).reshape(tb.n_vehicles, 4)
+            return None
+        payload_pos = tb.payload_position_enu()
+        payload_vel = tb.payload_velocity_enu()
+        if payload_pos is None:
+            # Without payload the formation centre stands in for it (h = 0).
+            payload_pos = tb.position_enu().mean(axis=0)
+            payload_vel = tb.velocity_enu().mean(axis=0)
+        self.v_c, self.status = self.controller.update(
+            tb.time_s,
+            tb.position_enu(),
+            tb.velocity_enu(),
+            tb.yaw_enu(),
+            payload_pos,
+            payload_vel,
+            tb.cable_force_norm_n(),
+            self._new_scans(),
+        )
+        return self.status
+
+    def tick(self) -> LoopTick:
+        """One adaptation period: controller (when due), adapters, physics."""
+        tb = self.testbed
+        status = None
+        if tb.time_s >= self._next_controller_s - 1e-9:
+            status = self._run_controller()
+            self._next_controller_s += self._controller_period
+        states = vehicle_states(tb)
+        cmd = np.array(
+            [a.update(self.v_c[i], states[i], self._adapt_dt) for i, a in enumerate(self.adapters)]
+        )
+        tick = LoopTick(tb.time_s, self.v_c.copy(), cmd, status)
+        tb.step(cmd, n_steps=self._steps)
+        return tick
+
+    def run(
+        self,
+        duration_s: float,
+        observer: Callable[[LoopTick], None] | None = None,
+        stop: Callable[[LoopTick], bool] | None = None,
+    ) -> None:
+        """Run for ``duration_s`` [s] of simulated time, calling ``observer`` after every tick;
+        ``stop`` returning True ends the run early."""
+        end_s = self.testbed.time_s + duration_s - 1e-9
+        while self.testbed.time_s < end_s:
+            tick = self.tick()
+            if observer is not None:
+                observer(tick)
+            if stop is not None and stop(tick):
+                return
