@@ -125,13 +125,14 @@ def test_bad_parameters_raise(field, value):
 
 
 def test_kinematic_load_distribution_converges_to_the_shares():
-    """Perfect vehicles; a load model where a higher vehicle carries more (f_i = W/n + c dz_i)."""
-    n, weight_n, stiffness_n_m, dt = 4, 49.1, 20.0, 1.0 / 60.0
+    """Perfect vehicles; a load model where a higher vehicle carries more (f_i = W/n + c dz_i),
+    c = 330 N/m as the Table I cables give on the testbed."""
+    n, weight_n, stiffness_n_m, dt = 4, 49.1, 330.0, 1.0 / 60.0
     shares = LoadShares(lambda t: np.full(4, 0.25) if t < 30.0 else np.array([0.4, 0.2, 0.2, 0.2]), n)
     formation = Formation.regular_polygon(n, 4.0, math.pi / 4)
     path = LinePath(np.array([0.0, 0.0, 10.0]), np.array([1000.0, 0.0, 10.0]))
     controller = NsbController(ControllerParams(), n, path, formation, shares)
-    pos = np.column_stack((formation.offsets_m(0.0), 16.0 + np.array([0.3, -0.2, 0.1, -0.2])))
+    pos = np.column_stack((formation.offsets_m(0.0), 16.0 + np.array([0.03, -0.02, 0.01, -0.02])))
     measured = {}
     for k in range(int(70.0 / dt)):
         t = k * dt

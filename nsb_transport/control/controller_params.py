@@ -50,10 +50,13 @@ class ControllerParams:
     """K_r,1 (scalar times identity) [m/s] (14)."""
     formation_gain_2_1_m: float = 1.0
     """K_r,2 [1/m] (14)."""
-    altitude_gain_m: float = 0.5
+    altitude_gain_m: float = 0.1
     """k_w,1 [m] (7): largest altitude correction per update."""
-    force_gain_1_n: float = 0.1
-    """k_w,2 [1/N] (7); f_i/rho_i - sum f of 5 N (10 % off share of a 49 N load) gives 0.38 m."""
+    force_gain_1_n: float = 0.004
+    """k_w,2 [1/N] (7). The Table I cables are stiff: on the testbed a vehicle 1 cm above the
+    others takes ~3.3 N more (df_i/dz_i ~ 330 N/m), so the loop of (7) through the formation task
+    has a rate of ~K_r1 K_r2 k_w1 k_w2 4 (330 N/m) = 0.5 1/s with these defaults; ten times more
+    and the 0.5 s force filter and the vehicles' lag make it a limit cycle."""
     force_filter_window: int = 30
     """Moving-average length for the cable force norms [samples] (IV-A): 0.5 s at 60 Hz."""
 
