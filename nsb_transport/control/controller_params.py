@@ -50,13 +50,15 @@ class ControllerParams:
     """K_r,1 (scalar times identity) [m/s] (14)."""
     formation_gain_2_1_m: float = 1.0
     """K_r,2 [1/m] (14)."""
-    altitude_gain_m: float = 0.1
+    altitude_gain_m: float = 0.2
     """k_w,1 [m] (7): largest altitude correction per update."""
-    force_gain_1_n: float = 0.004
+    force_gain_1_n: float = 0.01
     """k_w,2 [1/N] (7). The Table I cables are stiff: on the testbed a vehicle 1 cm above the
-    others takes ~3.3 N more (df_i/dz_i ~ 330 N/m), so the loop of (7) through the formation task
-    has a rate of ~K_r1 K_r2 k_w1 k_w2 4 (330 N/m) = 0.5 1/s with these defaults; ten times more
-    and the 0.5 s force filter and the vehicles' lag make it a limit cycle."""
+    others takes ~3.3 N more (df_i/dz_i ~ 330 N/m), so for perfect vehicles the loop of (7)
+    through the formation task has a rate of K_r1 K_r2 k_w1 k_w2 4 (330 N/m) ~ 2.6 1/s; the
+    vehicles' own vertical compliance under a changing load (adaptation integral ~ 140 N/m)
+    slows it to ~0.3 1/s on the testbed. With k_w1 k_w2 25 times larger (0.5 m, 0.1 1/N) the
+    0.5 s force filter and the vehicles' lag turn it into a limit cycle of +-0.5 m."""
     force_filter_window: int = 30
     """Moving-average length for the cable force norms [samples] (IV-A): 0.5 s at 60 Hz."""
 

@@ -41,10 +41,14 @@ class XCellAdaptationParams:
     with ~0.2 Hz pendulum modes under a 60 Hz outer controller.
 
     Vertical velocity loop (collective = trim + kp e + ki int e - kd a_z, e = z'_c - z' [m/s]):
-      climb_kp_rad_s_m 0.03: collective per vertical-speed error [rad/(m/s)]; with the hover
-          heave derivative Z_col ~ 139 m/s^2/rad a ~4 rad/s velocity loop.
-      climb_ki_rad_m 0.02: collective per integrated vertical-speed error [rad/m]; absorbs the
-          weight of a cable load and the rotor-speed droop of the governor.
+      climb_kp_rad_s_m 0.05: collective per vertical-speed error [rad/(m/s)]. The hover heave
+          derivative Z_col ~ 139 m/s^2/rad makes this a ~7 rad/s velocity loop.
+      climb_ki_rad_m 0.12: collective per integrated vertical-speed error [rad/m]; absorbs the
+          weight change of a cable load and the rotor-speed droop of the governor. As a height
+          spring it is ~8.2 kg x 139 x 0.12 = 140 N/m: it must be comparable to the Table I
+          cable's differential stiffness (~330 N/m) or the load distribution (7) crawls;
+          with kp it gives a damping ratio ~0.85 (~0.45 and 30 % climb overshoot at ki 0.15,
+          kp 0.03).
       climb_kd_rad_s2_m 0.002: collective per measured vertical acceleration [rad/(m/s^2)]
           (derivative on the measurement, so a command step gives no kick).
       accel_filter_time_constant_s 0.02: first-order filter on the differentiated vertical
@@ -74,8 +78,8 @@ class XCellAdaptationParams:
     rotor_speed_cmd_rad_s 167: governor set-point Omega_c [rad/s] ([H] nominal rotor speed).
     """
 
-    climb_kp_rad_s_m: float = 0.03
-    climb_ki_rad_m: float = 0.02
+    climb_kp_rad_s_m: float = 0.05
+    climb_ki_rad_m: float = 0.12
     climb_kd_rad_s2_m: float = 0.002
     accel_filter_time_constant_s: float = 0.02
     speed_kp_per_s: float = 1.8

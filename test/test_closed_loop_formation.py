@@ -1,0 +1,74 @@
+"""Closed loop on the physics testbed: four X-Cell helicopters carrying the Table I payload,
+commanded by the null-space controller through their adaptation stages (issue: controller)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from nsb_transport import frames
+from nsb_transport.control import ControllerParams, Formation, LoadShares, NsbController
+from nsb_transport.control.xcell_adaptation import XCellAdaptation
+from nsb_transport.paths import LinePath
+from nsb_transport.sim.closed_loop import ClosedLoop
+from nsb_transport.sim.testbed import Testbed
+from nsb_transport.vehicles.trim import hover_trim
+
+RHO_CHANGE_S = 25.0
+RUN_S = 60.0
+UNEQUAL = np.array([0.4, 0.2, 0.2, 0.2])
+
+
+def _shares(t_s: float) -> np.ndarray:
+    return np.full(4, 0.25) if t_s < RHO_CHANGE_S else UNEQUAL
+
+
+@pytest.fixture(scope="module")
+def hover_run():
+    formation = Formation.regular_polygon(4, 4.0, math.pi / 4)
+    start = np.column_stack((formation.offsets_m(0.0), np.full(4, 14.0)))
+    start[:, 2] += np.array([0.03, -0.02, 0.0, -0.01])  # start off the even share
+    testbed = Testbed.hovering(start)
+    payload = testbed.payload_position_enu()
+    # A 1 m line: the payload creeps to its end and the formation then hovers there.
+    path = LinePath(payload, payload + np.array([1.0, 0.0, 0.0]))
+    params = ControllerParams()
+    controller = NsbController(params, 4, path, formation, LoadShares(_shares, 4))
+    adapters = [
+        XCellAdaptation(trim=hover_trim(testbed.heli, load_force_ned=frames.enu_to_ned(f)))
+        for f in testbed.cable_force_enu
+    ]
+    loop = ClosedLoop(testbed, adapters, controller=controller)
+    log = {"t": [], "shares": [], "formation": [], "distance": []}
+
+    def observe(tick):
+        if tick.status is not None:
+            log["t"].append(tick.time_s)
+            log["shares"].append(tick.status.measured_shares)
+            log["formation"].append(tick.status.formation_error_m)
+            log["distance"].append(tick.status.pair_distance_m.min())
+
+    loop.run(RUN_S, observer=observe)
+    return params, {k: np.array(v) for k, v in log.items()}
+
+
+def _window(log, start_s, end_s):
+    return (log["t"] >= start_s) & (log["t"] < end_s)
+
+
+def test_load_shares_converge_to_even_split(hover_run):
+    _, log = hover_run
+    steady = _window(log, 15.0, RHO_CHANGE_S)
+    assert np.abs(log["shares"][steady] - 0.25).max() < 0.02
+
+
+def test_load_shares_follow_an_unequal_split(hover_run):
+    _, log = hover_run
+    steady = _window(log, RHO_CHANGE_S + 20.0, RUN_S)
+    assert np.abs(log["shares"][steady] - UNEQUAL).max() < 0.02
+
+
+def test_formation_holds_its_square_and_distance_stays_above_d_min(hover_run):
+    params, log = hover_run
+    assert log["formation"][_window(log, 10.0, RUN_S)].max() < 0.1
+    assert log["distance"].min() > params.distance_min_m
