@@ -27,6 +27,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from nsb_transport.control import xcell_adaptation_kernel as ak
 from nsb_transport.control.adaptation import VehicleState
 from nsb_transport.vehicles.trim import Trim, hover_trim
 from nsb_transport.vehicles.xcell60_params import XCellParams
@@ -105,16 +106,6 @@ class XCellAdaptationParams:
             raise ValueError(f"max_tilt_rad must lie in (0, pi/2) rad, got {self.max_tilt_rad!r}")
 
 
-def _clip(value: float, limit: float) -> float:
-    return limit if value > limit else -limit if value < -limit else value
-
-
-def _winds_up(unsaturated: float, limit: float, push: float) -> bool:
-    """Whether integrating a term of sign ``push`` would drive an output already beyond
-    +-limit further out (conditional-integration anti-windup)."""
-    return (unsaturated >= limit and push > 0.0) or (unsaturated <= -limit and push < 0.0)
-
-
 class XCellAdaptation:
     """X-Cell adaptation stage: ``update(v_c, state, dt_s)`` -> commands (5,) =
     [collective_rad, lon_cyclic_rad, lat_cyclic_rad, tail_pitch_cmd_rad, rotor_speed_cmd_rad_s],
@@ -122,7 +113,8 @@ class XCellAdaptation:
 
     trim: feed-forward commands and attitude (default: the no-load hover trim of ``heli``);
     heli: the model parameters whose input ranges bound the commands and whose gravity turns
-    accelerations into tilt. Implements ``VehicleAdapter``.
+    accelerations into tilt. Implements ``VehicleAdapter``. The arithmetic lives in
+    ``xcell_adaptation_kernel.update``; ``memory`` and ``constants`` are its arrays.
     """
 
     command_size = 5
@@ -138,99 +130,74 @@ class XCellAdaptation:
         trim = trim or hover_trim(heli)
         self.trim = trim
         p = self.params
-        self._col_limit = heli.collective_limit_rad
-        self._cyc_limit = heli.cyclic_limit_rad
-        self._tail_limit = heli.tail_pitch_cmd_limit_rad
-        self._inv_g = 1.0 / heli.gravity_m_s2
-        self._col_trim = float(trim.collective_rad)
-        self._lon_trim = float(trim.lon_cyclic_rad)
-        self._lat_trim = float(trim.lat_cyclic_rad)
-        self._tail_trim = float(trim.tail_pitch_cmd_rad)
-        self._roll_trim = float(trim.roll_rad)
-        self._pitch_trim = -float(trim.pitch_rad)  # FRD pitch -> FLU pitch
-        self._gains = (
-            p.climb_kp_rad_s_m,
-            p.climb_ki_rad_m,
-            p.climb_kd_rad_s2_m,
-            p.accel_filter_time_constant_s,
-            p.speed_kp_per_s,
-            p.speed_ki_per_s2,
-            p.max_tilt_rad,
-            p.attitude_kp_rad_rad,
-            p.attitude_rate_kd_s,
-            p.yaw_rate_kp_s,
-            p.yaw_rate_ki_rad_rad,
-        )
-        self._rotor_cmd = p.rotor_speed_cmd_rad_s
+        k = np.zeros(ak.CONSTANTS_SIZE)
+        k[ak.K_CLIMB_KP] = p.climb_kp_rad_s_m
+        k[ak.K_CLIMB_KI] = p.climb_ki_rad_m
+        k[ak.K_CLIMB_KD] = p.climb_kd_rad_s2_m
+        k[ak.K_ACCEL_TAU] = p.accel_filter_time_constant_s
+        k[ak.K_SPEED_KP] = p.speed_kp_per_s
+        k[ak.K_SPEED_KI] = p.speed_ki_per_s2
+        k[ak.K_TILT_MAX] = p.max_tilt_rad
+        k[ak.K_ATT_KP] = p.attitude_kp_rad_rad
+        k[ak.K_ATT_RATE_KD] = p.attitude_rate_kd_s
+        k[ak.K_YAW_KP] = p.yaw_rate_kp_s
+        k[ak.K_YAW_KI] = p.yaw_rate_ki_rad_rad
+        k[ak.K_COL_LIMIT] = heli.collective_limit_rad
+        k[ak.K_CYC_LIMIT] = heli.cyclic_limit_rad
+        k[ak.K_TAIL_LIMIT] = heli.tail_pitch_cmd_limit_rad
+        k[ak.K_INV_G] = 1.0 / heli.gravity_m_s2
+        k[ak.K_COL_TRIM] = trim.collective_rad
+        k[ak.K_LON_TRIM] = trim.lon_cyclic_rad
+        k[ak.K_LAT_TRIM] = trim.lat_cyclic_rad
+        k[ak.K_TAIL_TRIM] = trim.tail_pitch_cmd_rad
+        k[ak.K_ROLL_TRIM] = trim.roll_rad
+        k[ak.K_PITCH_TRIM] = -trim.pitch_rad  # FRD pitch -> FLU pitch
+        k[ak.K_ROTOR_CMD] = p.rotor_speed_cmd_rad_s
+        self.constants = k
+        self.memory = np.zeros(ak.MEMORY_SIZE)
         self.reset(None)
 
     def reset(self, state: VehicleState | None) -> None:
         """Zero the integrators and the acceleration estimate; with a state, start the
         differentiator from its vertical speed (no kick on the first update)."""
-        self.climb_integral_rad = 0.0  # collective offset from the integral term [rad]
-        self.forward_integral_m_s2 = 0.0  # desired forward acceleration from the integral [m/s^2]
-        self.left_integral_m_s2 = 0.0  # desired leftward acceleration from the integral [m/s^2]
-        self.yaw_integral_rad = 0.0  # tail-pitch offset from the integral term [rad]
-        self._accel_z_m_s2 = 0.0
-        self._vz_prev = None if state is None else float(state.velocity_m_s[2])
+        self.memory[:] = 0.0
+        if state is not None:
+            self.memory[ak.M_VZ_PREV] = state.velocity_m_s[2]
+            self.memory[ak.M_HAS_PREV] = 1.0
+
+    @property
+    def climb_integral_rad(self) -> float:
+        """Collective offset from the vertical-speed integral [rad]."""
+        return float(self.memory[ak.M_CLIMB_INTEGRAL])
+
+    @property
+    def forward_integral_m_s2(self) -> float:
+        """Desired forward acceleration from the forward-speed integral [m/s^2]."""
+        return float(self.memory[ak.M_FORWARD_INTEGRAL])
+
+    @property
+    def left_integral_m_s2(self) -> float:
+        """Desired leftward acceleration from the lateral-speed integral [m/s^2]."""
+        return float(self.memory[ak.M_LEFT_INTEGRAL])
+
+    @property
+    def yaw_integral_rad(self) -> float:
+        """Tail-pitch offset from the heading-rate integral [rad]."""
+        return float(self.memory[ak.M_YAW_INTEGRAL])
 
     def update(self, v_c: np.ndarray, state: VehicleState, dt_s: float) -> np.ndarray:
         """Velocity command v_c (4,) [m/s, ENU; rad/s] and measured state -> saturated commands
         (5,) [rad, rad, rad, rad, rad/s]; dt_s > 0 [s] is the time since the last call."""
         if not dt_s > 0.0:
             raise ValueError(f"dt_s must be > 0 s, got {dt_s!r}")
-        kz_p, kz_i, kz_d, tau_a, kv_p, kv_i, tilt_max, ka_p, ka_d, kr_p, kr_i = self._gains
-        vx_c, vy_c, vz_c, yaw_rate_c = float(v_c[0]), float(v_c[1]), float(v_c[2]), float(v_c[3])
-        vx, vy, vz = state.velocity_m_s
-        roll = state.roll_rad
-        pitch = state.pitch_rad
-        p, q, r = state.body_rates_rad_s
-
-        # VI-C: command and measured velocity in the heading frame (forward, left).
-        c = math.cos(state.yaw_rad)
-        s = math.sin(state.yaw_rad)
-        err_fwd = c * (vx_c - vx) + s * (vy_c - vy)
-        err_left = c * (vy_c - vy) - s * (vx_c - vx)
-
-        # Vertical speed -> collective; D on the filtered measured acceleration.
-        if self._vz_prev is not None:
-            raw = (vz - self._vz_prev) / dt_s
-            self._accel_z_m_s2 += dt_s / (tau_a + dt_s) * (raw - self._accel_z_m_s2)
-        self._vz_prev = vz
-        err_z = vz_c - vz
-        col_free = kz_p * err_z + self.climb_integral_rad - kz_d * self._accel_z_m_s2
-        col_unsat = self._col_trim + col_free
-        if not _winds_up(col_unsat, self._col_limit, err_z):
-            self.climb_integral_rad += kz_i * err_z * dt_s
-
-        # Horizontal speed -> desired tilt (forward acceleration needs the nose down: FLU
-        # pitch > 0; leftward acceleration needs the left side down: roll < 0).
-        pitch_unsat = self._pitch_trim + (kv_p * err_fwd + self.forward_integral_m_s2) * self._inv_g
-        roll_unsat = self._roll_trim - (kv_p * err_left + self.left_integral_m_s2) * self._inv_g
-        if not _winds_up(pitch_unsat, tilt_max, err_fwd):
-            self.forward_integral_m_s2 += kv_i * err_fwd * dt_s
-        if not _winds_up(roll_unsat, tilt_max, -err_left):
-            self.left_integral_m_s2 += kv_i * err_left * dt_s
-        pitch_des = _clip(pitch_unsat, tilt_max)
-        roll_des = _clip(roll_unsat, tilt_max)
-
-        # Attitude P + rate D -> cyclic (nose down needs negative longitudinal cyclic).
-        lon_unsat = self._lon_trim - ka_p * (pitch_des - pitch) + ka_d * q
-        lat_unsat = self._lat_trim + ka_p * (roll_des - roll) - ka_d * p
-
-        # Heading rate -> tail pitch (a faster left turn needs less tail pitch).
-        heading_rate = (q * math.sin(roll) + r * math.cos(roll)) / math.cos(pitch)
-        err_yaw = yaw_rate_c - heading_rate
-        tail_unsat = self._tail_trim - kr_p * err_yaw - self.yaw_integral_rad
-        if not _winds_up(tail_unsat, self._tail_limit, -err_yaw):
-            self.yaw_integral_rad += kr_i * err_yaw * dt_s
-
-        return np.array(
-            (
-                _clip(col_unsat, self._col_limit),
-                _clip(lon_unsat, self._cyc_limit),
-                _clip(lat_unsat, self._cyc_limit),
-                _clip(tail_unsat, self._tail_limit),
-                self._rotor_cmd,
-            )
+        return ak.update(
+            np.asarray(v_c, dtype=float),
+            np.asarray(state.velocity_m_s, dtype=float),
+            state.roll_rad,
+            state.pitch_rad,
+            state.yaw_rad,
+            np.asarray(state.body_rates_rad_s, dtype=float),
+            self.memory,
+            self.constants,
+            dt_s,
         )

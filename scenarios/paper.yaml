@@ -1,0 +1,61 @@
+# Section VII of Salinas et al.: four X-Cell helicopters carry a 4.5 kg payload on 6 m cables
+# along the upward figure-eight xi* = [r cos t, r sin 2t, r t/(2 pi) + 8], r = 60 m, in a 4 m
+# square with equal load shares, past two obstacles, with an 8.5 m/s wind toward -x and -y from
+# t = 150 s. Keys and units: scenarios/README.md.
+name: paper
+seed: 0
+duration: end_of_path          # ~569 m at nu_max 2.5 m/s; stops when the payload reaches the end
+
+vehicles:
+  count: 4
+  yaw: path                    # all along the path tangent at the start (+y, 90 deg)
+  # No positions: the square is centred over the payload at the path start [60, 0, 8], the
+  # helicopters' c.g. sqrt(6^2 - 2.83^2) + 0.2 = 5.49 m above it, the cables just taut.
+
+formation:
+  side: 4.0                    # m, a square
+  orientation: 45              # deg: vertex 0 at +45 deg, so the edges lie along x and y
+
+rho: [0.25, 0.25, 0.25, 0.25]
+
+payload:
+  mass: 4.5                    # kg
+  edge: 0.25                   # m
+  drag_coefficient: 1.05
+
+cable:
+  length: 6.0                  # m
+  masses: 39                   # point masses per cable (40 links of 0.15 m)
+
+path:
+  type: figure_eight
+  r: 60.0                      # m
+  base_height: 8.0             # m
+  nu_max: 2.5                  # m/s
+
+obstacles:
+  # First, passed by climbing: a 24 m wide, 4 m thick wall across the path at s ~ 100 m (about
+  # 40 s in). The path runs through it at z 19.6-20.0 m; its top at 21.5 m makes the payload
+  # climb about 2 m over it, far less than a detour around its 12 m half-width.
+  - box:
+      name: wall
+      center: [19.8, 37.3, 10.75]
+      size: [24.0, 4.0, 21.5]
+  # Second, harder: a 60 m tall tower of radius 1.5 m whose surface is 1.0 m left (west) of the
+  # path at s ~ 275 m (about 110 s in). Too tall to climb over; the vehicles on the west side of
+  # the square would hit it, so the formation must detour east.
+  - cylinder:
+      name: tower
+      center: [-62.3, -9.8]
+      radius: 1.5
+      height: 60.0
+
+wind:
+  toward: [-1.0, -1.0, 0.0]
+  speed: 8.5                   # m/s
+  start: 150.0                 # s
+
+record:
+  states_hz: 100
+  scans_hz: 10
+  markers_hz: 5
