@@ -72,3 +72,41 @@ def test_formation_holds_its_square_and_distance_stays_above_d_min(hover_run):
     params, log = hover_run
     assert log["formation"][_window(log, 10.0, RUN_S)].max() < 0.1
     assert log["distance"].min() > params.distance_min_m
+
+
+class _PlainAdapter:
+    """Delegates to an XCellAdaptation but is not one, so the loop takes its per-tick path."""
+
+    command_size = 5
+
+    def __init__(self, inner: XCellAdaptation) -> None:
+        self.inner = inner
+
+    def reset(self, state) -> None:
+        self.inner.reset(state)
+
+    def update(self, v_c, state, dt_s):
+        return self.inner.update(v_c, state, dt_s)
+
+
+def test_fused_adaptation_kernel_equals_the_per_vehicle_adapters():
+    """The embedded fast path (adaptation inside the physics kernel) and one adapter object per
+    vehicle (as the adaptation nodes run it) give the same numbers."""
+    formation = Formation.regular_polygon(4, 4.0, math.pi / 4)
+    start = np.column_stack((formation.offsets_m(0.0), np.full(4, 14.0)))
+    runs = []
+    for wrap in (False, True):
+        testbed = Testbed.hovering(start)
+        payload = testbed.payload_position_enu()
+        path = LinePath(payload, payload + np.array([5.0, 1.0, 0.5]))
+        controller = NsbController(ControllerParams(), 4, path, formation, LoadShares.even(4))
+        adapters = [
+            XCellAdaptation(trim=hover_trim(testbed.heli, load_force_ned=frames.enu_to_ned(f)))
+            for f in testbed.cable_force_enu
+        ]
+        if wrap:
+            adapters = [_PlainAdapter(a) for a in adapters]
+        ClosedLoop(testbed, adapters, controller=controller).run(1.5, sample_period_s=0.01)
+        runs.append((testbed.heli_states.copy(), testbed.payload_position_enu()))
+    assert np.abs(runs[0][0] - runs[1][0]).max() < 1e-9
+    assert np.abs(runs[0][1] - runs[1][1]).max() < 1e-9

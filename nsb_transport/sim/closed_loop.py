@@ -12,6 +12,7 @@ servo commands, which the physics holds over the period.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -19,6 +20,7 @@ import numpy as np
 
 from nsb_transport.control.adaptation import VehicleAdapter, vehicle_states
 from nsb_transport.control.controller import ControllerStatus, NsbController
+from nsb_transport.control.xcell_adaptation import XCellAdaptation
 from nsb_transport.sim.testbed import Testbed
 
 # Velocity commands from somewhere other than the NSB controller (tests, manual flight):
@@ -44,7 +46,8 @@ class LoopRates:
         steps = round(ratio)
         if steps < 1 or abs(ratio - steps) > 1e-9:
             raise ValueError(
-                f"adaptation_hz = {self.adaptation_hz} must divide the physics rate {1.0 / physics_step_s:g} Hz"
+                f"adaptation_hz = {self.adaptation_hz} must divide the physics rate "
+                f"{1.0 / physics_step_s:g} Hz"
             )
         if not 0.0 < self.controller_hz <= self.adaptation_hz:
             raise ValueError(f"controller_hz must be in (0, adaptation_hz], got {self.controller_hz}")
@@ -142,13 +145,53 @@ class ClosedLoop:
         duration_s: float,
         observer: Callable[[LoopTick], None] | None = None,
         stop: Callable[[LoopTick], bool] | None = None,
+        sample_period_s: float | None = None,
     ) -> None:
-        """Run for ``duration_s`` [s] of simulated time, calling ``observer`` after every tick;
-        ``stop`` returning True ends the run early."""
+        """Run for ``duration_s`` [s] of simulated time, calling ``observer`` after every
+        segment; ``stop`` returning True ends the run early.
+
+        When every adapter is an ``XCellAdaptation`` the adaptation stage runs inside the
+        physics kernel (``Testbed.step_adapted``), the same arithmetic in one call per segment;
+        a segment then lasts until the next controller tick, LiDAR scan or multiple of
+        ``sample_period_s`` [s] (the observer's own rate). Otherwise a segment is one
+        adaptation period (``tick``)."""
         end_s = self.testbed.time_s + duration_s - 1e-9
+        fused = self._fused_arrays()
+        next_sample_s = self.testbed.time_s
         while self.testbed.time_s < end_s:
-            tick = self.tick()
+            if fused is None:
+                tick = self.tick()
+            else:
+                if sample_period_s is not None and self.testbed.time_s >= next_sample_s - 1e-9:
+                    next_sample_s += sample_period_s
+                tick = self._fused_segment(fused, min(end_s, next_sample_s if sample_period_s else end_s))
             if observer is not None:
                 observer(tick)
             if stop is not None and stop(tick):
                 return
+        if fused is not None:
+            self._return_fused_memory(fused)
+
+    def _fused_arrays(self) -> tuple[np.ndarray, np.ndarray] | None:
+        if not all(isinstance(a, XCellAdaptation) for a in self.adapters):
+            return None
+        memory = np.array([a.memory for a in self.adapters])
+        constants = np.array([a.constants for a in self.adapters])
+        return memory, constants
+
+    def _return_fused_memory(self, fused: tuple[np.ndarray, np.ndarray]) -> None:
+        for adapter, memory in zip(self.adapters, fused[0], strict=True):
+            adapter.memory[:] = memory
+
+    def _fused_segment(self, fused: tuple[np.ndarray, np.ndarray], until_s: float) -> LoopTick:
+        tb = self.testbed
+        t = tb.time_s
+        status = None
+        if t >= self._next_controller_s - 1e-9:
+            status = self._run_controller()
+            self._next_controller_s += self._controller_period
+        segment_end = min(self._next_controller_s, tb.next_scan_s, until_s)
+        n_ticks = max(1, math.ceil((segment_end - t) / self._adapt_dt - 1e-9))
+        v_c = self.v_c.copy()
+        tb.step_adapted(v_c, fused[0], fused[1], n_ticks, self._steps)
+        return LoopTick(t, v_c, tb.servo_cmd.copy(), status)

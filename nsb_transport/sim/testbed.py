@@ -236,35 +236,59 @@ class Testbed:
                     f"servo_cmd must be finite with shape {self.servo_cmd.shape}, got {cmd.shape}"
                 )
             self.servo_cmd[:] = cmd
+        code, index, done = tk.advance(
+            self.heli_states, self.servo_cmd, self._winds(n_steps), self.cable_force_enu,
+            *self._cable_arrays(), self._heli_p, self._cable_p, self.params.physics_step_s,
+            self._substeps, self._limits, self._rest_length_m,
+        )  # fmt: skip
+        self._finish_steps(code, index, done)
+
+    def step_adapted(
+        self,
+        v_c: np.ndarray,
+        adapt_memory: np.ndarray,
+        adapt_constants: np.ndarray,
+        n_ticks: int,
+        steps_per_tick: int,
+    ) -> None:
+        """Advance ``n_ticks`` adaptation periods of ``steps_per_tick`` physics steps with the X-Cell
+        adaptation stage in the loop (``xcell_adaptation_kernel``): v_c (n, 4) held, memory
+        (n, MEMORY_SIZE) updated in place, constants (n, CONSTANTS_SIZE). The last servo commands
+        are left in ``servo_cmd``."""
+        code, index, done = tk.advance_adapted(
+            self.heli_states, v_c, adapt_memory, adapt_constants, steps_per_tick,
+            self._winds(n_ticks * steps_per_tick), self.cable_force_enu, *self._cable_arrays(),
+            self._heli_p, self._cable_p, self.params.physics_step_s, self._substeps, self._limits,
+            self._rest_length_m, self.servo_cmd,
+        )  # fmt: skip
+        self._finish_steps(code, index, done)
+
+    def _winds(self, n_steps: int) -> np.ndarray:
         dt = self.params.physics_step_s
         winds = np.empty((n_steps, 3))
         for k in range(n_steps):
-            winds[k] = self.wind.velocity_enu(self.time_s + k * dt)
+            winds[k] = self.wind.velocity_enu((self._step_count + k) * dt)
+        return winds
+
+    def _cable_arrays(self) -> tuple:
         if self.cables is not None:
             c = self.cables
-            arrays = (c.mass_pos_enu, c.mass_vel_enu, c.payload_pos_enu, c.payload_vel_enu)
-        else:
-            arrays = (self._no_mass, self._no_mass, self._no_payload, self._no_payload)
-        code, index, done = tk.advance(
-            self.heli_states,
-            self.servo_cmd,
-            winds,
-            self.cable_force_enu,
-            *arrays,
-            self._heli_p,
-            self._cable_p,
-            dt,
-            self._substeps,
-            self._limits,
-            self._rest_length_m,
-        )
+            return c.mass_pos_enu, c.mass_vel_enu, c.payload_pos_enu, c.payload_vel_enu
+        return self._no_mass, self._no_mass, self._no_payload, self._no_payload
+
+    def _finish_steps(self, code: int, index: int, done: int) -> None:
         self._step_count += done
-        self.time_s = self._step_count * dt
+        self.time_s = self._step_count * self.params.physics_step_s
         if code != tk.HEALTH_OK:
             self._raise_diverged(code, index)
         if self._lidar is not None and self.time_s + 1e-12 >= self._next_scan_s:
             self.latest_scans = self.scan()
             self._next_scan_s += self._lidar.period_s
+
+    @property
+    def next_scan_s(self) -> float:
+        """Time [s] of the next LiDAR scan (inf without LiDAR)."""
+        return self._next_scan_s if self._lidar is not None else math.inf
 
     def _raise_diverged(self, code: int, index: int) -> None:
         quantity, what = _HEALTH_QUANTITY[code]
@@ -320,7 +344,9 @@ class Testbed:
 
     def attitude_enu(self) -> np.ndarray:
         """Attitudes (n, 4) as scalar-first quaternions FLU body -> ENU."""
-        return np.array([frames.quat_ned_frd_to_enu_flu(s[xk.I_QUAT : xk.I_QUAT + 4]) for s in self.heli_states])
+        return np.array(
+            [frames.quat_ned_frd_to_enu_flu(s[xk.I_QUAT : xk.I_QUAT + 4]) for s in self.heli_states]
+        )
 
     def euler_ned(self) -> np.ndarray:
         """Roll, pitch, yaw (n, 3) [rad] in the model's NED/FRD convention."""

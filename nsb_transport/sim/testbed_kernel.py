@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 
 from nsb_transport.cables import cable_kernel as ck
+from nsb_transport.control import xcell_adaptation_kernel as ak
 from nsb_transport.frames import enu_to_ned, ned_to_enu, quat_to_euler, quat_to_rotmat, yaw_ned_to_enu
 from nsb_transport.vehicles import xcell60_kernel as xk
 
@@ -149,17 +150,78 @@ OBS_SIZE = 14
 
 
 @njit(cache=True)
+def observe_one(state: np.ndarray, out: np.ndarray) -> None:
+    """World-frame observation (OBS_SIZE,) of one helicopter state."""
+    q = state[xk.I_QUAT : xk.I_QUAT + 4]
+    out[OBS_POS : OBS_POS + 3] = ned_to_enu(state[xk.I_POS : xk.I_POS + 3])
+    out[OBS_VEL : OBS_VEL + 3] = ned_to_enu(quat_to_rotmat(q) @ state[xk.I_VEL : xk.I_VEL + 3])
+    euler = quat_to_euler(q)
+    out[OBS_EULER_NED : OBS_EULER_NED + 3] = euler
+    out[OBS_YAW_ENU] = yaw_ned_to_enu(euler[2])
+    out[OBS_RATES_FLU] = state[xk.I_RATES]
+    out[OBS_RATES_FLU + 1] = -state[xk.I_RATES + 1]
+    out[OBS_RATES_FLU + 2] = -state[xk.I_RATES + 2]
+    out[OBS_ROTOR] = state[xk.I_OMEGA]
+
+
+@njit(cache=True)
 def observe(heli_states: np.ndarray, out: np.ndarray) -> None:
     """World-frame observations (n, OBS_SIZE) of the helicopter states, in one pass."""
     for i in range(heli_states.shape[0]):
-        s = heli_states[i]
-        q = s[xk.I_QUAT : xk.I_QUAT + 4]
-        out[i, OBS_POS : OBS_POS + 3] = ned_to_enu(s[xk.I_POS : xk.I_POS + 3])
-        out[i, OBS_VEL : OBS_VEL + 3] = ned_to_enu(quat_to_rotmat(q) @ s[xk.I_VEL : xk.I_VEL + 3])
-        euler = quat_to_euler(q)
-        out[i, OBS_EULER_NED : OBS_EULER_NED + 3] = euler
-        out[i, OBS_YAW_ENU] = yaw_ned_to_enu(euler[2])
-        out[i, OBS_RATES_FLU] = s[xk.I_RATES]
-        out[i, OBS_RATES_FLU + 1] = -s[xk.I_RATES + 1]
-        out[i, OBS_RATES_FLU + 2] = -s[xk.I_RATES + 2]
-        out[i, OBS_ROTOR] = s[xk.I_OMEGA]
+        observe_one(heli_states[i], out[i])
+
+
+@njit(cache=True)
+def advance_adapted(
+    heli_states: np.ndarray,
+    v_c: np.ndarray,
+    adapt_memory: np.ndarray,
+    adapt_constants: np.ndarray,
+    steps_per_tick: int,
+    winds_enu: np.ndarray,
+    load_force_enu: np.ndarray,
+    mass_pos: np.ndarray,
+    mass_vel: np.ndarray,
+    payload_pos: np.ndarray,
+    payload_vel: np.ndarray,
+    heli_p,
+    cable_p,
+    dt: float,
+    n_substeps: int,
+    limits: np.ndarray,
+    rest_length_m: float,
+    cmds: np.ndarray,
+) -> tuple[int, int, int]:
+    """Adaptation stage and physics together: every ``steps_per_tick`` physics steps each
+    vehicle's X-Cell adaptation (``xcell_adaptation_kernel.update``) turns v_c (n, 4), held over
+    the call, and its observed state into servo commands ``cmds`` (n, 5) (left at the last ones),
+    then ``advance`` steps the physics. ``winds_enu`` has one row per physics step (a whole
+    number of ticks). Returns (health code, index, physics steps done)."""
+    n = heli_states.shape[0]
+    obs = np.empty(OBS_SIZE)
+    tick_dt = steps_per_tick * dt
+    n_ticks = winds_enu.shape[0] // steps_per_tick
+    done = 0
+    for k in range(n_ticks):
+        for i in range(n):
+            observe_one(heli_states[i], obs)
+            cmds[i] = ak.update(
+                v_c[i],
+                obs[OBS_VEL : OBS_VEL + 3],
+                obs[OBS_EULER_NED],
+                -obs[OBS_EULER_NED + 1],  # FRD pitch -> FLU pitch (nose down > 0)
+                obs[OBS_YAW_ENU],
+                obs[OBS_RATES_FLU : OBS_RATES_FLU + 3],
+                adapt_memory[i],
+                adapt_constants[i],
+                tick_dt,
+            )
+        code, index, steps = advance(
+            heli_states, cmds, winds_enu[k * steps_per_tick : (k + 1) * steps_per_tick], load_force_enu,
+            mass_pos, mass_vel, payload_pos, payload_vel, heli_p, cable_p, dt, n_substeps, limits,
+            rest_length_m,
+        )  # fmt: skip
+        done += steps
+        if code != HEALTH_OK:
+            return code, index, done
+    return HEALTH_OK, -1, done
