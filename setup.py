@@ -26,6 +26,7 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
+            "nsb-transport = nsb_transport.cli:main",
             "nsb-transport-bench = nsb_transport.bench:main",
         ],
     },

@@ -57,5 +57,6 @@ wind:
 
 record:
   states_hz: 100
+  viewer_hz: 20
   scans_hz: 10
   markers_hz: 5

@@ -87,7 +87,12 @@ CABLE_FIELDS = {
     "spring_damping": "spring_damping_n_s_m",
     "damping_along_link": "damping_along_link",
 }
-RECORD_FIELDS = {"states_hz": "states_hz", "scans_hz": "scans_hz", "markers_hz": "markers_hz"}
+RECORD_FIELDS = {
+    "states_hz": "states_hz",
+    "viewer_hz": "viewer_hz",
+    "scans_hz": "scans_hz",
+    "markers_hz": "markers_hz",
+}
 
 
 class ScenarioError(ValueError):
@@ -775,6 +780,11 @@ def _load(file_path: FilePath) -> Scenario:
             f"must not exceed lidar.rate_hz ({lidar.rate_hz:g} Hz), got {record.scans_hz:g}",
         )
     physics_hz = 1.0 / testbed.physics_step_s
+    if record.viewer_hz > record.states_hz:
+        raise _InvalidError(
+            "record.viewer_hz",
+            f"must not exceed record.states_hz ({record.states_hz:g} Hz), got {record.viewer_hz:g}",
+        )
     if record.states_hz > physics_hz:
         raise _InvalidError(
             "record.states_hz",

@@ -93,15 +93,19 @@ class TimedValue:
 
 @dataclass(frozen=True)
 class RecordRates:
-    """What the bag records, and how often [Hz]: vehicle/payload states and commands, LiDAR
-    scans (at most the LiDAR rate), visualisation markers (cables, payload, path, obstacles)."""
+    """What the bag records, and how often [Hz]: compact vehicle states, the payload state,
+    cable-force readings and servo commands at ``states_hz``; the standard nav_msgs/Odometry and
+    geometry_msgs/WrenchStamped copies for viewers (Foxglove, RViz) at ``viewer_hz``; LiDAR
+    scans (at most the LiDAR rate); visualisation markers (cables, payload, path, obstacles).
+    v_c and the controller status are recorded at every controller update (60 Hz)."""
 
     states_hz: float = 100.0
+    viewer_hz: float = 20.0
     scans_hz: float = 10.0
     markers_hz: float = 5.0
 
     def __post_init__(self) -> None:
-        for name in ("states_hz", "scans_hz", "markers_hz"):
+        for name in ("states_hz", "viewer_hz", "scans_hz", "markers_hz"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be a finite number > 0 [Hz], got {value!r}")

@@ -1,0 +1,182 @@
+"""The ``nsb-transport`` command.
+
+    nsb-transport run SCENARIO [--out RUN_DIR]   run a scenario in one process (embedded)
+    nsb-transport plot RUN_DIR                   (re)draw Fig. 5 and Fig. 6 of a run
+    nsb-transport info RUN_DIR                   what a run directory holds and its metrics
+    nsb-transport bench                          the physics-testbed benchmark
+
+Exit status: 0 done (and, for ``run``, every check of the paper's result passed); 1 a run that
+completed but missed a check; 2 bad input (scenario file, run directory, arguments); 3 the
+simulation diverged; 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from datetime import datetime
+from pathlib import Path
+
+EXIT_OK = 0
+EXIT_CHECKS_FAILED = 1
+EXIT_BAD_INPUT = 2
+EXIT_DIVERGED = 3
+EXIT_INTERRUPTED = 130
+
+
+def _default_run_dir(scenario_path: Path) -> Path:
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    return Path("bags") / f"{scenario_path.stem}-{stamp}"
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from nsb_transport.runner import run_scenario
+    from nsb_transport.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario)
+    except ScenarioError as exc:
+        print(f"nsb-transport: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    run_dir = Path(args.out) if args.out else _default_run_dir(Path(args.scenario))
+    try:
+        result = run_scenario(
+            scenario,
+            run_dir,
+            progress_stream=None if not args.quiet else _Null(),
+            plot=not args.no_plot,
+            overwrite=args.overwrite,
+        )
+    except FileExistsError as exc:
+        print(f"nsb-transport: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    _print_summary(result.summary, run_dir)
+    for figure in result.figures:
+        print(f"figure: {figure}")
+    if result.error == "interrupted":
+        print(
+            "nsb-transport: interrupted; the bag is readable and the summary is marked incomplete",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
+    if result.error is not None:
+        print(f"nsb-transport: {result.error}", file=sys.stderr)
+        return EXIT_DIVERGED
+    checks = result.summary.get("checks", {})
+    return EXIT_OK if all(c.get("passed", False) for c in checks.values()) else EXIT_CHECKS_FAILED
+
+
+class _Null:
+    def write(self, text: str) -> None:
+        pass
+
+    def flush(self) -> None:
+        pass
+
+    def isatty(self) -> bool:
+        return False
+
+
+def _load_summary(run_dir: Path) -> dict:
+    path = run_dir / "summary.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir} is not a run directory: {path.name} is missing")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from exc
+
+
+def _print_summary(summary: dict, run_dir: Path) -> None:
+    print(f"run directory: {run_dir}")
+    status = "complete" if summary.get("complete") else "INCOMPLETE"
+    sim = summary.get("sim_time_s", 0.0)
+    rtf = summary.get("real_time_factor", float("nan"))
+    print(f"scenario {summary.get('scenario', '?')}: {status}, {sim:.1f} s simulated, {rtf:.1f}x real time")
+    for name, check in summary.get("checks", {}).items():
+        mark = "ok  " if check.get("passed") else "FAIL"
+        print(f"  [{mark}] {name}: {check.get('value')} (threshold {check.get('threshold')})")
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from nsb_transport.analysis.figures import plot_run
+    from nsb_transport.bag.types import BagError
+
+    run_dir = Path(args.run_dir)
+    try:
+        _load_summary(run_dir)
+        figures = plot_run(run_dir)
+    except (FileNotFoundError, ValueError, BagError) as exc:
+        print(f"nsb-transport: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    for figure in figures:
+        print(f"figure: {figure}")
+    return EXIT_OK
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    from nsb_transport.bag.reader import read_run
+    from nsb_transport.bag.types import BagError
+
+    run_dir = Path(args.run_dir)
+    try:
+        summary = _load_summary(run_dir)
+        bag = read_run(run_dir / "bag", topics=["/clock"])
+    except (FileNotFoundError, ValueError, BagError) as exc:
+        print(f"nsb-transport: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    _print_summary(summary, run_dir)
+    print(f"bag: {run_dir / 'bag'} ({'complete' if bag.complete else 'incomplete'})")
+    for topic, count in sorted(summary.get("message_counts", {}).items()):
+        print(f"  {topic}: {count} messages")
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    return EXIT_OK
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from nsb_transport import bench
+
+    return bench.main(args.bench_args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``nsb-transport`` (sub-commands run, plot, info, bench)."""
+    parser = argparse.ArgumentParser(
+        prog="nsb-transport",
+        description="Null-space-based cooperative payload transport with several rotorcraft.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    run = sub.add_parser("run", help="run a scenario in one process (embedded runner)")
+    run.add_argument("scenario", help="scenario YAML file (see scenarios/README.md)")
+    run.add_argument("--out", help="run directory to create (default: bags/<scenario>-<date>)")
+    run.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
+    run.add_argument("--no-plot", action="store_true", help="skip the figures")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=_cmd_run)
+
+    plot = sub.add_parser("plot", help="draw Fig. 5 and Fig. 6 from a run directory")
+    plot.add_argument("run_dir", help="run directory written by `run`")
+    plot.set_defaults(func=_cmd_plot)
+
+    info = sub.add_parser("info", help="summarise a run directory")
+    info.add_argument("run_dir", help="run directory written by `run`")
+    info.add_argument("--json", action="store_true", help="also print summary.json")
+    info.set_defaults(func=_cmd_info)
+
+    bench = sub.add_parser("bench", help="benchmark of the physics testbed", add_help=False)
+    bench.add_argument("bench_args", nargs=argparse.REMAINDER, help="arguments of nsb-transport-bench")
+    bench.set_defaults(func=_cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``nsb-transport``."""
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

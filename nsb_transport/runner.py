@@ -1,0 +1,343 @@
+"""The embedded runner: one scenario, one process, no DDS.
+
+It builds the testbed, the NSB controller and one adaptation stage per vehicle from a
+``Scenario``, runs the closed loop at the paper's rates (physics 1 kHz, adaptation 500 Hz,
+controller 60 Hz, LiDAR at its rate), records the run as a rosbag2 MCAP bag, accumulates the
+metrics, and leaves a run directory::
+
+    RUN_DIR/bag/            rosbag2 bag (metadata.yaml + MCAP)
+    RUN_DIR/scenario.yaml   the scenario as loaded
+    RUN_DIR/summary.json    metrics, checks, zones, timing, completion
+    RUN_DIR/*.png           Fig. 5 and Fig. 6
+
+Ctrl-C (or SIGTERM) ends the run early: the bag is closed readable and the summary says
+``complete: false``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+
+from nsb_transport import frames
+from nsb_transport.analysis.metrics import RunMetrics
+from nsb_transport.bag.writer import MODE_ROTOR_SPEED, RunBagWriter
+from nsb_transport.control import NsbController
+from nsb_transport.control.xcell_adaptation import XCellAdaptation
+from nsb_transport.scenario import Scenario
+from nsb_transport.sim.closed_loop import ClosedLoop, LoopTick
+from nsb_transport.sim.testbed import SimulationDivergedError, Testbed
+from nsb_transport.vehicles import xcell60_kernel as xk
+from nsb_transport.vehicles.trim import hover_trim
+
+PATH_MARKER_POINTS = 600  # samples of the desired path drawn in /markers
+# The run has reached the end of an open path when s(t) is this close to its length [m]; the
+# controller slows nu* to zero over its last metres, so s approaches the end asymptotically.
+END_OF_PATH_TOLERANCE_M = 0.5
+
+
+@dataclass
+class RunResult:
+    """What a run left: its directory, summary, figures, and how it ended."""
+
+    run_dir: Path
+    summary: dict
+    figures: list[Path] = field(default_factory=list)
+    complete: bool = False
+    error: str | None = None
+
+
+def build_loop(scenario: Scenario) -> ClosedLoop:
+    """Testbed at hover trim with the payload hanging, controller and adapters for a scenario."""
+    testbed = Testbed.hovering(
+        scenario.vehicle_pos_enu,
+        scenario.vehicle_yaw_enu_rad,
+        heli=scenario.heli,
+        cables=scenario.cables,
+        world=scenario.world,
+        lidar=scenario.lidar,
+        wind=scenario.wind,
+        params=scenario.testbed,
+    )
+    controller = NsbController(
+        scenario.controller, testbed.n_vehicles, scenario.path, scenario.formation, scenario.load_shares
+    )
+    adapters = []
+    for i in range(testbed.n_vehicles):
+        trim = hover_trim(
+            scenario.heli,
+            load_force_ned=frames.enu_to_ned(testbed.cable_force_enu[i]),
+            yaw_ned_rad=frames.yaw_enu_to_ned(float(scenario.vehicle_yaw_enu_rad[i])),
+        )
+        adapters.append(XCellAdaptation(scenario.adaptation, trim=trim, heli=scenario.heli))
+    return ClosedLoop(testbed, adapters, controller=controller)
+
+
+class Recorder:
+    """Writes the run into the bag at the scenario's recording rates."""
+
+    def __init__(self, writer: RunBagWriter, scenario: Scenario, testbed: Testbed) -> None:
+        self.writer = writer
+        self.testbed = testbed
+        self.state_period_s = 1.0 / scenario.record.states_hz
+        self.scan_period_s = 1.0 / scenario.record.scans_hz
+        self.marker_period_s = 1.0 / scenario.record.markers_hz
+        self.viewer_period_s = 1.0 / scenario.record.viewer_hz
+        self._next_state_s = 0.0
+        self._next_viewer_s = 0.0
+        self._next_scan_s = 0.0
+        self._next_marker_s = 0.0
+        self._scan_stamp_s = -math.inf
+        path = scenario.path
+        s = np.linspace(0.0, path.length_m, PATH_MARKER_POINTS)
+        self._path_points = path.position(s)
+        self._boxes = scenario.world.boxes
+        self._cylinders = scenario.world.cylinders
+        self._payload_edge_m = scenario.cables.payload.edge_m
+        self._static_written = False
+
+    def record(self, tick: LoopTick, loop: ClosedLoop) -> None:
+        """Record what is due after this tick: its commands (stamped with the tick's time) and the
+        state the tick's physics step reached (stamped with the testbed's time)."""
+        t = tick.time_s
+        w = self.writer
+        tb = self.testbed
+        if tick.status is not None:
+            st = tick.status
+            for i in range(tb.n_vehicles):
+                w.write_cmd_vel(t, i + 1, tick.v_c[i])
+            w.write_status(
+                t,
+                st.path_error_m,
+                st.formation_error_m,
+                st.s_m,
+                st.speed_m_s,
+                st.measured_shares,
+                st.load_shares,
+                st.active_pairs + 1,
+                float(st.pair_distance_m.min()) if st.pair_distance_m.size else math.inf,
+                obstacle_active_vehicles=np.flatnonzero(np.any(st.fictitious_force_world != 0.0, axis=1)) + 1,
+            )
+        t = tb.time_s
+        if t + 1e-9 >= self._next_state_s:
+            self._next_state_s += self.state_period_s
+            viewer = t + 1e-9 >= self._next_viewer_s
+            if viewer:
+                self._next_viewer_s += self.viewer_period_s
+            w.write_clock(t)
+            pos, vel, quat = tb.position_enu(), tb.velocity_enu(), tb.attitude_enu()
+            rates = tb.body_rates_flu()
+            rotor = tb.rotor_speed_rad_s()
+            force = tb.cable_force_enu
+            norm = tb.cable_force_norm_n()
+            filtered = loop.status.filtered_force_n if loop.status is not None else norm
+            for i in range(tb.n_vehicles):
+                w.write_helicopter_state(
+                    t, i + 1, pos[i], vel[i], quat[i], rates[i], rotor[i],
+                    tb.heli_states[i, xk.I_A1], tb.heli_states[i, xk.I_B1],
+                )  # fmt: skip
+                w.write_cable_force(t, i + 1, force[i], norm[i], filtered[i], wrench=viewer)
+                w.write_servo_cmd(tick.time_s, i + 1, tick.servo_cmd[i], MODE_ROTOR_SPEED)
+                if viewer:
+                    w.write_vehicle_state(t, i + 1, pos[i], quat[i], vel[i], rates[i])
+            if tb.cables is not None:
+                w.write_payload_state(t, tb.payload_position_enu(), tb.payload_velocity_enu())
+        scans = tb.latest_scans
+        if scans and scans[0].stamp_s > self._scan_stamp_s and t + 1e-9 >= self._next_scan_s:
+            self._scan_stamp_s = scans[0].stamp_s
+            self._next_scan_s = t + self.scan_period_s
+            for i, scan in enumerate(scans):
+                w.write_scan(
+                    scan.stamp_s,
+                    i + 1,
+                    scan.points_sensor,
+                    scan.range_m,
+                    scan.azimuth_rad,
+                    scan.elevation_rad,
+                )
+        if t + 1e-9 >= self._next_marker_s and tb.cables is not None:
+            self._next_marker_s += self.marker_period_s
+            static = not self._static_written
+            w.write_markers(
+                t,
+                self._cable_chains(),
+                tb.payload_position_enu(),
+                self._payload_edge_m,
+                self._path_points if static else None,
+                self._boxes if static else None,
+                self._cylinders if static else None,
+            )
+            self._static_written = True
+
+    def _cable_chains(self) -> np.ndarray:
+        tb = self.testbed
+        c = tb.cables
+        joints = tb.joint_position_enu()[:, None, :]
+        payload = np.broadcast_to(c.payload_pos_enu, (tb.n_vehicles, 1, 3))
+        return np.concatenate((joints, c.mass_pos_enu, payload), axis=1)
+
+
+class Progress:
+    """One-line progress bar on a terminal (sim time, real-time factor, path progress); silent
+    when the stream is not a tty."""
+
+    def __init__(self, stream: TextIO, duration_s: float, enabled: bool | None = None) -> None:
+        self.stream = stream
+        self.duration_s = duration_s
+        self.enabled = stream.isatty() if enabled is None else enabled
+        self._last_wall = 0.0
+        self._start = time.perf_counter()
+
+    def update(self, sim_s: float, path_fraction: float, force: bool = False) -> None:
+        """Redraw at most five times a second."""
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if not force and now - self._last_wall < 0.2:
+            return
+        self._last_wall = now
+        rtf = sim_s / max(now - self._start, 1e-9)
+        width = 30
+        filled = int(round(width * min(1.0, path_fraction)))
+        bar = "#" * filled + "-" * (width - filled)
+        self.stream.write(
+            f"\r[{bar}] path {100 * path_fraction:5.1f} %  t = {sim_s:7.1f} s  {rtf:5.1f}x real time"
+        )
+        self.stream.flush()
+
+    def close(self) -> None:
+        """End the line."""
+        if self.enabled:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _raise_keyboard_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def run_scenario(
+    scenario: Scenario,
+    run_dir: Path,
+    *,
+    progress_stream: TextIO | None = None,
+    plot: bool = True,
+    overwrite: bool = False,
+) -> RunResult:
+    """Run ``scenario`` and leave its run directory (see the module docstring)."""
+    run_dir = Path(run_dir)
+    if run_dir.exists():
+        if not overwrite:
+            raise FileExistsError(f"run directory {run_dir} exists (use another name or --overwrite)")
+        shutil.rmtree(run_dir)
+    run_dir.mkdir(parents=True)
+    Path(run_dir, "scenario.yaml").write_text(Path(scenario.source).read_text())
+
+    t_setup = time.perf_counter()
+    loop = build_loop(scenario)
+    tb = loop.testbed
+    ctrl_params = scenario.controller
+    metrics = RunMetrics(
+        n_vehicles=tb.n_vehicles,
+        distance_min_m=ctrl_params.distance_min_m,
+        world=scenario.world,
+        vehicle_radius_m=scenario.lidar.vehicle_radius_m,
+        payload_edge_m=scenario.cables.payload.edge_m,
+        wind_onset_s=scenario.wind_onsets_s[0] if scenario.wind_onsets_s else None,
+    )
+    setup_s = time.perf_counter() - t_setup
+    progress = Progress(
+        progress_stream or sys.stderr, scenario.duration_s, None if progress_stream is None else True
+    )
+    path_length = scenario.path.length_m
+    physics_sample_s = 1.0 / scenario.record.states_hz
+    state = {"next_physics_s": 0.0, "s_m": 0.0, "done": False}
+
+    def observe(tick: LoopTick) -> None:
+        recorder.record(tick, loop)
+        if tick.status is not None:
+            metrics.on_controller(tick.time_s, tick.status)
+            state["s_m"] = tick.status.s_m
+            if scenario.ends_at_path_end and path_length - tick.status.s_m < END_OF_PATH_TOLERANCE_M:
+                state["done"] = True
+        if tb.time_s + 1e-9 >= state["next_physics_s"]:
+            state["next_physics_s"] += physics_sample_s
+            cable = tb.cables.mass_pos_enu if tb.cables is not None else None
+            metrics.on_physics(tb.time_s, tb.position_enu(), cable, tb.payload_position_enu())
+        progress.update(tick.time_s, state["s_m"] / path_length)
+
+    error = None
+    complete = False
+    counts: dict[str, int] = {}
+    previous_sigterm = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    t_start = time.perf_counter()
+    try:
+        with RunBagWriter(run_dir / "bag", tb.n_vehicles) as writer:
+            recorder = Recorder(writer, scenario, tb)
+            try:
+                loop.run(
+                    scenario.duration_s,
+                    observer=observe,
+                    stop=lambda _tick: state["done"],
+                    sample_period_s=physics_sample_s,
+                )
+                complete = state["done"] or not scenario.ends_at_path_end
+            finally:
+                counts = dict(writer.message_counts)
+                writer.set_custom_data("nsb_transport.scenario", scenario.name)
+                writer.close(complete=complete)
+    except KeyboardInterrupt:
+        error = "interrupted"
+    except SimulationDivergedError as exc:
+        error = str(exc)
+    finally:
+        signal.signal(signal.SIGTERM, previous_sigterm)
+        progress.update(tb.time_s, state["s_m"] / path_length, force=True)
+        progress.close()
+    wall_s = time.perf_counter() - t_start
+    summary = metrics.summary(
+        complete=complete,
+        sim_time_s=tb.time_s,
+        wall_time_s=wall_s,
+        path_progress=state["s_m"] / path_length,
+    )
+    summary["scenario"] = scenario.name
+    summary["error"] = error
+    summary["setup_time_s"] = setup_s
+    summary["rates_hz"] = {
+        "physics": 1.0 / tb.params.physics_step_s,
+        "adaptation": loop.rates.adaptation_hz,
+        "controller": loop.rates.controller_hz,
+        "lidar": scenario.lidar.rate_hz,
+    }
+    summary["record_hz"] = {
+        "states": scenario.record.states_hz,
+        "viewer": scenario.record.viewer_hz,
+        "scans": scenario.record.scans_hz,
+        "markers": scenario.record.markers_hz,
+    }
+    summary["message_counts"] = counts
+    Path(run_dir, "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
+    figures = []
+    if plot and tb.time_s > 0.0:
+        from nsb_transport.analysis.figures import plot_run
+
+        figures = plot_run(run_dir)
+    return RunResult(run_dir, summary, figures, complete, error)
+
+
+def _json_default(value: object) -> object:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
