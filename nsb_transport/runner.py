@@ -40,6 +40,7 @@ from nsb_transport.vehicles import xcell60_kernel as xk
 from nsb_transport.vehicles.trim import hover_trim
 
 PATH_MARKER_POINTS = 600  # samples of the desired path drawn in /markers
+PATH_SUMMARY_POINTS = 2000  # samples of the desired path kept in summary.json for the figures
 # The run has reached the end of an open path when s(t) is this close to its length [m]; the
 # controller slows nu* to zero over its last metres, so s approaches the end asymptotically.
 END_OF_PATH_TOLERANCE_M = 0.5
@@ -255,6 +256,7 @@ def run_scenario(
         wind_onset_s=scenario.wind_onsets_s[0] if scenario.wind_onsets_s else None,
     )
     setup_s = time.perf_counter() - t_setup
+    compile_s = _warm_up(loop)
     progress = Progress(
         progress_stream or sys.stderr, scenario.duration_s, None if progress_stream is None else True
     )
@@ -307,8 +309,10 @@ def run_scenario(
     summary = metrics.summary(
         complete=complete,
         sim_time_s=tb.time_s,
-        wall_time_s=wall_s,
+        wall_time_s=wall_s + compile_s,
         path_progress=state["s_m"] / path_length,
+        compile_time_s=compile_s,
+        path_points_m=scenario.path.position(np.linspace(0.0, path_length, PATH_SUMMARY_POINTS)),
     )
     summary["scenario"] = scenario.name
     summary["error"] = error
@@ -326,13 +330,25 @@ def run_scenario(
         "markers": scenario.record.markers_hz,
     }
     summary["message_counts"] = counts
-    Path(run_dir, "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
+    Path(run_dir, "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default, allow_nan=False))
     figures = []
     if plot and tb.time_s > 0.0:
         from nsb_transport.analysis.figures import plot_run
 
         figures = plot_run(run_dir)
     return RunResult(run_dir, summary, figures, complete, error)
+
+
+def _warm_up(loop: ClosedLoop) -> float:
+    """Compile (or load from numba's cache) the kernels the loop will call, without advancing
+    it; returns the time it took [s]."""
+    t0 = time.perf_counter()
+    tb = loop.testbed
+    memory = np.array([a.memory for a in loop.adapters])
+    constants = np.array([a.constants for a in loop.adapters])
+    tb.step_adapted(loop.v_c.copy(), memory, constants, 0, 1)
+    tb.scan()
+    return time.perf_counter() - t0
 
 
 def _json_default(value: object) -> object:
