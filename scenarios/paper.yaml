@@ -56,7 +56,7 @@ wind:
   start: 150.0                 # s
 
 record:
-  states_hz: 100
+  states_hz: 50
   viewer_hz: 20
   scans_hz: 10
   markers_hz: 5

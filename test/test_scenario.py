@@ -137,7 +137,7 @@ def test_paper_obstacles_sit_on_the_path_ahead_of_the_wind(paper):
 def test_paper_raw_is_the_file_and_serialisable(paper, paper_dict):
     assert paper.raw == paper_dict
     assert json.loads(json.dumps(paper.raw)) == paper_dict
-    assert paper.record == RecordRates(states_hz=100.0, scans_hz=10.0, markers_hz=5.0)
+    assert paper.record == RecordRates(states_hz=50.0, scans_hz=10.0, markers_hz=5.0)
 
 
 @pytest.mark.parametrize("file", sorted(SCENARIOS.glob("*.yaml")), ids=lambda p: p.name)

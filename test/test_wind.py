@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from nsb_transport.wind import ConstantWind, DiscreteGust, NoWind, WindSum
+from nsb_transport.wind import ConstantWind, DiscreteGust, NoWind, WindSum, sample_wind
 
 
 def test_paper_wind_switches_on_at_150_s_toward_minus_x_minus_y():
@@ -44,3 +44,14 @@ def test_gust_peaks_half_way_and_adds_to_mean_wind():
 def test_bad_wind_parameters_are_rejected(make):
     with pytest.raises(ValueError):
         make()
+
+
+def test_vectorised_samples_equal_the_pointwise_model():
+    times = np.linspace(0.0, 20.0, 2001)
+    model = WindSum(
+        (ConstantWind((1.0, -2.0, 0.0), start_s=5.0, end_s=15.0), DiscreteGust((0.0, 3.0, 1.0), 8.0, 4.0))
+    )
+    series = sample_wind(model, times)
+    pointwise = np.array([model.velocity_enu(t) for t in times])
+    assert np.allclose(series, pointwise, rtol=0.0, atol=1e-12)
+    assert np.array_equal(sample_wind(NoWind(), times), np.zeros((times.size, 3)))

@@ -217,12 +217,12 @@ class CableSystemParams:
         rate_payload = (2.0 * n_cables * c.spring_damping_n_s_m + viscous * scale) / self.payload.mass_kg
         return max(rate_mass, rate_payload)
 
-    def stable_substeps(self, dt_s: float, max_omega_h: float = 1.0, n_cables: int = 8) -> int:
+    def stable_substeps(self, dt_s: float, max_omega_h: float = 1.25, n_cables: int = 8) -> int:
         """Sub-steps per outer step dt_s [s] for the kernel's velocity Verlet to be stable.
 
-        Verlet is stable for omega h < 2; we ask omega h <= max_omega_h (default 1, a factor 2
-        of margin) and (damping rate) h <= max_omega_h. Table I at dt = 1 ms: 4 sub-steps
-        (h = 0.25 ms, omega h = 0.87).
+        Verlet is stable for omega h < 2; we ask omega h <= max_omega_h (default 1.25, a margin
+        of 1.6 on the Gershgorin bound, itself above the true highest mode) and (damping rate)
+        h <= max_omega_h. Table I at dt = 1 ms: 3 sub-steps (h = 0.33 ms, omega h = 1.16).
         """
         _positive(dt_s, "dt_s", "s")
         if not (0.0 < max_omega_h < 2.0):

@@ -19,6 +19,8 @@ from collections.abc import Callable
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from nsb_transport.paths import arc_table_kernel
+
 ArrayOrFloat = float | np.ndarray
 
 
@@ -137,7 +139,8 @@ class ReparameterisedPath(Path):
     """A curve c(t), t in [t0, t1], given with its derivative dc/dt, reparameterised by arc length.
 
     ``curve(t)`` and ``curve_rate(t)`` take t of shape (k,) and return (k, 3) [m] and [m per unit
-    t]; |dc/dt| must stay > 0. ``table_intervals`` sets the resolution of the S(t) table.
+    t]; |dc/dt| must stay > 0. ``table_intervals`` sets the resolution of the S(t) table and
+    ``table_step_m`` [m] the arc-length grid that position and tangent are interpolated on.
     """
 
     _GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(5)
@@ -150,6 +153,7 @@ class ReparameterisedPath(Path):
         t1: float,
         closed: bool = False,
         table_intervals: int = 8192,
+        table_step_m: float = 0.05,
     ) -> None:
         if not t1 > t0:
             raise ValueError(f"ReparameterisedPath: need t1 > t0, got [{t0}, {t1}]")
@@ -173,6 +177,7 @@ class ReparameterisedPath(Path):
         self._hermite = np.stack((s0, m0, 3.0 * (s1 - s0) - 2.0 * m0 - m1, 2.0 * (s0 - s1) + m0 + m1), axis=1)
         self.length_m = float(self._s_knots[-1])
         self.closed = closed
+        self._build_arc_table(table_step_m)
 
     def parameter(self, s_m: ArrayOrFloat) -> np.ndarray:
         """Native curve parameter t at arc length s [m], same shape as s."""
@@ -186,22 +191,35 @@ class ReparameterisedPath(Path):
             u = u + (s - (((c3 * u + c2) * u + c1) * u + c0)) / ((3.0 * c3 * u + 2.0 * c2) * u + c1)
         return (self._t_knots[k] + u * self._t_step).reshape(np.shape(s_m))
 
+    def _build_arc_table(self, table_step_m: float) -> None:
+        # Positions and unit tangents on a uniform arc-length grid: between grid points xi*(s) is
+        # the cubic Hermite interpolant of both (error ~ h^4 kappa^3 / 384, < 1e-10 m for the
+        # paper's path at h = 0.05 m), far cheaper per call than inverting S(t).
+        intervals = max(2, math.ceil(self.length_m / table_step_m))
+        s_grid = np.linspace(0.0, self.length_m, intervals + 1)
+        t_grid = self.parameter(s_grid)
+        rate = self._curve_rate(t_grid)
+        self._grid_h = self.length_m / intervals
+        self._grid_pos = self._curve(t_grid)
+        self._grid_tan = rate / np.linalg.norm(rate, axis=1, keepdims=True)
+
+    def _hermite_arc(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        flat = np.ascontiguousarray(np.atleast_1d(s), dtype=float).ravel()
+        position = np.empty((flat.shape[0], 3))
+        tangent = np.empty((flat.shape[0], 3))
+        arc_table_kernel.evaluate(self._grid_pos, self._grid_tan, self._grid_h, flat, position, tangent)
+        shape = np.shape(s) + (3,)
+        return position.reshape(shape), tangent.reshape(shape)
+
     def position_and_tangent(self, s_m: ArrayOrFloat) -> tuple[np.ndarray, np.ndarray]:
-        """``(position(s), tangent(s))`` [m], [-], sharing one evaluation of t(s)."""
-        s = self._arc(s_m)
-        t = np.atleast_1d(self.parameter(s))
-        rate = self._curve_rate(t)
-        tangent = rate / np.linalg.norm(rate, axis=1, keepdims=True)
-        return self._curve(t).reshape(np.shape(s) + (3,)), tangent.reshape(np.shape(s) + (3,))
+        """``(position(s), tangent(s))`` [m], [-], in one evaluation."""
+        return self._hermite_arc(self._arc(s_m))
 
     def _position(self, s: np.ndarray) -> np.ndarray:
-        t = np.atleast_1d(self.parameter(s))
-        return self._curve(t).reshape(np.shape(s) + (3,))
+        return self._hermite_arc(s)[0]
 
     def _tangent(self, s: np.ndarray) -> np.ndarray:
-        t = np.atleast_1d(self.parameter(s))
-        rate = self._curve_rate(t)
-        return (rate / np.linalg.norm(rate, axis=1, keepdims=True)).reshape(np.shape(s) + (3,))
+        return self._hermite_arc(s)[1]
 
 
 def figure_eight_path(radius_m: float = 60.0, base_height_m: float = 8.0) -> ReparameterisedPath:

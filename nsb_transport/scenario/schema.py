@@ -99,7 +99,7 @@ class RecordRates:
     scans (at most the LiDAR rate); visualisation markers (cables, payload, path, obstacles).
     v_c and the controller status are recorded at every controller update (60 Hz)."""
 
-    states_hz: float = 100.0
+    states_hz: float = 50.0
     viewer_hz: float = 20.0
     scans_hz: float = 10.0
     markers_hz: float = 5.0

@@ -20,7 +20,7 @@ from nsb_transport.sim import testbed_kernel as tk
 from nsb_transport.vehicles import xcell60_kernel as xk
 from nsb_transport.vehicles.trim import hover_trim
 from nsb_transport.vehicles.xcell60_params import XCellParams
-from nsb_transport.wind import NoWind, WindModel
+from nsb_transport.wind import NoWind, WindModel, sample_wind
 from nsb_transport.world.obstacles import World
 
 
@@ -264,11 +264,8 @@ class Testbed:
         self._finish_steps(code, index, done)
 
     def _winds(self, n_steps: int) -> np.ndarray:
-        dt = self.params.physics_step_s
-        winds = np.empty((n_steps, 3))
-        for k in range(n_steps):
-            winds[k] = self.wind.velocity_enu((self._step_count + k) * dt)
-        return winds
+        times = (self._step_count + np.arange(n_steps)) * self.params.physics_step_s
+        return np.ascontiguousarray(sample_wind(self.wind, times), dtype=float)
 
     def _cable_arrays(self) -> tuple:
         if self.cables is not None:

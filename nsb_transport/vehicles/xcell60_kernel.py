@@ -165,7 +165,11 @@ def inflow(theta0_rad: float, mu: float, mu_z: float, p: XCellKernel) -> tuple[f
         den = 2.0 * eta * lam_sq * root + 0.25 * a_sigma * lam_sq - ct * (mu_z - lam)
         if abs(den) < 1e-14:
             den = math.copysign(1e-14, den)
-        step = -p.inflow_newton_damping * (2.0 * eta * lam * root - ct) * lam_sq / den
+        step = -(2.0 * eta * lam * root - ct) * lam_sq / den
+        # Damped (f_j) far from the root as the source does; full Newton steps once close,
+        # where they converge quadratically to the same root (21 -> ~6 iterations in hover).
+        if abs(step) > p.inflow_full_newton_below:
+            step *= p.inflow_newton_damping
         lam += step
         if abs(step) < tol:
             converged = True

@@ -75,6 +75,7 @@ class XCellKernel(NamedTuple):
     stab_arm_m: float
     wake_contraction: float
     inflow_newton_damping: float
+    inflow_full_newton_below: float
     inflow_tolerance: float
     inflow_max_iterations: float
     wake_intensity_max: float
@@ -132,8 +133,10 @@ class XCellParams:
     c.g.), tail_rotor_height_m h_tr 0.08 (above), stab_arm_m l_ht 0.71 (behind). The fin sits at
     the tail rotor (ref 1.5), the stabiliser on the c.g. height.
     Text constants of [H]: wake_contraction eta_w 0.9; inflow_newton_damping f_j 0.6 (Padfield);
-    inflow_tolerance 1e-10 on the inflow ratio and inflow_max_iterations 60 (bounds of the
-    iteration, not in [H]); wake_intensity_max K_lambda 1.5 (fully immersed tail surfaces).
+    inflow_full_newton_below 1e-3: steps smaller than this are taken undamped (quadratic
+    convergence to the same root; not in [H]); inflow_tolerance 1e-10 on the inflow ratio and
+    inflow_max_iterations 60 (bounds of the iteration, not in [H]); wake_intensity_max
+    K_lambda 1.5 (fully immersed tail surfaces).
     rotating_inertia_kg_m2 I_rot 0.095: the text's "2.5 main-rotor blade inertias" ([H] 4.10).
         With it and the tabulated governor gains, Eq. 15.34 gives omega_n 1.59 rad/s, zeta 0.77;
         the identified 1.3 rad/s, 0.63 would need 0.142. The stated model value is kept.
@@ -197,6 +200,7 @@ class XCellParams:
     stab_arm_m: float = 0.71
     wake_contraction: float = 0.9
     inflow_newton_damping: float = 0.6
+    inflow_full_newton_below: float = 1e-3
     inflow_tolerance: float = 1e-10
     inflow_max_iterations: int = 60
     wake_intensity_max: float = 1.5
@@ -240,6 +244,7 @@ class XCellParams:
             "tail_rotor_arm_m": "m",
             "tail_rotor_height_m": "m",
             "inflow_tolerance": "-",
+            "inflow_full_newton_below": "-",
             "rotating_inertia_kg_m2": "kg m^2",
             "tail_curve_air_density_kg_m3": "kg/m^3",
             "servo_zero_rad_s": "rad/s",

@@ -21,6 +21,15 @@ class WindModel(Protocol):
     def velocity_enu(self, t_s: float) -> np.ndarray: ...
 
 
+def sample_wind(model: WindModel, times_s: np.ndarray) -> np.ndarray:
+    """Air velocities (k, 3) [m/s, ENU] at times (k,) [s]: the model's vectorised
+    ``velocity_series`` when it has one, else one ``velocity_enu`` call per time."""
+    series = getattr(model, "velocity_series", None)
+    if series is not None:
+        return series(times_s)
+    return np.array([model.velocity_enu(float(t)) for t in times_s]).reshape(-1, 3)
+
+
 def _vector3(value: object, name: str) -> np.ndarray:
     vec = np.asarray(value, dtype=float)
     if vec.shape != (3,) or not np.all(np.isfinite(vec)):
@@ -35,6 +44,10 @@ class NoWind:
     def velocity_enu(self, t_s: float) -> np.ndarray:
         """Air velocity [m/s, ENU]: always zero."""
         return np.zeros(3)
+
+    def velocity_series(self, times_s: np.ndarray) -> np.ndarray:
+        """Air velocities (k, 3) [m/s, ENU] at times (k,) [s]."""
+        return np.zeros((len(times_s), 3))
 
 
 @dataclass(frozen=True)
@@ -74,6 +87,12 @@ class ConstantWind:
             return np.asarray(self.velocity_m_s, dtype=float)
         return np.zeros(3)
 
+    def velocity_series(self, times_s: np.ndarray) -> np.ndarray:
+        """Air velocities (k, 3) [m/s, ENU] at times (k,) [s]."""
+        t = np.asarray(times_s, dtype=float)
+        on = (t >= self.start_s) & (t < self.end_s)
+        return on[:, None] * np.asarray(self.velocity_m_s, dtype=float)
+
 
 @dataclass(frozen=True)
 class DiscreteGust:
@@ -96,6 +115,12 @@ class DiscreteGust:
             return np.zeros(3)
         return 0.5 * (1.0 - math.cos(2.0 * math.pi * phase)) * np.asarray(self.peak_m_s, dtype=float)
 
+    def velocity_series(self, times_s: np.ndarray) -> np.ndarray:
+        """Air velocities (k, 3) [m/s, ENU] at times (k,) [s]."""
+        phase = (np.asarray(times_s, dtype=float) - self.start_s) / self.duration_s
+        shape = np.where((phase >= 0.0) & (phase <= 1.0), 0.5 * (1.0 - np.cos(2.0 * math.pi * phase)), 0.0)
+        return shape[:, None] * np.asarray(self.peak_m_s, dtype=float)
+
 
 @dataclass(frozen=True)
 class WindSum:
@@ -108,4 +133,11 @@ class WindSum:
         total = np.zeros(3)
         for part in self.parts:
             total += part.velocity_enu(t_s)
+        return total
+
+    def velocity_series(self, times_s: np.ndarray) -> np.ndarray:
+        """Air velocities (k, 3) [m/s, ENU] at times (k,) [s]: the sum of the parts."""
+        total = np.zeros((len(times_s), 3))
+        for part in self.parts:
+            total += sample_wind(part, times_s)
         return total
