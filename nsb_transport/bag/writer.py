@@ -68,6 +68,7 @@ COMPLETE_KEY = "nsb_transport.complete"
 VEHICLES_KEY = "nsb_transport.n_vehicles"
 _NS_PER_S = 1_000_000_000
 _MARKER_LAYOUTS_KEPT = 8
+_CHECKED_WRITES = 1  # messages per topic written through rosbags' fully checked Writer.write
 
 
 class BagExistsError(BagError, FileExistsError):
@@ -95,13 +96,14 @@ class _Channel:
     """One topic: its type, its fixed layout (None for variable-size messages) and its rosbags
     connection once the first message has been written."""
 
-    __slots__ = ("connection", "layout", "topic", "typename")
+    __slots__ = ("connection", "layout", "topic", "typename", "written")
 
     def __init__(self, topic: str, typename: str, layout: FixedLayout | None = None) -> None:
         self.topic = topic
         self.typename = typename
         self.layout = layout
         self.connection = None
+        self.written = 0
 
 
 def _rotate_inverse(q_wxyz: list[float], v: list[float]) -> tuple[float, float, float]:
@@ -259,7 +261,16 @@ class RunBagWriter:
             raise BagError(f"bag {self.bag_dir} is not open")
         if channel.connection is None:
             channel.connection = bag.add_connection(channel.topic, channel.typename, typestore=self.store)
-        bag.write(channel.connection, time_ns, data)
+        if channel.written < _CHECKED_WRITES:
+            bag.write(channel.connection, time_ns, data)
+        else:
+            # The connection is known to be registered: skip rosbags' per-message linear
+            # `connection in self.connections` check (dataclass equality against every
+            # connection, ~30 here), the largest cost of a write. Same storage call and count
+            # as Writer.write of the pinned rosbags 0.11.9 (no per-message compression used).
+            bag.storage.write(channel.connection, time_ns, data)
+            bag.counts[channel.connection.id] += 1
+        channel.written += 1
 
     def _vehicle(self, channels: list[_Channel], i: int) -> _Channel:
         if not 1 <= i <= self.n_vehicles:
