@@ -17,15 +17,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-
-def _positive(value: float, name: str, unit: str) -> None:
-    if not (math.isfinite(value) and value > 0.0):
-        raise ValueError(f"{name} must be a finite number > 0 [{unit}], got {value!r}")
-
-
-def _non_negative(value: float, name: str, unit: str) -> None:
-    if not (math.isfinite(value) and value >= 0.0):
-        raise ValueError(f"{name} must be a finite number >= 0 [{unit}], got {value!r}")
+from nsb_transport.validation import require_non_negative, require_positive
 
 
 @dataclass(frozen=True)
@@ -56,12 +48,12 @@ class CableParams:
     def __post_init__(self) -> None:
         if not (isinstance(self.n_masses, int) and self.n_masses >= 1):
             raise ValueError(f"n_masses must be an integer >= 1, got {self.n_masses!r}")
-        _positive(self.length_m, "length_m", "m")
-        _positive(self.link_mass_kg, "link_mass_kg", "kg")
-        _non_negative(self.diameter_m, "diameter_m", "m")
-        _non_negative(self.drag_coefficient, "drag_coefficient", "-")
-        _positive(self.spring_rate_n_m, "spring_rate_n_m", "N/m")
-        _non_negative(self.spring_damping_n_s_m, "spring_damping_n_s_m", "N s/m")
+        require_positive(self.length_m, "length_m", "m")
+        require_positive(self.link_mass_kg, "link_mass_kg", "kg")
+        require_non_negative(self.diameter_m, "diameter_m", "m")
+        require_non_negative(self.drag_coefficient, "drag_coefficient", "-")
+        require_positive(self.spring_rate_n_m, "spring_rate_n_m", "N/m")
+        require_non_negative(self.spring_damping_n_s_m, "spring_damping_n_s_m", "N s/m")
 
     @property
     def rest_length_m(self) -> float:
@@ -87,9 +79,9 @@ class PayloadParams:
     drag_coefficient: float = 1.05
 
     def __post_init__(self) -> None:
-        _positive(self.mass_kg, "payload mass_kg", "kg")
-        _non_negative(self.edge_m, "payload edge_m", "m")
-        _non_negative(self.drag_coefficient, "payload drag_coefficient", "-")
+        require_positive(self.mass_kg, "payload mass_kg", "kg")
+        require_non_negative(self.edge_m, "payload edge_m", "m")
+        require_non_negative(self.drag_coefficient, "payload drag_coefficient", "-")
 
 
 @dataclass(frozen=True)
@@ -126,12 +118,12 @@ class AirGroundParams:
     drag_enabled: bool = True
 
     def __post_init__(self) -> None:
-        _non_negative(self.air_density_kg_m3, "air_density_kg_m3", "kg/m^3")
-        _non_negative(self.gravity_m_s2, "gravity_m_s2", "m/s^2")
-        _non_negative(self.air_friction_n_s_m, "air_friction_n_s_m", "N s/m")
-        _non_negative(self.ground_repulsion_n_m, "ground_repulsion_n_m", "N/m")
-        _non_negative(self.ground_friction_n_s_m, "ground_friction_n_s_m", "N s/m")
-        _non_negative(self.ground_absorption_n_s_m, "ground_absorption_n_s_m", "N s/m")
+        require_non_negative(self.air_density_kg_m3, "air_density_kg_m3", "kg/m^3")
+        require_non_negative(self.gravity_m_s2, "gravity_m_s2", "m/s^2")
+        require_non_negative(self.air_friction_n_s_m, "air_friction_n_s_m", "N s/m")
+        require_non_negative(self.ground_repulsion_n_m, "ground_repulsion_n_m", "N/m")
+        require_non_negative(self.ground_friction_n_s_m, "ground_friction_n_s_m", "N s/m")
+        require_non_negative(self.ground_absorption_n_s_m, "ground_absorption_n_s_m", "N s/m")
         if not math.isfinite(self.ground_height_m):
             raise ValueError(f"ground_height_m must be finite [m], got {self.ground_height_m!r}")
 
@@ -224,7 +216,7 @@ class CableSystemParams:
         of 1.6 on the Gershgorin bound, itself above the true highest mode) and (damping rate)
         h <= max_omega_h. Table I at dt = 1 ms: 3 sub-steps (h = 0.33 ms, omega h = 1.16).
         """
-        _positive(dt_s, "dt_s", "s")
+        require_positive(dt_s, "dt_s", "s")
         if not (0.0 < max_omega_h < 2.0):
             raise ValueError(f"max_omega_h must be in (0, 2) (Verlet limit), got {max_omega_h!r}")
         rate = max(self.max_frequency_rad_s(n_cables), self.max_damping_rate_1_s(n_cables))

@@ -12,15 +12,7 @@ import math
 from dataclasses import asdict, dataclass
 from typing import NamedTuple
 
-
-def _positive(value: float, name: str, unit: str) -> None:
-    if not (math.isfinite(value) and value > 0.0):
-        raise ValueError(f"{name} must be a finite number > 0 [{unit}], got {value!r}")
-
-
-def _non_negative(value: float, name: str, unit: str) -> None:
-    if not (math.isfinite(value) and value >= 0.0):
-        raise ValueError(f"{name} must be a finite number >= 0 [{unit}], got {value!r}")
+from nsb_transport.validation import require_non_negative, require_positive
 
 
 def _fraction(value: float, name: str, low_open: bool) -> None:
@@ -261,7 +253,7 @@ class XCellParams:
             "wake_contraction": "-",
         }
         for name, unit in positive.items():
-            _positive(getattr(self, name), name, unit)
+            require_positive(getattr(self, name), name, unit)
         non_negative = {
             "hub_stiffness_n_m_rad": "N m/rad",
             "lat_cyclic_flap_gain": "rad/rad",
@@ -288,7 +280,7 @@ class XCellParams:
             "joint_offset_m": "m",
         }
         for name, unit in non_negative.items():
-            _non_negative(getattr(self, name), name, unit)
+            require_non_negative(getattr(self, name), name, unit)
         _fraction(self.fin_wake_fraction, "fin_wake_fraction", low_open=False)
         _fraction(self.inflow_newton_damping, "inflow_newton_damping", low_open=True)
         _fraction(self.wake_contraction, "wake_contraction", low_open=True)
