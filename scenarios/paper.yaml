@@ -35,14 +35,15 @@ path:
 
 obstacles:
   # First, passed by climbing: a 24 m wide, 4 m thick wall across the path at s ~ 100 m (about
-  # 40 s in). The path runs through it at z 19.6-20.0 m; its top at 21.5 m makes the payload
-  # climb about 2 m over it, far less than a detour around its 12 m half-width.
+  # 47 s in; the frontal fictitious force slows the formation down). The path runs through it at
+  # z 19.6-20.0 m; its top at 21.5 m makes the payload climb about 2 m over it, far less than a
+  # detour around its 12 m half-width.
   - box:
       name: wall
       center: [19.8, 37.3, 10.75]
       size: [24.0, 4.0, 21.5]
   # Second, harder: a 60 m tall tower of radius 1.5 m whose surface is 1.0 m left (west) of the
-  # path at s ~ 275 m (about 110 s in). Too tall to climb over; the vehicles on the west side of
+  # path at s ~ 275 m (about 128 s in). Too tall to climb over; the vehicles on the west side of
   # the square would hit it, so the formation must detour east.
   - cylinder:
       name: tower

@@ -119,24 +119,61 @@ def test_speed_reduction_from_frontal_force():
     assert avoidance.speed_reduction_factor(-2.0, 0.5, 1.0) == pytest.approx(1.0 - 0.5 * math.tanh(2.0))
 
 
-def test_controller_shifts_path_up_for_an_obstacle_below_and_holds_the_scan():
-    n = 4
-    params = ControllerParams()
-    path = LinePath(np.array([0.0, 0.0, 20.0]), np.array([300.0, 0.0, 20.0]))
-    controller = NsbController(
-        params, n, path, Formation.regular_polygon(n, 4.0, math.pi / 4), LoadShares.even(n)
-    )
-    pos = np.column_stack((Formation.regular_polygon(n, 4.0, math.pi / 4).offsets_m(0.0), np.full(n, 26.0)))
-    payload = pos.mean(axis=0) - [0.0, 0.0, 6.0]
-    # hits 10 m away ahead-below (azimuth -30..30 deg, elevation -30..-10 deg)
+def test_force_hold_peak_and_linear_release():
+    hold = avoidance.ForceHold(2, 2, 4.0)
+    hold.update(0.0, 0, np.array([1.0, -2.0]))
+    assert np.allclose(hold.value(1.0), [[0.75, -1.5], [0.0, 0.0]])
+    # a weaker reading does not replace the released peak, a stronger one (either sign) does
+    hold.update(1.0, 0, np.array([0.5, 1.6]))
+    assert np.allclose(hold.value(1.0)[0], [0.75, 1.6])
+    assert np.allclose(hold.value(3.0)[0], [0.25, 1.6 * 0.5])
+    # exactly zero once released, and no leak to the other vehicle
+    assert np.array_equal(hold.value(5.0 + 1e-9), np.zeros((2, 2)))
+    plain = avoidance.ForceHold(1, 1, 0.0)
+    plain.update(0.0, 0, np.array([2.0]))
+    plain.update(0.1, 0, np.array([0.5]))
+    assert plain.value(10.0)[0, 0] == 0.5  # hold 0: the latest scan, until the next one
+    with pytest.raises(ValueError, match="hold_s"):
+        avoidance.ForceHold(1, 1, -1.0)
+
+
+def _below_scan():
+    """Hits 10 m away ahead-below (azimuth -30..30 deg, elevation -30..-10 deg)."""
     az, el = np.meshgrid(np.radians(np.arange(-30, 31, 5.0)), np.radians(np.arange(-30, -9, 5.0)))
-    scan = (np.full(az.size, 10.0), az.ravel(), el.ravel())
+    return np.full(az.size, 10.0), az.ravel(), el.ravel()
+
+
+@pytest.mark.parametrize("hold_s", [0.0, 5.0])
+def test_controller_shifts_path_up_for_an_obstacle_below_and_holds_the_force(hold_s):
+    n = 4
+    params = ControllerParams(force_hold_s=hold_s)
+    path = LinePath(np.array([0.0, 0.0, 20.0]), np.array([300.0, 0.0, 20.0]))
+    formation = Formation.regular_polygon(n, 4.0, math.pi / 4)
+    controller = NsbController(params, n, path, formation, LoadShares.even(n))
+    pos = np.column_stack((formation.offsets_m(0.0), np.full(n, 26.0)))
+    payload = pos.mean(axis=0) - [0.0, 0.0, 6.0]
     args = (pos, np.zeros((n, 3)), np.zeros(n), payload, np.zeros(3), np.full(n, 12.3))
-    _, status = controller.update(0.0, *args, [scan] * n)
+    _, status = controller.update(0.0, *args, [_below_scan()] * n)
     assert status.path_offset_m[2] > 0.1 and abs(status.path_offset_m[1]) < 1e-9
     assert status.path_reference_m[2] == pytest.approx(status.path_point_m[2] + status.path_offset_m[2])
-    _, held = controller.update(1 / 60, *args, None)
-    assert np.allclose(held.path_offset_m, status.path_offset_m)
+    # the frontal force of the obstacle ahead slows the payload down (IV-E)
+    p = params
+    frontal = avoidance.fictitious_force(
+        *_below_scan(), p.lidar_range_min_m, p.lidar_range_max_m, p.force_gain_lon, 1.0, 1.0
+    )[0]
+    assert frontal < 0.0
+    reduction = params.speed_reduction_max * math.tanh(params.speed_reduction_force_scale * -frontal)
+    assert status.speed_m_s == pytest.approx(params.speed_max_m_s * (1.0 - reduction))
     empty = (np.zeros(0), np.zeros(0), np.zeros(0))
-    _, cleared = controller.update(2 / 60, *args, [empty] * n)
-    assert np.allclose(cleared.path_offset_m, 0.0)
+    _, later = controller.update(1.0, *args, [empty] * n)
+    if hold_s == 0.0:
+        assert np.allclose(later.path_offset_m, 0.0) and np.array_equal(later.fictitious_force_world, 0 * pos)
+    else:
+        # released linearly: the forces are 4/5 of the scan's; the offset follows (10)
+        assert np.allclose(later.fictitious_force_world, 0.8 * status.fictitious_force_world)
+        mean_z = later.fictitious_force_world[:, 2].mean()
+        expected_z = params.path_offset_gain_m[2] * math.tanh(params.path_offset_force_gain[2] * mean_z)
+        assert later.path_offset_m[2] == pytest.approx(expected_z)
+        _, released = controller.update(hold_s + 0.01, *args, None)
+        assert np.array_equal(released.path_offset_m, np.zeros(3))
+        assert np.array_equal(released.fictitious_force_world, np.zeros((n, 3)))

@@ -58,6 +58,24 @@ def rotate_by_heading(force_sensor: np.ndarray, yaw_rad: float) -> np.ndarray:
     return np.array([c * f[0] - s * f[1], s * f[0] + c * f[1], f[2]])
 
 
+def lateral_vertical_world(forces_sensor: np.ndarray, yaw_rad: np.ndarray) -> np.ndarray:
+    """varsigma_i without its frontal component (n, 3), ENU axes: F_lon is discarded before the
+    rotation by psi_i, as (10) uses only F_lat and F_ver (Section IV-E). ``forces_sensor`` (n, 3)
+    FF_i, ``yaw_rad`` (n,) headings of the scans [rad]."""
+    lateral_vertical = np.asarray(forces_sensor, dtype=float).copy()
+    lateral_vertical[:, 0] = 0.0
+    return np.array([rotate_by_heading(f, float(y)) for f, y in zip(lateral_vertical, yaw_rad, strict=True)])
+
+
+def path_offset_from_world(
+    lateral_vertical_world_forces: np.ndarray, offset_gain_m: np.ndarray, force_gain: np.ndarray
+) -> np.ndarray:
+    """K_xi,1 tanh(K_xi,2 varsigma-bar) (3,) [m] of (10) from the per-vehicle forces (n, 3) in ENU
+    axes, frontal components already discarded (``lateral_vertical_world``)."""
+    mean = np.asarray(lateral_vertical_world_forces, dtype=float).mean(axis=0)
+    return np.asarray(offset_gain_m) * np.tanh(np.asarray(force_gain) * mean)
+
+
 def path_offset_m(
     forces_sensor: np.ndarray, yaw_rad: np.ndarray, offset_gain_m: np.ndarray, force_gain: np.ndarray
 ) -> np.ndarray:
@@ -67,10 +85,40 @@ def path_offset_m(
     before the rotation (Section IV-E). ``offset_gain_m`` (3,) [m] and ``force_gain`` (3,) are the
     diagonals of K_xi,1 and K_xi,2.
     """
-    lateral_vertical = np.asarray(forces_sensor, dtype=float).copy()
-    lateral_vertical[:, 0] = 0.0
-    world = np.array([rotate_by_heading(f, float(y)) for f, y in zip(lateral_vertical, yaw_rad, strict=True)])
-    return np.asarray(offset_gain_m) * np.tanh(np.asarray(force_gain) * world.mean(axis=0))
+    return path_offset_from_world(lateral_vertical_world(forces_sensor, yaw_rad), offset_gain_m, force_gain)
+
+
+class ForceHold:
+    """Peak hold with linear release of the fictitious forces between scans (open choice of
+    Section IV-E: the paper does not say how long a LiDAR observation acts).
+
+    Each of the (n, k) components keeps the value of the scan that set it and releases it linearly
+    to exactly 0 over ``hold_s`` [s]; a new scan replaces a component whose magnitude is at least
+    the released one. Why: readings closer than D_min are dropped (footnote 1), so a vehicle right
+    over or beside an obstacle sees less of it than on the approach; without the hold the path
+    reference of (10) falls back onto the obstacle. ``hold_s`` = 0: every scan replaces the held
+    values, which then last until the vehicle's next scan.
+    """
+
+    def __init__(self, n_vehicles: int, n_components: int, hold_s: float) -> None:
+        if hold_s < 0.0:
+            raise ValueError(f"ForceHold: hold_s must be >= 0, got {hold_s}")
+        self.hold_s = hold_s
+        self._peak = np.zeros((n_vehicles, n_components))
+        self._stamp_s = np.zeros((n_vehicles, n_components))
+
+    def value(self, t_s: float) -> np.ndarray:
+        """Held forces (n, k) at time t [s] (unit of the inputs)."""
+        if self.hold_s == 0.0:
+            return self._peak.copy()
+        return self._peak * np.clip(1.0 - (t_s - self._stamp_s) / self.hold_s, 0.0, 1.0)
+
+    def update(self, t_s: float, vehicle: int, force: np.ndarray) -> None:
+        """Offer vehicle ``vehicle``'s force (k,) of a scan taken at t [s]."""
+        force = np.asarray(force, dtype=float)
+        take = np.abs(force) >= np.abs(self.value(t_s)[vehicle]) if self.hold_s > 0.0 else slice(None)
+        self._peak[vehicle, take] = force[take]
+        self._stamp_s[vehicle, take] = t_s
 
 
 def formation_flex(

@@ -60,7 +60,7 @@ class ControllerStatus:
     path_offset_m: np.ndarray
     """K_xi,1 tanh(K_xi,2 varsigma-bar) (3,) [m] of (10)."""
     fictitious_force_world: np.ndarray
-    """varsigma_i (n, 3) of the latest scans, ENU axes."""
+    """varsigma_i (n, 3) as held from the scans (``force_hold_s``), ENU axes; 0 without obstacle."""
     flexed: np.ndarray
     """(n,) bool: vehicles whose formation offset (11) modified."""
 
@@ -105,14 +105,13 @@ class NsbController:
         self._j2_pinv = np.linalg.pinv(tasks.task2_jacobian(n_vehicles))
         self._tracker = ClosestPointTracker(path, params.tracker_window_m, params.tracker_step_m)
         self._force_filter = objectives.MovingAverage(n_vehicles, params.force_filter_window)
-        self._force_sensor = np.zeros((n_vehicles, 3))
-        self._force_world = np.zeros((n_vehicles, 3))
-        self._scan_yaw_rad = np.zeros(n_vehicles)
+        # Held per vehicle: varsigma_i (ENU, 3), varsigma_i without F_lon (ENU, 3), F_lon (1).
+        self._force_hold = avoidance.ForceHold(n_vehicles, 7, params.force_hold_s)
         self._path_gain = np.asarray(params.path_gain_m_s)
         self._path_gain_2 = np.asarray(params.path_gain_2_1_m)
 
-    def _ingest_scans(self, scans: Sequence[Scan | None] | None, yaw_rad: np.ndarray) -> None:
-        """Fictitious forces (9) of the new scans, held until the vehicle's next scan."""
+    def _ingest_scans(self, t_s: float, scans: Sequence[Scan | None] | None, yaw_rad: np.ndarray) -> None:
+        """Fictitious forces (9) of the new scans, offered to the hold (``force_hold_s``)."""
         if scans is None:
             return
         if len(scans) != self.n_vehicles:
@@ -124,7 +123,7 @@ class NsbController:
             if scan is None:
                 continue
             range_m, azimuth_rad, elevation_rad = scan
-            self._force_sensor[i] = avoidance.fictitious_force(
+            force_sensor = avoidance.fictitious_force(
                 range_m,
                 azimuth_rad,
                 elevation_rad,
@@ -134,8 +133,9 @@ class NsbController:
                 p.force_gain_lat,
                 p.force_gain_ver,
             )
-            self._scan_yaw_rad[i] = yaw_rad[i]
-            self._force_world[i] = avoidance.rotate_by_heading(self._force_sensor[i], float(yaw_rad[i]))
+            world = avoidance.rotate_by_heading(force_sensor, float(yaw_rad[i]))
+            lateral_vertical = avoidance.lateral_vertical_world(force_sensor[None], yaw_rad[i : i + 1])[0]
+            self._force_hold.update(t_s, i, np.concatenate((world, lateral_vertical, force_sensor[:1])))
 
     def update(
         self,
@@ -169,7 +169,9 @@ class NsbController:
 
         force = self._force_filter.update(np.asarray(cable_force_norm_n, dtype=float).reshape(n))
         rho = self.rho.at(t_s)
-        self._ingest_scans(scans, yaw)
+        self._ingest_scans(t_s, scans, yaw)
+        held = self._force_hold.value(t_s)
+        force_world, force_lateral_vertical, force_frontal = held[:, :3], held[:, 3:6], held[:, 6]
 
         # Path following (IV-C, eq. 8) and headings (IV-D).
         s = self._tracker.update(payload)
@@ -184,12 +186,12 @@ class NsbController:
         path_error = float(np.linalg.norm(payload - path_point))
         speed = objectives.desired_speed(p.speed_max_m_s, p.speed_gain_1, p.speed_gain_2_1_m, path_error)
         speed *= avoidance.speed_reduction_factor(
-            float(self._force_sensor[:, 0].mean()), p.speed_reduction_max, p.speed_reduction_force_scale
+            float(force_frontal.mean()), p.speed_reduction_max, p.speed_reduction_force_scale
         )
         if not self.path.closed:
             speed *= min(1.0, max(0.0, (self.path.length_m - s) / p.end_slowdown_distance_m))
-        offset = avoidance.path_offset_m(
-            self._force_sensor, self._scan_yaw_rad, p.path_offset_gain_m, p.path_offset_force_gain
+        offset = avoidance.path_offset_from_world(
+            force_lateral_vertical, p.path_offset_gain_m, p.path_offset_force_gain
         )
         reference = path_point + offset
         payload_demand = (
@@ -201,7 +203,7 @@ class NsbController:
         # Formation (IV-B) with flex (11) and load distribution (7). The desired relative
         # altitude of (7) moves with xi_r,z itself; its rate is taken as 0 (its error drives it).
         offsets, flexed = avoidance.formation_flex(
-            self.formation.offsets_m(t_s), self._force_world, relative[:, :2], p.flex_gain_m
+            self.formation.offsets_m(t_s), force_world, relative[:, :2], p.flex_gain_m
         )
         altitude = objectives.desired_relative_altitudes(
             relative[:, 2], force, rho, p.altitude_gain_m, p.force_gain_1_n
@@ -251,7 +253,7 @@ class NsbController:
             filtered_force_n=force.copy(),
             measured_shares=force / total_force if total_force > 0.0 else np.zeros(n),
             path_offset_m=offset,
-            fictitious_force_world=self._force_world.copy(),
+            fictitious_force_world=force_world,
             flexed=flexed,
         )
         return v_c, status

@@ -35,9 +35,10 @@ class ControllerParams:
     """Factor of h-dot in the payload demand of (14), h = mean position - payload position [-]. The
     paper prints -h-dot (default); inverting (3) exactly would give +h-dot, but with lagging vehicles
     and a swinging payload +1 is violently unstable and -1 the better choice. 0 drops the term."""
-    end_slowdown_distance_m: float = 5.0
+    end_slowdown_distance_m: float = 12.0
     """On open paths nu* is scaled by min(1, (L - s) / this) so the payload stops at the end [m]
-    (not in the paper)."""
+    (not in the paper). The entry deceleration is nu*_max^2 / this (0.5 m/s^2 at 2.5 m/s); at
+    5 m the payload's 1.25 m/s^2 stop swung it into a 6-percentage-point load-share excursion."""
     tracker_window_m: float = 5.0
     """Arc length searched each side of the previous s(t) [m] (IV-C, local closest point)."""
     tracker_step_m: float = 0.25
@@ -52,15 +53,20 @@ class ControllerParams:
     """K_r,2 [1/m] (14)."""
     altitude_gain_m: float = 0.2
     """k_w,1 [m] (7): largest altitude correction per update."""
-    force_gain_1_n: float = 0.01
+    force_gain_1_n: float = 0.06
     """k_w,2 [1/N] (7). The Table I cables are stiff: on the testbed a vehicle 1 cm above the
-    others takes ~3.3 N more (df_i/dz_i ~ 330 N/m), so for perfect vehicles the loop of (7)
-    through the formation task has a rate of K_r1 K_r2 k_w1 k_w2 4 (330 N/m) ~ 2.6 1/s; the
-    vehicles' own vertical compliance under a changing load (adaptation integral ~ 140 N/m)
-    slows it to ~0.3 1/s on the testbed. With k_w1 k_w2 25 times larger (0.5 m, 0.1 1/N) the
-    0.5 s force filter and the vehicles' lag turn it into a limit cycle of +-0.5 m."""
-    force_filter_window: int = 30
-    """Moving-average length for the cable force norms [samples] (IV-A): 0.5 s at 60 Hz."""
+    others takes ~3.3 N more (df_i/dz_i ~ 330 N/m), so the loop of (7) through the formation task
+    has a small-signal gain of K_r1 K_r2 k_w1 k_w2 4 df_i/dz_i, slowed by the vehicles' own vertical
+    compliance under a changing load. What limits it is phase: the moving average delays by
+    (window - 1) / 2 samples, and with the vehicles' lag the loop breaks into a ~1.3 Hz limit
+    cycle. With a 0.5 s window that starts near k_w2 = 0.04 (0.01 was used then); with the
+    4-sample window below it starts near 0.1 on the paper's scenario, so 0.06 keeps a gain margin
+    of ~1.7 while the shares in the figure-eight's curves (wind included) stay within ~4
+    percentage points (~8 with 0.01 and the 0.5 s window)."""
+    force_filter_window: int = 4
+    """Moving-average length for the cable force norms [samples] (IV-A): 1/15 s at 60 Hz. The
+    force norms of the testbed carry little noise at 60 Hz; a short window keeps the phase lag
+    of the (7) loop small (see ``force_gain_1_n``)."""
 
     # --- Headings, task of (14)
     heading_gain_rad_s: float = 0.5
@@ -90,15 +96,27 @@ class ControllerParams:
     """k_lat [per beam] (9)."""
     force_gain_ver: float = -0.01
     """k_ver [per beam] (9)."""
-    path_offset_gain_m: tuple[float, float, float] = (3.0, 3.0, 5.0)
-    """Diagonal of K_xi,1 [m] (10): largest shift of the path reference per axis."""
-    path_offset_force_gain: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    """Diagonal of K_xi,2 [per unit force] (10)."""
+    path_offset_gain_m: tuple[float, float, float] = (4.0, 4.0, 4.0)
+    """Diagonal of K_xi,1 [m] (10): largest shift of the path reference per axis. Laterally it
+    must exceed half the formation's width plus a rotor radius (2 + 0.8 m for the 4 m square) for
+    a detour past a thin obstacle on the path; vertically, the payload hangs ~5.5 m below the
+    vehicles, so the path must rise by the obstacle's height above the path plus a margin."""
+    path_offset_force_gain: tuple[float, float, float] = (3.0, 3.0, 10.0)
+    """Diagonal of K_xi,2 [per unit force] (10). The vertical force is small: vehicles over an
+    obstacle see only its surface beyond D_min, a few beams at -20..-30 deg elevation (|F_ver|
+    ~0.05-0.2 with k_ver = -0.01 over a wall 4-6 m below); 10 makes the offset ~2.5-4 m then.
+    Laterally a 1.5 m tower ~5 m beside the formation gives |F_lat| ~0.5-0.8."""
+    force_hold_s: float = 5.0
+    """Hold of each fictitious-force component after the scan that set it, released linearly to 0
+    over this time [s] (IV-E leaves it open; ``avoidance.ForceHold``); 0: until the next scan.
+    Readings below D_min are ignored, so right over or beside an obstacle the force fades; 5 s
+    covers a ~5-10 m crossing at the reduced speed."""
     flex_gain_m: float = 0.2
     """K_xi_r (scalar times I_2) [m per unit force] (11)."""
-    speed_reduction_max: float = 0.0
-    """Largest fraction of nu* removed by a frontal fictitious force (IV-E, optional; 0: off as in
-    the paper's simulation) [-]."""
+    speed_reduction_max: float = 0.5
+    """Largest fraction of nu* removed by a frontal fictitious force (IV-E, optional use of F_lon
+    suggested by the paper; 0: off) [-]. Slowing down gives the formation time to climb or step
+    aside before it reaches the obstacle."""
     speed_reduction_force_scale: float = 1.0
     """Scale of the mean frontal force in that reduction [per unit force]."""
 
@@ -151,5 +169,7 @@ class ControllerParams:
             raise ValueError(
                 f"ControllerParams.speed_reduction_max must be in [0, 1], got {self.speed_reduction_max}"
             )
+        if self.force_hold_s < 0.0:
+            raise ValueError(f"ControllerParams.force_hold_s must be >= 0, got {self.force_hold_s}")
         if self.flex_gain_m < 0.0:
             raise ValueError(f"ControllerParams.flex_gain_m must be >= 0, got {self.flex_gain_m}")
