@@ -227,11 +227,14 @@ class NsbController:
         distance = tasks.xy_distances(q, self._pairs)
         active = distance < p.distance_min_m
         active_pairs = self._pairs[active]
-        jacobian1 = tasks.distance_jacobian(q, active_pairs, p.coincident_distance_m)
-        jacobian1_pinv = nullspace.pseudo_inverse(jacobian1, p.singular_value_min)
         distance_error = np.where(active, distance - p.distance_min_m, 0.0)
-        v_task1 = nullspace.task1_velocity(jacobian1_pinv, p.distance_gain_1_s, distance_error[active])
-        v_c = nullspace.compose(v_task1, jacobian1, jacobian1_pinv, v_task2).reshape(n, 4)
+        if active_pairs.shape[0] == 0:
+            v_c = v_task2.reshape(n, 4)  # J1 empty: its null space is everything (13)
+        else:
+            jacobian1 = tasks.distance_jacobian(q, active_pairs, p.coincident_distance_m)
+            jacobian1_pinv = nullspace.pseudo_inverse(jacobian1, p.singular_value_min)
+            v_task1 = nullspace.task1_velocity(jacobian1_pinv, p.distance_gain_1_s, distance_error[active])
+            v_c = nullspace.compose(v_task1, jacobian1, jacobian1_pinv, v_task2).reshape(n, 4)
 
         total_force = force.sum()
         status = ControllerStatus(

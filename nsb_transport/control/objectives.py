@@ -36,10 +36,10 @@ class LoadShares:
         self.sum_tolerance = sum_tolerance
         if callable(shares):
             self._shares_of_time = shares
+            self._constant = None
             validate_load_shares(shares(0.0), n_vehicles, sum_tolerance)
         else:
-            constant = validate_load_shares(shares, n_vehicles, sum_tolerance)
-            self._shares_of_time = lambda _t: constant
+            self._constant = validate_load_shares(shares, n_vehicles, sum_tolerance)
 
     @classmethod
     def even(cls, n_vehicles: int) -> LoadShares:
@@ -48,6 +48,8 @@ class LoadShares:
 
     def at(self, t_s: float) -> np.ndarray:
         """Validated rho (n,) at time t [s]."""
+        if self._constant is not None:
+            return self._constant  # validated once
         return validate_load_shares(self._shares_of_time(t_s), self.n_vehicles, self.sum_tolerance)
 
 
@@ -112,13 +114,14 @@ class Formation:
     ) -> None:
         self.mean_tolerance_m = mean_tolerance_m
         if callable(offsets):
+            self.constant = False
             self._offsets = offsets
             self._rates = offset_rates
             self._rate_step_s = rate_step_s
             self.n_vehicles = self.offsets_m(0.0).shape[0]
-            self.constant = False
         else:
             constant = self._checked(np.asarray(offsets, dtype=float))
+            self._constant_offsets = constant
             self._offsets = lambda _t: constant
             self._rates = lambda _t: np.zeros_like(constant)
             self.n_vehicles = constant.shape[0]
@@ -151,6 +154,8 @@ class Formation:
 
     def offsets_m(self, t_s: float) -> np.ndarray:
         """xi*_r,xy (n, 2) [m] at time t [s]."""
+        if self.constant:
+            return self._constant_offsets  # checked once
         return self._checked(np.asarray(self._offsets(t_s), dtype=float))
 
     def rates_m_s(self, t_s: float) -> np.ndarray:
