@@ -9,13 +9,16 @@ PACKAGE = "nsb_transport"
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*", "sim_node", "controller_node", "adaptation_node"]),
+    packages=find_packages(
+        include=[PACKAGE, f"{PACKAGE}.*", "nsb_ros", "sim_node", "controller_node", "adaptation_node"]
+    ),
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/scenarios", glob("scenarios/*.yaml")),
         # The bag layer registers these with rosbags when nsb_transport_msgs is not built.
         ("share/nsb_transport_msgs/msg", glob("msg_defs/nsb_transport_msgs/msg/*.msg")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
     zip_safe=False,
@@ -28,6 +31,10 @@ setup(
         "console_scripts": [
             "nsb-transport = nsb_transport.cli:main",
             "nsb-transport-bench = nsb_transport.bench:main",
+            "sim_node = sim_node.sim_node:main",
+            "controller_node = controller_node.controller_node:main",
+            "adaptation_node = adaptation_node.adaptation_node:main",
+            "recorder_node = nsb_ros.recorder:main",
         ],
     },
 )

@@ -4,6 +4,8 @@
     nsb-transport plot RUN_DIR                   (re)draw Fig. 5 and Fig. 6 of a run
     nsb-transport info RUN_DIR                   what a run directory holds and its metrics
     nsb-transport bench                          the physics-testbed benchmark
+    nsb-transport launch SCENARIO                run it as a ROS 2 node graph (nsb_ros)
+    nsb-transport replay RUN_DIR                 publish a recorded run's topics (nsb_ros)
 
 Exit status: 0 done (and, for ``run``, every check of the paper's result passed); 1 a run that
 completed but missed a check; 2 bad input (scenario file, run directory, arguments); 3 the
@@ -13,6 +15,7 @@ simulation diverged; 130 interrupted.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import sys
 from datetime import datetime
@@ -165,6 +168,17 @@ def build_parser() -> argparse.ArgumentParser:
     info.add_argument("run_dir", help="run directory written by `run`")
     info.add_argument("--json", action="store_true", help="also print summary.json")
     info.set_defaults(func=_cmd_info)
+
+    # The ROS 2 tools live in the nsb_ros package (this library imports no ROS); each module
+    # adds its own arguments and runs its sub-command.
+    for name, help_text in (
+        ("launch", "run a scenario as a ROS 2 node graph and record it"),
+        ("replay", "publish a recorded run's topics with /clock"),
+    ):
+        module = importlib.import_module(f"nsb_ros.{name}")
+        command = sub.add_parser(name, help=help_text)
+        module.add_arguments(command)
+        command.set_defaults(func=module.run)
 
     bench = sub.add_parser("bench", help="benchmark of the physics testbed", add_help=False)
     bench.add_argument("bench_args", nargs=argparse.REMAINDER, help="arguments of nsb-transport-bench")

@@ -138,6 +138,8 @@ class Recorder:
             pos, vel, quat = tb.position_enu(), tb.velocity_enu(), tb.attitude_enu()
             rates = tb.body_rates_flu()
             rotor = tb.rotor_speed_rad_s()
+            euler = tb.euler_ned()  # roll, pitch, yaw of the model (NED/FRD)
+            yaw = tb.yaw_enu()
             force = tb.cable_force_enu
             norm = tb.cable_force_norm_n()
             filtered = loop.status.filtered_force_n if loop.status is not None else norm
@@ -145,9 +147,11 @@ class Recorder:
                 w.write_helicopter_state(
                     t, i + 1, pos[i], vel[i], quat[i], rates[i], rotor[i],
                     tb.heli_states[i, xk.I_A1], tb.heli_states[i, xk.I_B1],
+                    (euler[i, 0], -euler[i, 1], yaw[i]),  # as VehicleState: FLU pitch, ENU yaw
                 )  # fmt: skip
                 w.write_cable_force(t, i + 1, force[i], norm[i], filtered[i], wrench=viewer)
-                w.write_servo_cmd(tick.time_s, i + 1, tick.servo_cmd[i], MODE_ROTOR_SPEED)
+                # The servo commands in force are those of the last adaptation tick.
+                w.write_servo_cmd(t - loop.adaptation_period_s, i + 1, tb.servo_cmd[i], MODE_ROTOR_SPEED)
                 if viewer:
                     w.write_vehicle_state(t, i + 1, pos[i], quat[i], vel[i], rates[i])
             if tb.cables is not None:
@@ -330,7 +334,9 @@ def run_scenario(
         "markers": scenario.record.markers_hz,
     }
     summary["message_counts"] = counts
-    Path(run_dir, "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default, allow_nan=False))
+    Path(run_dir, "summary.json").write_text(
+        json.dumps(summary, indent=2, default=_json_default, allow_nan=False)
+    )
     figures = []
     if plot and tb.time_s > 0.0:
         from nsb_transport.analysis.figures import plot_run

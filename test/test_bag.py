@@ -340,7 +340,8 @@ def test_metadata_and_embedded_custom_schemas(run):
     (mcap_file,) = bag_dir.glob("*.mcap")
     with mcap_file.open("rb") as stream:
         schemas = {s.name: s.data.decode() for s in make_reader(stream).get_summary().schemas.values()}
-    for typename in OWN_TYPES:
+    recorded = [t for t in OWN_TYPES if not t.endswith("/LockstepTick")]  # the graph's own tick
+    for typename in recorded:
         stem = typename.rsplit("/", 1)[1]
         own_fields = (MSG_PKG / "msg" / f"{stem}.msg").read_text()
         text = schemas[typename]

@@ -30,6 +30,7 @@ SERVO_COMMAND = f"{MSG_PACKAGE}/msg/ServoCommand"
 CABLE_FORCE = f"{MSG_PACKAGE}/msg/CableForce"
 CONTROLLER_STATUS = f"{MSG_PACKAGE}/msg/ControllerStatus"
 HELICOPTER_STATE = f"{MSG_PACKAGE}/msg/HelicopterState"
+LOCKSTEP_TICK = f"{MSG_PACKAGE}/msg/LockstepTick"
 ODOMETRY = "nav_msgs/msg/Odometry"
 TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
 WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
@@ -37,7 +38,7 @@ POINT_CLOUD2 = "sensor_msgs/msg/PointCloud2"
 MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
 CLOCK = "rosgraph_msgs/msg/Clock"
 
-OWN_TYPES = (CABLE_FORCE, CONTROLLER_STATUS, HELICOPTER_STATE, SERVO_COMMAND)
+OWN_TYPES = (CABLE_FORCE, CONTROLLER_STATUS, HELICOPTER_STATE, LOCKSTEP_TICK, SERVO_COMMAND)
 
 
 class BagError(Exception):
@@ -322,6 +323,9 @@ FIXED_FIELDS: dict[str, tuple[tuple[str, tuple[str, ...]], ...]] = {
         ("rotor_speed_rad_s", ("rotor_speed_rad_s",)),
         ("flap_a1_rad", ("flap_a1_rad",)),
         ("flap_b1_rad", ("flap_b1_rad",)),
+        ("roll_rad", ("roll_rad",)),
+        ("pitch_rad", ("pitch_rad",)),
+        ("yaw_rad", ("yaw_rad",)),
     ),
     TWIST_STAMPED: (
         ("linear_m_s", xyz("twist.linear")),

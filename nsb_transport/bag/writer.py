@@ -323,10 +323,11 @@ class RunBagWriter:
         rotor_speed_rad_s: float,
         flap_a1_rad: float,
         flap_b1_rad: float,
+        euler_rad: tuple[float, float, float] = (0.0, 0.0, 0.0),
     ) -> None:
         """/uav{i}/state_compact (HelicopterState): position [m, ENU], velocity [m/s, ENU],
-        attitude (scalar-first, FLU -> ENU), body rates [rad/s, FLU], rotor speed [rad/s] and
-        the flapping angles a1, b1 [rad]."""
+        attitude (scalar-first, FLU -> ENU), body rates [rad/s, FLU], rotor speed [rad/s], the
+        flapping angles a1, b1 [rad] and the (roll, pitch, yaw) of ``VehicleState`` [rad]."""
         channel = self._vehicle(self._compact, i)
         ns = stamp_ns(t_s)
         q = _floats(quat_wxyz_enu_flu, 4, "quat_wxyz_enu_flu")
@@ -342,6 +343,7 @@ class RunBagWriter:
             rotor_speed_rad_s,
             flap_a1_rad,
             flap_b1_rad,
+            *_floats(euler_rad, 3, "euler_rad"),
         ]
         self._emit(channel, ns, channel.layout.pack(values))
 

@@ -95,6 +95,11 @@ class ClosedLoop:
         for adapter, state in zip(self.adapters, vehicle_states(testbed), strict=True):
             adapter.reset(state)
 
+    @property
+    def adaptation_period_s(self) -> float:
+        """Time between adaptation ticks [s] (2 ms at the paper's rates)."""
+        return self._adapt_dt
+
     def _new_scans(self) -> list | None:
         scans = self.testbed.latest_scans
         if not scans or scans[0].stamp_s <= self._scan_stamp_s:

@@ -1,0 +1,186 @@
+"""controller_node: the null-space-based formation controller (Sections III-V) as a ROS 2 node.
+
+Subscribes every vehicle's ``state_compact``, ``cable_force_reading`` and ``lidar/points``,
+/payload/state and /lockstep/tick; publishes ``/uav{i}/cmd_vel`` (v_c, TwistStamped) and
+/controller/status at 60 Hz. Parameters: ``scenario`` (path, required), ``mode`` (lockstep:
+runs on the ticks the simulator marks ``controller_due``; realtime: a 60 Hz sim-time timer on the
+newest data).
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from nsb_ros import convert as cv
+from nsb_ros import lockstep as ls
+from nsb_transport.control import NsbController
+from nsb_transport.scenario import load_scenario
+from nsb_transport.sim.closed_loop import LoopRates
+
+KEEP = 64  # messages kept per topic and vehicle while waiting for a lockstep period
+
+
+def _keep(buffer: dict, ns: int, value: object) -> None:
+    buffer[ns] = value
+    if len(buffer) > KEEP:
+        del buffer[min(buffer)]
+
+
+class ControllerNode(Node):
+    """NsbController of the scenario on the graph's messages."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("controller", **kwargs)
+        self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
+        self.declare_parameter("scenario", "")
+        self.declare_parameter("mode", "lockstep")
+        path = self.get_parameter("scenario").value
+        if not path:
+            raise ValueError("controller_node: parameter scenario (a scenario file) is required")
+        self.mode = self.get_parameter("mode").value
+        if self.mode not in ls.MODES:
+            raise ValueError(f"controller_node: parameter mode must be one of {ls.MODES}, got {self.mode!r}")
+        sc = load_scenario(path)
+        self.n = n = len(sc.vehicle_pos_enu)
+        self.controller = NsbController(sc.controller, n, sc.path, sc.formation, sc.load_shares)
+        self.physics_step_s = sc.testbed.physics_step_s
+        rates = LoopRates()
+        self.steps = rates.physics_steps_per_adaptation(self.physics_step_s)
+        self.states = [dict() for _ in range(n)]
+        self.forces = [dict() for _ in range(n)]
+        self.clouds = [dict() for _ in range(n)]
+        self.payload: dict = {}
+        self.pending: list[cv.LockstepTick] = []
+        self.scan_consumed_ns = -1
+        self.last_run_ns = -1
+        self.finished = False
+        self.updates = 0
+
+        qos = ls.graph_qos()
+        vt = ls.vehicle_topic
+        self.pub_cmd = [
+            self.create_publisher(cv.TwistStamped, vt(i, "cmd_vel"), qos) for i in range(1, n + 1)
+        ]
+        self.pub_status = self.create_publisher(cv.ControllerStatus, ls.STATUS_TOPIC, qos)
+        for i in range(n):
+            self.create_subscription(
+                cv.HelicopterState, vt(i + 1, "state_compact"), self._store(self.states[i]), qos
+            )
+            self.create_subscription(
+                cv.CableForce, vt(i + 1, "cable_force_reading"), self._store(self.forces[i]), qos
+            )
+            self.create_subscription(cv.PointCloud2, vt(i + 1, "lidar/points"), self._on_cloud(i), qos)
+        self.create_subscription(cv.Odometry, ls.PAYLOAD_TOPIC, self._store(self.payload), qos)
+        self.create_subscription(cv.LockstepTick, ls.TICK_TOPIC, self._on_tick, qos)
+        if self.mode == "realtime":
+            self.create_timer(1.0 / rates.controller_hz, self._on_timer)
+
+    def _store(self, buffer: dict):
+        def callback(m) -> None:
+            _keep(buffer, cv.time_ns(m.header.stamp), m)
+            self._try_run()
+
+        return callback
+
+    def _on_cloud(self, index: int):
+        def callback(m: cv.PointCloud2) -> None:
+            _keep(self.clouds[index], cv.time_ns(m.header.stamp), cv.cloud_scan(m))
+            self._try_run()
+
+        return callback
+
+    def _on_tick(self, m: cv.LockstepTick) -> None:
+        if m.final:
+            self.finished = True
+        elif self.mode == "lockstep" and m.controller_due:
+            self.pending.append(m)
+            self._try_run()
+
+    def _try_run(self) -> None:
+        """Lockstep: run the oldest pending controller tick once all of its inputs are here."""
+        while self.pending:
+            m = self.pending[0]
+            ns = cv.time_ns(m.header.stamp)
+            scan_ns = (
+                cv.time_ns(m.scan_stamp)
+                if m.has_scans and cv.time_ns(m.scan_stamp) > self.scan_consumed_ns
+                else None
+            )
+            ready = (
+                all(ns in b for b in self.states)
+                and all(ns in b for b in self.forces)
+                and ns in self.payload
+                and (scan_ns is None or all(scan_ns in c for c in self.clouds))
+            )
+            if not ready:
+                return
+            self.pending.pop(0)
+            t_s = (m.tick * self.steps) * self.physics_step_s  # the testbed's time arithmetic
+            self._update(ns, t_s, ns, ns, scan_ns)
+
+    def _on_timer(self) -> None:
+        """Real time: the newest state of every input."""
+        if not (all(self.states) and all(self.forces) and self.payload):
+            return
+        ns = self.get_clock().now().nanoseconds
+        if ns <= self.last_run_ns:
+            return
+        common = set.intersection(*(set(c) for c in self.clouds)) if all(self.clouds) else set()
+        newest = max(common) if common else None
+        scan_ns = newest if newest is not None and newest > self.scan_consumed_ns else None
+        self._update(ns, ns / cv.NS_PER_S, None, max(self.payload), scan_ns)
+
+    def _update(
+        self, ns: int, t_s: float, state_ns: int | None, payload_ns: int, scan_ns: int | None
+    ) -> None:
+        states = [b[state_ns] if state_ns is not None else b[max(b)] for b in self.states]
+        forces = [b[state_ns] if state_ns is not None else b[max(b)] for b in self.forces]
+        pos = np.array([[s.position.x, s.position.y, s.position.z] for s in states])
+        vel = np.array([[s.velocity.x, s.velocity.y, s.velocity.z] for s in states])
+        yaw = np.array([s.yaw_rad for s in states])
+        payload_pos, payload_vel = cv.odometry_position_velocity(self.payload[payload_ns])
+        norms = np.array([f.norm_n for f in forces])
+        scans = None
+        if scan_ns is not None:
+            scans = [c[scan_ns] for c in self.clouds]
+            self.scan_consumed_ns = scan_ns
+        v_c, status = self.controller.update(t_s, pos, vel, yaw, payload_pos, payload_vel, norms, scans)
+        self.last_run_ns = ns
+        self.updates += 1
+        for i in range(self.n):
+            self.pub_cmd[i].publish(cv.cmd_vel_msg(ns, v_c[i]))
+        self.pub_status.publish(cv.status_msg(ns, status))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``controller_node`` (``--ros-args -p scenario:=FILE ...``)."""
+    from rclpy.experimental import EventsExecutor
+
+    rclpy.init(args=args)
+    try:
+        node = ControllerNode()
+    except ValueError as exc:
+        print(f"controller_node: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = EventsExecutor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok() and not node.finished:
+            executor.spin_once(timeout_sec=0.5)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

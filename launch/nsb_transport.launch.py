@@ -1,0 +1,45 @@
+"""ros2 launch nsb_transport nsb_transport.launch.py scenario:=FILE [mode:=lockstep|realtime]
+[duration:=S] [bag_dir:=DIR]: the node graph of ``nsb-transport launch`` for machines with
+ros2launch (the simulator, the controller, one adaptation node per vehicle, the recorder)."""
+
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+from launch import LaunchDescription
+from nsb_transport.scenario import load_scenario
+
+
+def _nodes(context):
+    scenario = LaunchConfiguration("scenario").perform(context)
+    mode = LaunchConfiguration("mode").perform(context)
+    n = len(load_scenario(scenario).vehicle_pos_enu)
+    common = {"scenario": scenario, "mode": mode, "use_sim_time": True}
+    waited = ["/controller", "/recorder"] + [f"/uav{i}/adaptation" for i in range(1, n + 1)]
+    nodes = [
+        Node(package="nsb_transport", executable="recorder_node", name="recorder",
+             parameters=[{"bag_dir": LaunchConfiguration("bag_dir").perform(context), "n_vehicles": n}]),
+        Node(package="nsb_transport", executable="controller_node", name="controller", parameters=[common]),
+        Node(package="nsb_transport", executable="sim_node", name="sim",
+             parameters=[{**common, "duration_s": float(LaunchConfiguration("duration").perform(context)),
+                          "wait_for_nodes": waited}]),
+    ]  # fmt: skip
+    nodes += [
+        Node(package="nsb_transport", executable="adaptation_node", name="adaptation", namespace=f"uav{i}",
+             parameters=[common])
+        for i in range(1, n + 1)
+    ]  # fmt: skip
+    return nodes
+
+
+def generate_launch_description() -> LaunchDescription:
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument("scenario", description="scenario file (YAML)"),
+            DeclareLaunchArgument("mode", default_value="lockstep"),
+            DeclareLaunchArgument("duration", default_value="0.0", description="s; 0: the scenario's"),
+            DeclareLaunchArgument("bag_dir", default_value="bag"),
+            SetEnvironmentVariable("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
+            OpaqueFunction(function=_nodes),
+        ]
+    )

@@ -1,0 +1,257 @@
+"""``nsb-transport launch SCENARIO``: the node graph as separate processes, recorded, with the run
+directory of the embedded runner.
+
+Processes: ``sim_node``, ``controller_node``, one ``adaptation_node`` per vehicle (namespace
+/uav{i}; or all of them in one process with ``--compose-adaptation``) and ``recorder_node``
+(bag ``RUN_DIR/bag``). The simulator waits until every other node has subscribed what it needs
+(and the recorder every topic), runs the scenario, writes ``RUN_DIR/summary.json`` and exits;
+then the others get SIGINT (the recorder finalises the bag) and the figures are drawn. Ctrl-C
+stops the simulator first the same way (summary with ``complete: false``), then the rest.
+
+DDS isolation: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless ``--discovery-range`` says
+otherwise, and ``ROS_DOMAIN_ID`` from ``--domain-id`` (default: the environment's, else 0).
+This module imports no ROS: the nodes run in their own processes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from nsb_transport.scenario import load_scenario
+
+STOP_TIMEOUT_S = 20.0  # SIGINT -> exit of a node, before SIGTERM and SIGKILL
+DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "SYSTEM_DEFAULT", "OFF")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``nsb-transport launch``."""
+    parser.add_argument("scenario", type=Path, help="scenario file (YAML)")
+    parser.add_argument("--out", type=Path, help="run directory (default runs/<scenario>-<date>)")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
+    parser.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    parser.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the graph (0..232)")
+    parser.add_argument("--discovery-range", choices=DISCOVERY_RANGES, default="LOCALHOST")
+    parser.add_argument(
+        "--compose-adaptation", action="store_true", help="all adaptation nodes in one process"
+    )
+    parser.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    parser.add_argument("--no-record", action="store_true", help="no recorder node (no bag, no figures)")
+    parser.add_argument("--no-plot", action="store_true", help="skip the figures")
+    parser.add_argument("--log-dir", type=Path, help="node logs (default RUN_DIR/logs)")
+
+
+@dataclass
+class Graph:
+    """The processes of one launched graph and where their output goes."""
+
+    processes: dict[str, subprocess.Popen] = field(default_factory=dict)
+    logs: dict[str, Path] = field(default_factory=dict)
+
+    def start(self, name: str, argv: list[str], env: dict[str, str], log_dir: Path) -> None:
+        """Start ``argv`` as node ``name`` with stdout and stderr in ``log_dir/<name>.log``."""
+        log = log_dir / f"{name.strip('/').replace('/', '_')}.log"
+        self.logs[name] = log
+        with open(log, "w") as stream:
+            self.processes[name] = subprocess.Popen(
+                argv, env=env, stdout=stream, stderr=subprocess.STDOUT, start_new_session=True
+            )
+
+    def stop(self, names: list[str] | None = None, timeout_s: float = STOP_TIMEOUT_S) -> dict[str, int]:
+        """SIGINT to ``names`` (default all), then SIGTERM and SIGKILL to those still running
+        after ``timeout_s`` [s]; returns their exit codes."""
+        names = list(self.processes) if names is None else names
+        for name in names:
+            if self.processes[name].poll() is None:
+                self.processes[name].send_signal(signal.SIGINT)
+        deadline = time.monotonic() + timeout_s
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            for name in names:
+                process = self.processes[name]
+                try:
+                    process.wait(timeout=max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    process.send_signal(sig)
+            deadline = time.monotonic() + 5.0
+        return {name: self.processes[name].wait() for name in names}
+
+
+def node_command(module: str, ros_args: list[str], extra: list[str] | None = None) -> list[str]:
+    """The command line of a node module of this project in this interpreter."""
+    code = f"import sys; from {module} import main; sys.exit(main())"
+    return [sys.executable, "-c", code, *(extra or []), "--ros-args", *ros_args]
+
+
+def _params(**values: object) -> list[str]:
+    out = []
+    for key, value in values.items():
+        if isinstance(value, bool):
+            value = "true" if value else "false"
+        elif isinstance(value, (list, tuple)):
+            value = "[" + ",".join(f"'{v}'" for v in value) + "]"
+        out += ["-p", f"{key}:={value}"]
+    return out
+
+
+def graph_environment(domain_id: int | None, discovery_range: str = "LOCALHOST") -> dict[str, str]:
+    """The environment of the graph's processes."""
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery_range
+    if domain_id is not None:
+        if not 0 <= domain_id <= 232:
+            raise ValueError(f"--domain-id must be in 0..232, got {domain_id}")
+        env["ROS_DOMAIN_ID"] = str(domain_id)
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+def start_graph(
+    scenario_path: Path,
+    run_dir: Path,
+    *,
+    mode: str = "lockstep",
+    domain_id: int | None = None,
+    discovery_range: str = "LOCALHOST",
+    compose_adaptation: bool = False,
+    duration_s: float | None = None,
+    record: bool = True,
+    log_dir: Path | None = None,
+    sim_params: dict | None = None,
+) -> Graph:
+    """Start every process of the graph for ``scenario_path``; the simulator writes
+    ``run_dir/summary.json`` when it ends."""
+    scenario = load_scenario(scenario_path)
+    n = len(scenario.vehicle_pos_enu)
+    env = graph_environment(domain_id, discovery_range)
+    log_dir = log_dir or run_dir / "logs"
+    log_dir.mkdir(parents=True, exist_ok=True)
+    common = {"scenario": str(Path(scenario_path).resolve()), "mode": mode}
+    graph = Graph()
+    waited = ["/controller"] + [f"/uav{i}/adaptation" for i in range(1, n + 1)]
+    if record:
+        waited.append("/recorder")
+        graph.start(
+            "/recorder",
+            node_command(
+                "nsb_ros.recorder", _params(bag_dir=run_dir / "bag", n_vehicles=n, use_sim_time=True)
+            ),
+            env,
+            log_dir,
+        )
+    graph.start(
+        "/controller", node_command("controller_node.controller_node", _params(**common)), env, log_dir
+    )
+    if compose_adaptation:
+        vehicles = ",".join(str(i) for i in range(1, n + 1))
+        graph.start(
+            "/adaptation",
+            node_command("adaptation_node.adaptation_node", _params(**common), ["--compose", vehicles]),
+            env,
+            log_dir,
+        )
+    else:
+        for i in range(1, n + 1):
+            graph.start(
+                f"/uav{i}/adaptation",
+                node_command("adaptation_node.adaptation_node", [*_params(**common), "-r", f"__ns:=/uav{i}"]),
+                env,
+                log_dir,
+            )
+    sim = {
+        **common,
+        "run_dir": str(run_dir),
+        "wait_for_nodes": waited,
+        "duration_s": float(duration_s or 0.0),
+    }
+    graph.start("/sim", node_command("sim_node.sim_node", _params(**sim, **(sim_params or {}))), env, log_dir)
+    return graph
+
+
+def supervise(graph: Graph, drain_s: float = 1.0) -> int:
+    """Wait for the simulator to end the run (Ctrl-C stops it first); a recorder that dies stops
+    the run (the bag would be lost). Other nodes that die are the simulator's business (lockstep
+    timeout, real-time fallback). Leaves ``drain_s`` [s] for the recorder to take the last
+    messages; returns the simulator's exit status."""
+    try:
+        while (status := graph.processes["/sim"].poll()) is None:
+            recorder = graph.processes.get("/recorder")
+            if recorder is not None and recorder.poll() is not None:
+                print("nsb-transport launch: the recorder exited early; stopping", file=sys.stderr)
+                graph.stop(["/sim"])
+                return 1
+            time.sleep(0.1)
+    except KeyboardInterrupt:
+        graph.stop(["/sim"])
+        return 130
+    time.sleep(drain_s)
+    return status
+
+
+def finish_run(run_dir: Path, record: bool, plot: bool) -> dict:
+    """Merge the recorder's counts into summary.json and draw the figures; the summary."""
+    summary_path = run_dir / "summary.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+    counts_file = run_dir / "bag_counts.json"
+    if record and counts_file.exists():
+        counts = json.loads(counts_file.read_text())
+        summary["message_counts"] = counts.get("counts", {})
+    if summary:
+        summary_path.write_text(json.dumps(summary, indent=2))
+    if plot and record and summary and (run_dir / "bag").exists():
+        from nsb_transport.analysis.figures import plot_run
+
+        summary["figures"] = [str(p) for p in plot_run(run_dir)]
+    return summary
+
+
+def run(args: argparse.Namespace) -> int:
+    """``nsb-transport launch``: exit 0 done, 1 the run stopped early or a node failed, 2 bad
+    input, 3 the simulation diverged, 130 interrupted."""
+    from datetime import datetime
+
+    try:
+        scenario = load_scenario(args.scenario)
+    except (OSError, ValueError) as exc:
+        print(f"nsb-transport launch: {exc}", file=sys.stderr)
+        return 2
+    run_dir = args.out or Path("runs") / f"{scenario.name}-graph-{datetime.now():%Y%m%d-%H%M%S}"
+    if run_dir.exists():
+        if not args.overwrite:
+            print(f"nsb-transport launch: run directory {run_dir} exists (use --overwrite)", file=sys.stderr)
+            return 2
+        shutil.rmtree(run_dir)
+    run_dir.mkdir(parents=True)
+    Path(run_dir, "scenario.yaml").write_text(Path(args.scenario).read_text())
+    record = not args.no_record
+    try:
+        graph = start_graph(
+            args.scenario,
+            run_dir,
+            mode=args.mode,
+            domain_id=args.domain_id,
+            discovery_range=args.discovery_range,
+            compose_adaptation=args.compose_adaptation,
+            duration_s=args.duration,
+            record=record,
+            log_dir=args.log_dir,
+        )
+    except ValueError as exc:
+        print(f"nsb-transport launch: {exc}", file=sys.stderr)
+        return 2
+    print(
+        f"nsb-transport launch: {len(graph.processes)} processes, logs in {graph.logs['/sim'].parent}",
+        file=sys.stderr,
+    )
+    status = supervise(graph)
+    codes = graph.stop()
+    summary = finish_run(run_dir, record, not args.no_plot)
+    print(json.dumps({"run_dir": str(run_dir), "exit_codes": codes, **summary.get("graph", {})}, indent=2))
+    return status if status in (0, 1, 2, 3, 130) else 1

@@ -1,0 +1,191 @@
+"""Topics, QoS, the controller schedule and the lockstep protocol of the node graph.
+
+Lockstep protocol (``mode:=lockstep``, the default). Time advances in adaptation periods of
+``steps_per_tick`` physics steps (2 ms); period k starts at t_k = (k * steps_per_tick) *
+physics_step_s, the testbed's own time arithmetic. For each period the simulator
+
+1. publishes, stamped with the sim time they describe: the LiDAR clouds of every vehicle when a
+   scan was taken since the previous period (stamp: the scan's time, <= t_k); every vehicle's
+   ``state_compact`` (t_k); when the controller is due at t_k or a recording sample is due, every
+   ``cable_force_reading`` and ``/payload/state`` (t_k); the viewer copies and markers at their
+   rates; ``/clock`` (t_k); and last ``/lockstep/tick`` (LockstepTick: t_k, k, controller_due,
+   scan_stamp = stamp of the newest scans);
+2. the controller node, on a tick with ``controller_due``, waits until it holds every vehicle's
+   state and cable-force reading of stamp t_k, the payload state of t_k and, when scan_stamp is
+   newer than the scans it consumed, every vehicle's cloud of that stamp; it runs the NSB
+   controller at t_k and publishes every ``/uav{i}/cmd_vel`` and ``/controller/status``
+   stamped t_k;
+3. adaptation node i, on every tick, waits for its ``state_compact`` of t_k and, when
+   ``controller_due``, its ``cmd_vel`` of t_k (otherwise it keeps the last v_c); it runs its
+   adapter with dt = one period and publishes ``/uav{i}/servo_cmd`` stamped t_k;
+4. the simulator waits for every ``servo_cmd`` of stamp t_k and, when the controller was due,
+   ``/controller/status`` of t_k (for the metrics and the end-of-path check); then it holds the
+   commands over the period's physics steps and goes on with period k + 1.
+
+Messages are matched by their stamp (integer nanoseconds), never by arrival order: DDS orders
+messages within a topic, not across topics. Every topic is reliable with a deep keep-last
+history (``graph_qos``), so nothing is dropped while a node is busy. The schedule (controller at
+the first period at or after j/60 s) is the embedded loop's (``nsb_transport.sim.closed_loop``),
+so a lockstep run computes the same numbers as the embedded runner.
+
+Real time (``mode:=realtime``): the simulator paces the periods to the wall clock and applies,
+at each period, the newest servo commands it holds (late ones late); the other nodes run on
+sim-time timers on the newest data; the last message of the run is a LockstepTick with
+``final`` set in both modes.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterable
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+MODES = ("lockstep", "realtime")
+QOS_DEPTH = 1000  # messages kept per topic and endpoint: 2 s of a 500 Hz topic
+
+TICK_TOPIC = "/lockstep/tick"
+CLOCK_TOPIC = "/clock"
+PAYLOAD_TOPIC = "/payload/state"
+STATUS_TOPIC = "/controller/status"
+MARKERS_TOPIC = "/markers"
+EVENTS_TOPIC = "/sim/events"
+
+SIM_NODE = "/sim"
+CONTROLLER_NODE = "/controller"
+RECORDER_NODE = "/recorder"
+
+
+def vehicle_topic(i: int, name: str) -> str:
+    """Topic ``name`` of vehicle ``i`` (from 1): ``/uav{i}/{name}``."""
+    return f"/uav{i}/{name}"
+
+
+def adaptation_node_name(i: int) -> str:
+    """Fully qualified name of vehicle ``i``'s adaptation node: ``/uav{i}/adaptation``."""
+    return f"/uav{i}/adaptation"
+
+
+def graph_qos(depth: int = QOS_DEPTH) -> QoSProfile:
+    """Reliable, volatile, keep-last ``depth``: the QoS of every topic of the graph."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
+def subscriptions_of(node_name: str, n_vehicles: int) -> list[str]:
+    """Topics the graph's node ``node_name`` subscribes (what the simulator waits for)."""
+    if node_name == CONTROLLER_NODE:
+        topics = [TICK_TOPIC, PAYLOAD_TOPIC]
+        for i in range(1, n_vehicles + 1):
+            topics += [vehicle_topic(i, t) for t in ("state_compact", "cable_force_reading", "lidar/points")]
+        return topics
+    for i in range(1, n_vehicles + 1):
+        if node_name == adaptation_node_name(i):
+            return [TICK_TOPIC] + [
+                vehicle_topic(i, t) for t in ("state_compact", "cmd_vel", "cable_force_reading")
+            ]
+    return []
+
+
+def graph_topics(n_vehicles: int) -> list[str]:
+    """Every topic the graph publishes (what a recorder must have subscribed before the start)."""
+    topics = [CLOCK_TOPIC, TICK_TOPIC, PAYLOAD_TOPIC, STATUS_TOPIC, MARKERS_TOPIC]
+    for i in range(1, n_vehicles + 1):
+        topics += [
+            vehicle_topic(i, t)
+            for t in (
+                "state",
+                "state_compact",
+                "cable_force",
+                "cable_force_reading",
+                "lidar/points",
+                "cmd_vel",
+                "servo_cmd",
+            )
+        ]
+    return topics
+
+
+class ControllerSchedule:
+    """When the 60 Hz controller runs: at the first period start at or after its next tick, the
+    tick then advancing by one controller period (``ClosedLoop``'s rule, same arithmetic)."""
+
+    def __init__(self, controller_hz: float, start_s: float = 0.0) -> None:
+        if not (math.isfinite(controller_hz) and controller_hz > 0.0):
+            raise ValueError(f"controller_hz must be a finite number > 0 [Hz], got {controller_hz!r}")
+        self._period_s = 1.0 / controller_hz
+        self._next_s = start_s
+
+    def due(self, t_s: float) -> bool:
+        """Whether the controller runs at period start ``t_s`` [s]; advances the schedule if so.
+        Call once per period, in order."""
+        if t_s >= self._next_s - 1e-9:
+            self._next_s += self._period_s
+            return True
+        return False
+
+
+class RatedSample:
+    """A sample due every ``period_s`` [s] of sim time from ``start_s``: the embedded recorder's
+    rule (``t + 1e-9 >= next``, next advancing by one period)."""
+
+    def __init__(self, period_s: float, start_s: float = 0.0) -> None:
+        self.period_s = period_s
+        self._next_s = start_s
+
+    def due(self, t_s: float) -> bool:
+        """Whether a sample is due at ``t_s`` [s]; advances if so."""
+        if t_s + 1e-9 >= self._next_s:
+            self._next_s += self.period_s
+            return True
+        return False
+
+
+def missing_subscriptions(node: Node, wanted: Iterable[tuple[str, str]]) -> list[tuple[str, str]]:
+    """The (node, topic) pairs of ``wanted`` whose node has no subscription on the topic yet, as
+    the graph seen from ``node`` tells."""
+    missing = []
+    cache: dict[str, set[str]] = {}
+    for node_name, topic in wanted:
+        if topic not in cache:
+            cache[topic] = {
+                (info.node_namespace.rstrip("/") + "/" + info.node_name)
+                for info in node.get_subscriptions_info_by_topic(topic)
+            }
+        if node_name not in cache[topic]:
+            missing.append((node_name, topic))
+    return missing
+
+
+def wait_for_graph(
+    node: Node,
+    executor: object,
+    wanted: list[tuple[str, str]],
+    publishers: list[str],
+    timeout_s: float,
+    settle_s: float = 0.3,
+) -> None:
+    """Spin ``executor`` until every (node, topic) of ``wanted`` is subscribed and every topic of
+    ``publishers`` has a publisher, then ``settle_s`` [s] more for the endpoints to match;
+    TimeoutError after ``timeout_s`` [s] (wall time) naming what is missing."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        missing = missing_subscriptions(node, wanted)
+        silent = [t for t in publishers if node.count_publishers(t) == 0]
+        if not missing and not silent:
+            break
+        if time.monotonic() > deadline:
+            raise TimeoutError(
+                f"the node graph did not come up within {timeout_s:g} s: missing subscriptions "
+                f"{missing[:6]}{' ...' if len(missing) > 6 else ''}, topics without publisher {silent}"
+            )
+        executor.spin_once(timeout_sec=0.05)
+    end = time.monotonic() + settle_s
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)

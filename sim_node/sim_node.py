@@ -1,0 +1,473 @@
+"""sim_node: the physics testbed of a scenario as a ROS 2 node (``nsb_ros.lockstep`` protocol).
+
+Publishes /clock, /lockstep/tick, per vehicle ``/uav{i}/state_compact`` (every 2 ms period),
+``cable_force_reading`` (at controller ticks and at the scenario's ``record.states_hz``),
+``lidar/points`` (every scan), ``state`` and ``cable_force`` (``record.viewer_hz``), and
+/payload/state, /markers (``record.markers_hz``), /sim/events (fallback events, JSON text).
+Subscribes ``/uav{i}/servo_cmd``, ``/uav{i}/cmd_vel`` (for the fallback) and /controller/status.
+
+Parameters: ``scenario`` (path, required), ``mode`` (lockstep | realtime), ``duration_s``
+(0: the scenario's), ``run_dir`` (where summary.json goes; '' for none), ``wait_for_nodes``
+(fully qualified node names that must be up before the start, e.g. /controller,
+/uav1/adaptation, /recorder), ``startup_timeout_s`` (30), ``lockstep_timeout_s`` (wall time a
+lockstep period may wait for its answers, 10), ``command_timeout_s`` (real time: a vehicle whose
+servo commands stop for this wall time [s] falls back, 0.1), ``fallback_hold_s`` (sim time [s]
+the fallback holds the last v_c before hovering, 1.0).
+
+In real time a vehicle whose adaptation node stopped answering is flown by an X-Cell adaptation
+stage inside the simulator (the vehicle's onboard fail-safe): last v_c for ``fallback_hold_s``,
+then v_c = 0 (hover); the event is logged, published on /sim/events and put in the summary.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import String
+
+from nsb_ros import convert as cv
+from nsb_ros import lockstep as ls
+from nsb_ros.realtime import LatencyStats
+from nsb_transport.analysis.metrics import RunMetrics
+from nsb_transport.bag import markers as mk
+from nsb_transport.bag.types import default_typestore
+from nsb_transport.control.adaptation import vehicle_states
+from nsb_transport.runner import END_OF_PATH_TOLERANCE_M, PATH_MARKER_POINTS, PATH_SUMMARY_POINTS, build_loop
+from nsb_transport.scenario import load_scenario
+from nsb_transport.sim.testbed import SimulationDivergedError
+from nsb_transport.vehicles import xcell60_kernel as xk
+
+
+class SimNode(Node):
+    """Owns the testbed of the scenario; ``run(executor)`` drives the whole run."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("sim", **kwargs)
+        self.declare_parameter("scenario", "")
+        self.declare_parameter("mode", "lockstep")
+        self.declare_parameter("duration_s", 0.0)
+        self.declare_parameter("run_dir", "")
+        self.declare_parameter("wait_for_nodes", Parameter.Type.STRING_ARRAY)
+        self.declare_parameter("startup_timeout_s", 30.0)
+        self.declare_parameter("lockstep_timeout_s", 10.0)
+        self.declare_parameter("command_timeout_s", 0.1)
+        self.declare_parameter("fallback_hold_s", 1.0)
+        p = self.get_parameter
+        path = p("scenario").value
+        if not path:
+            raise ValueError("sim_node: parameter scenario (a scenario file) is required")
+        self.mode = p("mode").value
+        if self.mode not in ls.MODES:
+            raise ValueError(f"sim_node: parameter mode must be one of {ls.MODES}, got {self.mode!r}")
+        self.scenario = load_scenario(path)
+        duration = float(p("duration_s").value)
+        if duration < 0.0:
+            raise ValueError(f"sim_node: parameter duration_s must be >= 0 s, got {duration}")
+        self.duration_s = duration or self.scenario.duration_s
+        self.run_dir = p("run_dir").value
+        self.wait_for_nodes = list(
+            self.get_parameter_or("wait_for_nodes", Parameter("wait_for_nodes", value=[])).value or []
+        )
+        self.startup_timeout_s = float(p("startup_timeout_s").value)
+        self.lockstep_timeout_s = float(p("lockstep_timeout_s").value)
+        self.command_timeout_s = float(p("command_timeout_s").value)
+        self.fallback_hold_s = float(p("fallback_hold_s").value)
+
+        t0 = time.perf_counter()
+        self.loop = build_loop(self.scenario)  # the embedded runner's testbed and adapters
+        self.tb = self.loop.testbed
+        self.setup_s = time.perf_counter() - t0
+        self.compile_s = self._warm_up()
+        self.n = self.tb.n_vehicles
+        self.steps = self.loop.rates.physics_steps_per_adaptation(self.tb.params.physics_step_s)
+        self.adapt_dt = self.steps * self.tb.params.physics_step_s
+        rec = self.scenario.record
+        self.schedule = ls.ControllerSchedule(self.loop.rates.controller_hz, self.tb.time_s)
+        self.sample_due = ls.RatedSample(1.0 / rec.states_hz)
+        self.viewer_due = ls.RatedSample(1.0 / rec.viewer_hz)
+        self.marker_due = ls.RatedSample(1.0 / rec.markers_hz)
+        self.physics_due = ls.RatedSample(1.0 / rec.states_hz)
+        self.metrics = RunMetrics(
+            n_vehicles=self.n,
+            distance_min_m=self.scenario.controller.distance_min_m,
+            world=self.scenario.world,
+            vehicle_radius_m=self.scenario.lidar.vehicle_radius_m,
+            payload_edge_m=self.scenario.cables.payload.edge_m,
+            wind_onset_s=self.scenario.wind_onsets_s[0] if self.scenario.wind_onsets_s else None,
+        )
+
+        qos = ls.graph_qos()
+        pub = self.create_publisher
+        self.pub_clock = pub(cv.Clock, ls.CLOCK_TOPIC, qos)
+        self.pub_tick = pub(cv.LockstepTick, ls.TICK_TOPIC, qos)
+        self.pub_payload = pub(cv.Odometry, ls.PAYLOAD_TOPIC, qos)
+        self.pub_markers = pub(mk_type(), ls.MARKERS_TOPIC, qos)
+        self.pub_events = pub(String, ls.EVENTS_TOPIC, qos)
+        vt = ls.vehicle_topic
+        r = range(1, self.n + 1)
+        self.pub_state = [pub(cv.HelicopterState, vt(i, "state_compact"), qos) for i in r]
+        self.pub_odom = [pub(cv.Odometry, vt(i, "state"), qos) for i in r]
+        self.pub_force = [pub(cv.CableForce, vt(i, "cable_force_reading"), qos) for i in r]
+        self.pub_wrench = [pub(cv.WrenchStamped, vt(i, "cable_force"), qos) for i in r]
+        self.pub_cloud = [pub(cv.PointCloud2, vt(i, "lidar/points"), qos) for i in r]
+
+        self.servo_ns = [-1] * self.n
+        self.servo_cmd = self.tb.servo_cmd.copy()  # the trim commands until the first answers
+        self.servo_rx_wall = [math.nan] * self.n
+        self.v_c = np.zeros((self.n, 4))
+        self.status_ns = -1
+        self.status_s_m = 0.0
+        self.published_wall: dict[int, float] = {}
+        self.latency = LatencyStats()
+        self.missed_deadlines = [0] * self.n
+        self.sim_overruns = 0
+        self.fallback = [None] * self.n  # None or the sim time [s] the fallback engaged
+        self.hovering = [False] * self.n
+        self.events: list[dict] = []
+        for i in r:
+            self.create_subscription(cv.ServoCommand, vt(i, "servo_cmd"), self._on_servo(i - 1), qos)
+            self.create_subscription(cv.TwistStamped, vt(i, "cmd_vel"), self._on_cmd_vel(i - 1), qos)
+        self.create_subscription(cv.ControllerStatus, ls.STATUS_TOPIC, self._on_status, qos)
+
+        self._store = default_typestore()
+        s = np.linspace(0.0, self.scenario.path.length_m, PATH_MARKER_POINTS)
+        self._path_points = self.scenario.path.position(s)
+        self._static_markers_sent = False
+        self._scan_ns: int | None = None
+
+    def _warm_up(self) -> float:
+        """The embedded runner's warm-up (compiles the kernels; like it, it takes the t = 0
+        scans), plus the plain physics step the graph uses."""
+        from nsb_transport.runner import _warm_up
+
+        return _warm_up(self.loop)
+
+    # -- subscriptions -----------------------------------------------------------------------
+
+    def _on_servo(self, index: int):
+        def callback(m: cv.ServoCommand) -> None:
+            ns = cv.time_ns(m.header.stamp)
+            now = time.perf_counter()
+            if ns <= self.servo_ns[index]:
+                return
+            self.servo_ns[index] = ns
+            self.servo_cmd[index] = cv.servo_array(m)
+            self.servo_rx_wall[index] = now
+            sent = self.published_wall.get(ns)
+            if sent is not None:
+                self.latency.add(now - sent)
+
+        return callback
+
+    def _on_cmd_vel(self, index: int):
+        def callback(m: cv.TwistStamped) -> None:
+            self.v_c[index] = cv.cmd_vel_array(m)
+
+        return callback
+
+    def _on_status(self, m: cv.ControllerStatus) -> None:
+        ns = cv.time_ns(m.header.stamp)
+        if ns <= self.status_ns:
+            return
+        self.status_ns = ns
+        self.status_s_m = m.s_m
+        self.metrics.on_controller(ns / cv.NS_PER_S, cv.status_metrics_view(m, self.n))
+
+    # -- publishing ---------------------------------------------------------------------------
+
+    def _publish_period(self, k: int, ns: int, controller_due: bool) -> None:
+        tb = self.tb
+        t = tb.time_s
+        scans = tb.latest_scans
+        if scans and cv.stamp_ns(scans[0].stamp_s) != self._scan_ns:
+            self._scan_ns = cv.stamp_ns(scans[0].stamp_s)
+            for i, scan in enumerate(scans):
+                self.pub_cloud[i].publish(
+                    cv.cloud_msg(
+                        self._scan_ns,
+                        i + 1,
+                        scan.points_sensor,
+                        scan.range_m,
+                        scan.azimuth_rad,
+                        scan.elevation_rad,
+                    )
+                )
+        pos, vel, quat = tb.position_enu(), tb.velocity_enu(), tb.attitude_enu()
+        rates, rotor = tb.body_rates_flu(), tb.rotor_speed_rad_s()
+        states = vehicle_states(tb)
+        for i in range(self.n):
+            s = states[i]
+            self.pub_state[i].publish(
+                cv.helicopter_state_msg(
+                    ns, pos[i], vel[i], quat[i], rates[i], rotor[i],
+                    tb.heli_states[i, xk.I_A1], tb.heli_states[i, xk.I_B1],
+                    (s.roll_rad, s.pitch_rad, s.yaw_rad),
+                )
+            )  # fmt: skip
+        if controller_due or self.sample_due.due(t):
+            norm = tb.cable_force_norm_n()
+            for i in range(self.n):
+                self.pub_force[i].publish(cv.cable_force_msg(ns, tb.cable_force_enu[i], norm[i], norm[i]))
+            self.pub_payload.publish(
+                cv.payload_odometry_msg(ns, tb.payload_position_enu(), tb.payload_velocity_enu())
+            )
+        if self.viewer_due.due(t):
+            for i in range(self.n):
+                self.pub_odom[i].publish(
+                    cv.vehicle_odometry_msg(ns, i + 1, pos[i], quat[i], vel[i], rates[i])
+                )
+                self.pub_wrench[i].publish(cv.wrench_msg(ns, tb.cable_force_enu[i]))
+        if self.marker_due.due(t):
+            self.pub_markers.publish(self._markers_bytes(ns))
+        self.pub_clock.publish(cv.clock_msg(ns))
+        self.published_wall[ns] = time.perf_counter()
+        self.published_wall.pop(ns - 200 * round(self.adapt_dt * cv.NS_PER_S), None)
+        self.pub_tick.publish(cv.tick_msg(ns, k, controller_due, self._scan_ns))
+
+    def _markers_bytes(self, ns: int) -> bytes:
+        """/markers as CDR bytes built by the bag layer's marker code (rosbags)."""
+        tb = self.tb
+        stamp = divmod(ns, cv.NS_PER_S)
+        c = tb.cables
+        joints = tb.joint_position_enu()[:, None, :]
+        payload = np.broadcast_to(c.payload_pos_enu, (self.n, 1, 3))
+        chains = np.concatenate((joints, c.mass_pos_enu, payload), axis=1)
+        markers = mk.cable_markers(chains, stamp, self._store)
+        markers.append(
+            mk.payload_marker(c.payload_pos_enu, self.scenario.cables.payload.edge_m, stamp, self._store)
+        )
+        if not self._static_markers_sent:
+            markers.append(mk.path_marker(self._path_points, self._store))
+            markers += mk.box_markers(self.scenario.world.boxes, self._store)
+            markers += mk.cylinder_markers(self.scenario.world.cylinders, self._store)
+            self._static_markers_sent = True
+        array = mk.marker_array(markers, self._store)
+        return bytes(self._store.serialize_cdr(array, "visualization_msgs/msg/MarkerArray"))
+
+    def _event(self, kind: str, vehicle: int, detail: str) -> None:
+        event = {"t_s": self.tb.time_s, "vehicle": vehicle, "event": kind, "detail": detail}
+        self.events.append(event)
+        self.get_logger().warning(f"t = {self.tb.time_s:.3f} s, vehicle {vehicle}: {kind}: {detail}")
+        self.pub_events.publish(String(data=json.dumps(event)))
+
+    # -- the run ------------------------------------------------------------------------------
+
+    def _wanted_subscriptions(self) -> list[tuple[str, str]]:
+        wanted = []
+        for name in self.wait_for_nodes:
+            topics = (
+                ls.graph_topics(self.n) if name == ls.RECORDER_NODE else ls.subscriptions_of(name, self.n)
+            )
+            wanted += [(name, t) for t in topics]
+        return wanted
+
+    def run(self, executor) -> int:
+        """Wait for the graph, run the scenario, write the summary; exit status as the embedded
+        CLI's (0 complete, 3 diverged, 130 interrupted, 1 a node stopped answering)."""
+        publishers = [ls.vehicle_topic(i, "servo_cmd") for i in range(1, self.n + 1)]
+        if ls.CONTROLLER_NODE in self.wait_for_nodes:
+            publishers.append(ls.STATUS_TOPIC)
+        ls.wait_for_graph(self, executor, self._wanted_subscriptions(), publishers, self.startup_timeout_s)
+        self.get_logger().info(f"graph up: {self.scenario.name}, {self.mode}, {self.duration_s:g} s")
+        error, complete = None, False
+        t_start = time.perf_counter()
+        try:
+            complete = self._run_periods(executor)
+        except KeyboardInterrupt:
+            error = "interrupted"
+        except SimulationDivergedError as exc:
+            error = str(exc)
+        except TimeoutError as exc:
+            error = str(exc)
+            self.get_logger().error(error)
+        wall_s = time.perf_counter() - t_start
+        ns = cv.stamp_ns(self.tb.time_s)
+        self.pub_tick.publish(cv.tick_msg(ns, 0, False, self._scan_ns, final=True))
+        self.summary = self._summary(complete, error, wall_s)
+        if self.run_dir:
+            out = Path(self.run_dir, "summary.json")
+            out.write_text(json.dumps(self.summary, indent=2, default=_json_default, allow_nan=False))
+        if error == "interrupted":
+            return 130
+        if error is not None:
+            return 3 if error.startswith("simulation stopped") else 1
+        return 0
+
+    def _run_periods(self, executor) -> bool:
+        tb = self.tb
+        end_s = tb.time_s + self.duration_s - 1e-9
+        period_ns = round(self.adapt_dt * cv.NS_PER_S)
+        ends_at_path_end = self.scenario.ends_at_path_end
+        path_length = self.scenario.path.length_m
+        wall_next = time.perf_counter()
+        k = 0
+        while tb.time_s < end_s:
+            t = tb.time_s
+            ns = cv.stamp_ns(t)
+            due = self.schedule.due(t)
+            self._publish_period(k, ns, due)
+            if self.mode == "lockstep":
+                self._wait_answers(executor, ns, due)
+                cmd = self.servo_cmd
+            else:
+                wall_next += self.adapt_dt
+                if time.perf_counter() > wall_next:
+                    self.sim_overruns += 1
+                while (remaining := wall_next - time.perf_counter()) > 0.0:
+                    executor.spin_once(timeout_sec=remaining)
+                cmd = self._realtime_commands(ns, period_ns)
+            tb.step(cmd, n_steps=self.steps)
+            if self.physics_due.due(tb.time_s):
+                self.metrics.on_physics(
+                    tb.time_s, tb.position_enu(), tb.cables.mass_pos_enu, tb.payload_position_enu()
+                )
+            k += 1
+            if ends_at_path_end and path_length - self.status_s_m < END_OF_PATH_TOLERANCE_M:
+                return True
+        return not ends_at_path_end
+
+    def _wait_answers(self, executor, ns: int, due: bool) -> None:
+        deadline = time.monotonic() + self.lockstep_timeout_s
+        while min(self.servo_ns) < ns or (due and self.status_ns < ns):
+            executor.spin_once(timeout_sec=0.5)
+            if time.monotonic() > deadline:
+                late = [i + 1 for i in range(self.n) if self.servo_ns[i] < ns]
+                raise TimeoutError(
+                    f"lockstep period at t = {ns / cv.NS_PER_S:.3f} s: no answer within "
+                    f"{self.lockstep_timeout_s:g} s (servo commands of vehicles {late}"
+                    f"{', controller status' if due and self.status_ns < ns else ''})"
+                )
+
+    def _realtime_commands(self, ns: int, period_ns: int) -> np.ndarray:
+        """Newest commands; a missed deadline when a vehicle's newest command is not the answer
+        to this period's state; the fallback for vehicles whose commands stopped."""
+        now = time.perf_counter()
+        cmd = self.servo_cmd.copy()
+        states = None
+        for i in range(self.n):
+            if self.servo_ns[i] < ns:
+                self.missed_deadlines[i] += 1
+            silent_s = now - self.servo_rx_wall[i] if self.servo_ns[i] >= 0 else now - self._first_wall(now)
+            if self.fallback[i] is None:
+                if silent_s > self.command_timeout_s + (0.0 if self.servo_ns[i] >= 0 else 1.0):
+                    self.fallback[i] = self.tb.time_s
+                    states = states or vehicle_states(self.tb)
+                    self.loop.adapters[i].reset(states[i])
+                    self._event(
+                        "servo_timeout", i + 1,
+                        f"no servo command for {silent_s * 1e3:.0f} ms: holding v_c "
+                        f"{np.round(self.v_c[i], 3).tolist()} for {self.fallback_hold_s:g} s, then hover",
+                    )  # fmt: skip
+            elif silent_s < self.command_timeout_s:
+                self.fallback[i] = None
+                self.hovering[i] = False
+                self._event("servo_resumed", i + 1, "servo commands again: fallback off")
+            if self.fallback[i] is not None:
+                held = self.tb.time_s - self.fallback[i] < self.fallback_hold_s
+                if not held and not self.hovering[i]:
+                    self.hovering[i] = True
+                    self._event(
+                        "hover", i + 1, f"fallback: v_c held {self.fallback_hold_s:g} s, now hovering"
+                    )
+                states = states or vehicle_states(self.tb)
+                v_c = np.zeros(4) if self.hovering[i] else self.v_c[i]
+                cmd[i] = self.loop.adapters[i].update(v_c, states[i], self.adapt_dt)
+        return cmd
+
+    def _first_wall(self, now: float) -> float:
+        if not hasattr(self, "_wall_start"):
+            self._wall_start = now
+        return self._wall_start
+
+    def _summary(self, complete: bool, error: str | None, wall_s: float) -> dict:
+        sc = self.scenario
+        tb = self.tb
+        length = sc.path.length_m
+        summary = self.metrics.summary(
+            complete=complete,
+            sim_time_s=tb.time_s,
+            wall_time_s=wall_s + self.compile_s,
+            path_progress=self.status_s_m / length,
+            compile_time_s=self.compile_s,
+            path_points_m=sc.path.position(np.linspace(0.0, length, PATH_SUMMARY_POINTS)),
+        )
+        summary["scenario"] = sc.name
+        summary["error"] = error
+        summary["setup_time_s"] = self.setup_s
+        summary["rates_hz"] = {
+            "physics": 1.0 / tb.params.physics_step_s,
+            "adaptation": self.loop.rates.adaptation_hz,
+            "controller": self.loop.rates.controller_hz,
+            "lidar": sc.lidar.rate_hz,
+        }
+        summary["record_hz"] = {
+            "states": sc.record.states_hz,
+            "viewer": sc.record.viewer_hz,
+            "scans": sc.record.scans_hz,
+            "markers": sc.record.markers_hz,
+        }
+        graph = {
+            "mode": self.mode,
+            "real_time_factor": tb.time_s / wall_s if wall_s > 0.0 else None,
+            "fallback_events": self.events,
+        }
+        if self.mode == "realtime":
+            graph |= {
+                "state_to_servo_latency_ms": self.latency.percentiles_ms(),
+                "missed_deadlines": self.missed_deadlines,
+                "periods": int(round(tb.time_s / self.adapt_dt)),
+                "sim_overruns": self.sim_overruns,
+            }
+        summary["graph"] = graph
+        return summary
+
+
+def mk_type() -> type:
+    """visualization_msgs/MarkerArray (published as serialised bytes)."""
+    from visualization_msgs.msg import MarkerArray
+
+    return MarkerArray
+
+
+def _json_default(value: object) -> object:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``sim_node``: run the scenario (``--ros-args -p scenario:=FILE ...``)."""
+    from rclpy.experimental import EventsExecutor
+
+    rclpy.init(args=args)
+    try:
+        node = SimNode()
+    except ValueError as exc:
+        print(f"sim_node: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = EventsExecutor()
+    executor.add_node(node)
+    try:
+        status = node.run(executor)
+    except KeyboardInterrupt:
+        status = 130
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

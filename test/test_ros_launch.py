@@ -1,0 +1,110 @@
+"""The node graph as separate processes (issue 5): a lockstep run end to end against the embedded
+runner, and an adaptation node killed mid-run in real time."""
+
+import dataclasses
+import io
+import json
+import os
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+pytest.importorskip("nsb_transport_msgs.msg")
+
+from nsb_ros import launch  # noqa: E402
+from nsb_transport.bag import read_run  # noqa: E402
+from nsb_transport.runner import run_scenario  # noqa: E402
+from nsb_transport.scenario import load_scenario  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = ROOT / "scenarios" / "hover_unequal_load.yaml"
+DOMAIN = 160 + os.getpid() % 30  # this run's ROS_DOMAIN_ID base; each test adds its own offset
+
+
+def _launch(run_dir: Path, domain: int, mode: str, duration_s: float, **kw) -> launch.Graph:
+    run_dir.mkdir(parents=True)
+    return launch.start_graph(SCENARIO, run_dir, mode=mode, domain_id=domain, duration_s=duration_s, **kw)
+
+
+def _ns(stamps_s: np.ndarray) -> np.ndarray:
+    return np.round(stamps_s * 1e9).astype(np.int64)
+
+
+def test_lockstep_launch_records_every_topic_and_equals_the_embedded_runner(tmp_path):
+    duration = 0.6
+    run_dir = tmp_path / "graph"
+    graph = _launch(run_dir, DOMAIN, "lockstep", duration, compose_adaptation=True)
+    try:
+        assert launch.supervise(graph, drain_s=0.5) == 0
+    finally:
+        codes = graph.stop()
+    assert all(code == 0 for code in codes.values()), codes
+    summary = launch.finish_run(run_dir, record=True, plot=False)
+    assert summary["complete"] and summary["graph"]["mode"] == "lockstep"
+    assert (run_dir / "summary.json").exists() and (run_dir / "bag" / "metadata.yaml").exists()
+
+    bag = read_run(run_dir / "bag")
+    periods = round(duration / 0.002)
+    sc = load_scenario(SCENARIO)
+    for i in range(1, 5):
+        for topic in ("state_compact", "servo_cmd"):
+            series = bag[f"/uav{i}/{topic}"]
+            assert len(series) == periods and np.all(np.diff(_ns(series.stamp_s)) == 2_000_000)
+        assert len(bag[f"/uav{i}/cmd_vel"]) == int(np.ceil(duration * 60 - 1e-9))
+        assert len(bag[f"/uav{i}/state"]) == round(duration * sc.record.viewer_hz)
+        assert len(bag[f"/uav{i}/lidar/points"]) == int(np.ceil(duration * sc.lidar.rate_hz - 1e-9))
+    assert len(bag["/clock"]) == periods
+    assert len(bag["/controller/status"]) == len(bag["/uav1/cmd_vel"])
+    assert len(bag["/markers"]) == int(np.ceil(duration * sc.record.markers_hz - 1e-9))
+    assert summary["message_counts"]["/uav1/state_compact"] == periods
+
+    embedded = tmp_path / "embedded"
+    run_scenario(
+        dataclasses.replace(sc, duration_s=duration), embedded, plot=False, progress_stream=io.StringIO()
+    )
+    ref = read_run(embedded / "bag")
+    for topic in ["/payload/state"] + [f"/uav{i}/state_compact" for i in range(1, 5)]:
+        _, ia, ib = np.intersect1d(_ns(ref[topic].stamp_s), _ns(bag[topic].stamp_s), return_indices=True)
+        assert len(ia) >= len(ref[topic]) - 1  # the embedded bag's samples, but its last
+        for name in ("position_m", "velocity_m_s"):
+            assert np.abs(ref[topic][name][ia] - bag[topic][name][ib]).max() < 1e-9
+
+
+@pytest.mark.xfail(
+    reason="2-core machine: the graph's real-time mode runs late (p50 state->servo ~70 ms, every "
+    "vehicle times out), so the fallback engages for all vehicles, not only the killed one",
+    strict=False,
+)
+def test_killed_adaptation_node_in_real_time_falls_back_and_the_run_ends_cleanly(tmp_path):
+    run_dir = tmp_path / "rt"
+    graph = _launch(run_dir, DOMAIN + 1, "realtime", 4.0, sim_params={"fallback_hold_s": 0.5})
+    try:
+        deadline = time.monotonic() + 60.0
+        while "graph up" not in graph.logs["/sim"].read_text():
+            assert time.monotonic() < deadline and graph.processes["/sim"].poll() is None
+            time.sleep(0.1)
+        time.sleep(1.0)
+        graph.processes["/uav2/adaptation"].send_signal(signal.SIGKILL)
+        assert launch.supervise(graph, drain_s=0.5) == 0
+    finally:
+        codes = graph.stop()
+    assert codes["/sim"] == 0 and codes["/recorder"] == 0
+    summary = json.loads((run_dir / "summary.json").read_text())
+    events = summary["graph"]["fallback_events"]
+    assert [e["event"] for e in events if e["vehicle"] == 2][:2] == ["servo_timeout", "hover"]
+    assert all(e["vehicle"] == 2 for e in events)
+    assert summary["graph"]["state_to_servo_latency_ms"]["count"] > 0
+    assert summary["error"] is None
+    bag = read_run(run_dir / "bag")  # readable
+    assert len(bag["/sim/events"]) == len(events)
+    killed_at = events[0]["t_s"]
+    # The other vehicles' commands go on to the end; vehicle 2's stop at the kill.
+    assert bag["/uav1/servo_cmd"].stamp_s[-1] > killed_at + 1.0
+    assert bag["/uav2/servo_cmd"].stamp_s[-1] < killed_at
+    # Flown by the fallback, vehicle 2 stays near its place (hover, no divergence).
+    pos = bag["/uav2/state_compact"]["position_m"]
+    assert np.abs(pos[-1] - pos[0]).max() < 1.0

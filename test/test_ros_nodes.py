@@ -1,0 +1,172 @@
+"""The graph's nodes in one process (issue 5): topics, types, rates, namespaces, parameters, under
+a SingleThreadedExecutor and the EventsExecutor, and lockstep equal to the embedded loop."""
+
+import itertools
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+pytest.importorskip("nsb_transport_msgs.msg")
+
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.experimental import EventsExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+
+from adaptation_node.adaptation_node import AdaptationNode  # noqa: E402
+from controller_node.controller_node import ControllerNode  # noqa: E402
+from nsb_ros import convert as cv  # noqa: E402
+from nsb_ros import lockstep as ls  # noqa: E402
+from nsb_transport.bag import decode_scan  # noqa: E402
+from nsb_transport.runner import build_loop  # noqa: E402
+from nsb_transport.scenario import load_scenario  # noqa: E402
+from sim_node.sim_node import SimNode  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = str(ROOT / "scenarios" / "hover_unequal_load.yaml")
+RUN_S = 0.2
+N = 4
+_DOMAINS = itertools.count(100 + 10 * (os.getpid() % 10))  # one ROS_DOMAIN_ID per test
+
+
+@pytest.fixture
+def context():
+    ctx = rclpy.Context()
+    domain = next(_DOMAINS)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    rclpy.init(context=ctx, domain_id=domain)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+def _param(name, value):
+    return Parameter(name, value=value)
+
+
+def _graph(ctx, executor_cls):
+    sc = [_param("scenario", SCENARIO)]
+    waited = [ls.CONTROLLER_NODE] + [ls.adaptation_node_name(i) for i in range(1, N + 1)]
+    sim = SimNode(
+        context=ctx,
+        parameter_overrides=sc
+        + [_param("duration_s", RUN_S), _param("wait_for_nodes", waited), _param("startup_timeout_s", 10.0)],
+    )
+    controller = ControllerNode(context=ctx, parameter_overrides=sc)
+    # Vehicles 1..3 from their namespace, vehicle 4 from its parameter.
+    adapters = [AdaptationNode(f"/uav{i}", context=ctx, parameter_overrides=sc) for i in range(1, N)]
+    adapters.append(AdaptationNode(f"/uav{N}", N, context=ctx, parameter_overrides=sc))
+    probe = rclpy.create_node("probe", context=ctx)
+    received: dict[str, list] = {}
+
+    def keep(topic):
+        return lambda m: received.setdefault(topic, []).append(m)
+
+    qos = ls.graph_qos()
+    for topic, msg_type in [
+        (ls.vehicle_topic(1, "state_compact"), cv.HelicopterState),
+        (ls.vehicle_topic(2, "servo_cmd"), cv.ServoCommand),
+        (ls.vehicle_topic(4, "servo_cmd"), cv.ServoCommand),
+        (ls.vehicle_topic(3, "cmd_vel"), cv.TwistStamped),
+        (ls.vehicle_topic(1, "lidar/points"), cv.PointCloud2),
+        (ls.vehicle_topic(1, "state"), cv.Odometry),
+        (ls.STATUS_TOPIC, cv.ControllerStatus),
+        (ls.CLOCK_TOPIC, cv.Clock),
+    ]:
+        probe.create_subscription(msg_type, topic, keep(topic), qos)
+    executor = executor_cls(context=ctx)
+    nodes = [sim, controller, *adapters, probe]
+    for node in nodes:
+        executor.add_node(node)
+    return sim, controller, adapters, probe, executor, nodes, received
+
+
+@pytest.mark.parametrize("executor_cls", [SingleThreadedExecutor, EventsExecutor])
+def test_lockstep_graph_in_one_process_equals_the_embedded_loop(context, executor_cls):
+    sim, controller, adapters, probe, executor, nodes, received = _graph(context, executor_cls)
+    try:
+        assert sim.run(executor) == 0
+        for _ in range(20):  # let the probe take the last messages
+            executor.spin_once(timeout_sec=0.01)
+        # Namespaces and vehicles.
+        assert [a.get_fully_qualified_name() for a in adapters] == [
+            ls.adaptation_node_name(i) for i in range(1, 5)
+        ]
+        assert [a.vehicle for a in adapters] == [1, 2, 3, 4]
+        assert all(n.get_parameter("use_sim_time").value for n in (controller, *adapters))
+        # Topic types as the graph sees them.
+        types = dict(probe.get_topic_names_and_types())
+        assert types["/uav1/state_compact"] == ["nsb_transport_msgs/msg/HelicopterState"]
+        assert types["/uav2/servo_cmd"] == ["nsb_transport_msgs/msg/ServoCommand"]
+        assert types["/uav3/cmd_vel"] == ["geometry_msgs/msg/TwistStamped"]
+        assert types["/uav1/lidar/points"] == ["sensor_msgs/msg/PointCloud2"]
+        assert types["/lockstep/tick"] == ["nsb_transport_msgs/msg/LockstepTick"]
+        # Rates: states and servo commands every 2 ms period, v_c and status at 60 Hz.
+        periods = round(RUN_S / 0.002)
+        stamps = np.array([cv.time_ns(m.header.stamp) for m in received["/uav1/state_compact"]])
+        assert len(stamps) == periods and np.all(np.diff(stamps) == 2_000_000)
+        for topic in ("/uav2/servo_cmd", "/uav4/servo_cmd"):
+            servo = np.array([cv.time_ns(m.header.stamp) for m in received[topic]])
+            assert np.array_equal(servo, stamps)  # one answer per period, stamped with its state
+        cmd = np.array([cv.time_ns(m.header.stamp) for m in received["/uav3/cmd_vel"]]) / 1e9
+        assert len(cmd) == math.ceil(RUN_S * 60 - 1e-9)
+        assert np.all(np.isin(np.round(np.diff(cmd), 9), [0.016, 0.018]))
+        assert len(received["/controller/status"]) == len(cmd)
+        assert len(received["/uav1/state"]) == round(RUN_S * sim.scenario.record.viewer_hz)
+        assert len(received["/clock"]) == periods
+        # LiDAR clouds carry float64 ranges and stay readable by the bag layer's decoder.
+        lidar_hz = sim.scenario.lidar.rate_hz
+        clouds = received["/uav1/lidar/points"]
+        assert len(clouds) == math.ceil(RUN_S * lidar_hz - 1e-9)  # at 0, 1/rate, ... before the end
+        rng, az, el = cv.cloud_scan(clouds[-1])
+        assert rng.dtype == np.float64 and len(rng) == clouds[-1].width > 0
+        assert np.allclose(rng, np.linalg.norm(decode_scan(clouds[-1]).points_m, axis=1), atol=1e-3)
+
+        loop = build_loop(load_scenario(SCENARIO))
+        loop.run(RUN_S, sample_period_s=0.01)
+        assert np.abs(loop.testbed.heli_states - sim.tb.heli_states).max() < 1e-9
+        assert np.abs(loop.testbed.payload_position_enu() - sim.tb.payload_position_enu()).max() < 1e-9
+        assert controller.updates == len(cmd)
+    finally:
+        executor.shutdown()
+        for node in nodes:
+            node.destroy_node()
+
+
+def test_parameters_are_checked(context):
+    with pytest.raises(ValueError, match="scenario"):
+        AdaptationNode("/uav1", context=context)
+    with pytest.raises(ValueError, match="vehicle"):
+        AdaptationNode(context=context, parameter_overrides=[_param("scenario", SCENARIO)])
+    with pytest.raises(ValueError, match="vehicle must be in 1..4"):
+        AdaptationNode("/uav7", context=context, parameter_overrides=[_param("scenario", SCENARIO)])
+    with pytest.raises(ValueError, match="mode"):
+        ControllerNode(
+            context=context, parameter_overrides=[_param("scenario", SCENARIO), _param("mode", "fast")]
+        )
+
+
+def test_messages_carry_the_library_numbers_exactly():
+    state = cv.helicopter_state_msg(
+        123_000_000, [1.0, 2.0, 3.0], [0.1, 0.2, 0.3], [1.0, 0.0, 0.0, 0.0], [0.01, 0.02, 0.03], 167.0,
+        0.001, -0.002, (0.1 / 3.0, -math.pi / 7.0, 2.0 / 3.0),
+    )  # fmt: skip
+    vs = cv.vehicle_state(state)
+    assert (vs.roll_rad, vs.pitch_rad, vs.yaw_rad) == (0.1 / 3.0, -math.pi / 7.0, 2.0 / 3.0)
+    assert cv.time_ns(state.header.stamp) == 123_000_000
+    servo = np.array([0.1 / 3.0, -0.05, 0.02, 0.3, 167.0])
+    assert np.array_equal(cv.servo_array(cv.servo_msg(0, 1, servo, 1)), servo)
+    v_c = np.array([1.0 / 3.0, -2.0 / 7.0, 0.5, math.pi / 100.0])
+    assert np.array_equal(cv.cmd_vel_array(cv.cmd_vel_msg(0, v_c)), v_c)
+    rng = np.array([1.0 / 3.0, 7.123456789012345])
+    az, el = np.array([0.1, -0.2]) / 3.0, np.array([0.05, 0.0])
+    pts = np.column_stack((rng * np.cos(az), rng * np.sin(az), np.zeros(2)))
+    cloud = cv.cloud_msg(0, 1, pts, rng, az, el)
+    out = cv.cloud_scan(cloud)
+    assert all(np.array_equal(a, b) for a, b in zip(out, (rng, az, el), strict=True))
+    schedule = ls.ControllerSchedule(60.0)
+    due = [k * 0.002 for k in range(100) if schedule.due(k * 0.002)]
+    # The first 2 ms tick at or after j/60 s, as the embedded loop runs it.
+    assert np.allclose(due, [math.ceil(j / 60.0 / 0.002 - 1e-6) * 0.002 for j in range(12)], atol=1e-12)
