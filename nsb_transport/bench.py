@@ -61,8 +61,11 @@ class BenchResult:
         return self.wall_s / (self.sim_s / 0.001) * 1e6
 
 
-def run_config(n_vehicles: int, n_masses: int, sim_s: float, segment_s: float) -> BenchResult:
-    """Time ``sim_s`` [s] of simulated hover for one configuration."""
+def run_config(
+    n_vehicles: int, n_masses: int, sim_s: float, segment_s: float, chunk_steps: int = 2
+) -> BenchResult:
+    """Time ``sim_s`` [s] of simulated hover for one configuration, ``chunk_steps`` physics
+    steps per ``Testbed.step`` call (2: as a 500 Hz adaptation stage in Python drives it)."""
     t0 = time.perf_counter()
     cable = CableParams(n_masses=n_masses)
     # Every formation on the circle of the paper's 4 m square (circumradius 2 sqrt 2 m).
@@ -76,7 +79,7 @@ def run_config(n_vehicles: int, n_masses: int, sim_s: float, segment_s: float) -
     testbed.step(n_steps=2)  # compile (or load from the cache) before timing
     setup_s = time.perf_counter() - t0
     steps_per_segment = max(1, round(segment_s / testbed.params.physics_step_s))
-    chunk = 2  # steps per call, as the 500 Hz adaptation stage will drive it
+    chunk = chunk_steps
     total_steps = round(sim_s / testbed.params.physics_step_s)
     done = 0
     wall = 0.0
@@ -130,6 +133,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sim-seconds", type=float, default=20.0, help="simulated time per row [s]")
     parser.add_argument("--segment-seconds", type=float, default=5.0, help="restart from trim this often [s]")
     parser.add_argument("--quick", action="store_true", help="only the paper's configuration")
+    parser.add_argument(
+        "--chunk-steps",
+        type=int,
+        default=2,
+        help="physics steps per call: 2 as a 500 Hz Python adaptation stage drives it (default), "
+        "larger as the embedded runner's fused segments do",
+    )
     parser.add_argument("--cpu", type=int, default=None, help="pin to this core (default: the first allowed)")
     args = parser.parse_args(argv)
     if args.sim_seconds <= 0 or args.segment_seconds <= 0:
@@ -137,16 +147,18 @@ def main(argv: list[str] | None = None) -> int:
     allowed = sorted(os.sched_getaffinity(0))
     cpu = allowed[0] if args.cpu is None else args.cpu
     os.sched_setaffinity(0, {cpu})
+    if args.chunk_steps < 1:
+        parser.error("--chunk-steps must be >= 1")
     configs = [(4, 39)] if args.quick else [(4, 39), (2, 39), (8, 39), (4, 10), (4, 80)]
     print(
         f"nsb_transport testbed benchmark: hover at trim, LiDAR {LidarParams().rate_hz:g} Hz, "
-        f"one core (cpu {cpu})"
+        f"{args.chunk_steps} physics steps per call, one core (cpu {cpu})"
     )
     columns = ("vehicles", "masses", "substeps", "sim [s]", "wall [s]", "us/step", "RTF")
     print(" ".join(f"{c:>8}" for c in columns))
     results = []
     for n_vehicles, n_masses in configs:
-        r = run_config(n_vehicles, n_masses, args.sim_seconds, args.segment_seconds)
+        r = run_config(n_vehicles, n_masses, args.sim_seconds, args.segment_seconds, args.chunk_steps)
         results.append(r)
         print(
             f"{r.n_vehicles:>8} {r.n_masses:>6} {r.cable_substeps:>8} {r.sim_s:>8.1f} {r.wall_s:>8.2f} "

@@ -258,6 +258,7 @@ def run_scenario(
         vehicle_radius_m=scenario.lidar.vehicle_radius_m,
         payload_edge_m=scenario.cables.payload.edge_m,
         wind_onset_s=scenario.wind_onsets_s[0] if scenario.wind_onsets_s else None,
+        obstacle_names=scenario.obstacle_names,
     )
     setup_s = time.perf_counter() - t_setup
     compile_s = _warm_up(loop)

@@ -74,6 +74,7 @@ def _graph(ctx, executor_cls):
         (ls.vehicle_topic(1, "state"), cv.Odometry),
         (ls.STATUS_TOPIC, cv.ControllerStatus),
         (ls.CLOCK_TOPIC, cv.Clock),
+        (ls.TICK_TOPIC, cv.LockstepTick),
     ]:
         probe.create_subscription(msg_type, topic, keep(topic), qos)
     executor = executor_cls(context=ctx)
@@ -115,7 +116,11 @@ def test_lockstep_graph_in_one_process_equals_the_embedded_loop(context, executo
         assert np.all(np.isin(np.round(np.diff(cmd), 9), [0.016, 0.018]))
         assert len(received["/controller/status"]) == len(cmd)
         assert len(received["/uav1/state"]) == round(RUN_S * sim.scenario.record.viewer_hz)
-        assert len(received["/clock"]) == periods
+        # /clock at its 100 Hz default; a tick at every controller period, then the final one.
+        assert len(received["/clock"]) == math.ceil(RUN_S * 100 - 1e-9)
+        ticks = received["/lockstep/tick"]
+        assert [cv.time_ns(m.header.stamp) for m in ticks[:-1]] == list(np.round(cmd * 1e9).astype(int))
+        assert ticks[-1].final and not any(m.final for m in ticks[:-1])
         # LiDAR clouds carry float64 ranges and stay readable by the bag layer's decoder.
         lidar_hz = sim.scenario.lidar.rate_hz
         clouds = received["/uav1/lidar/points"]
@@ -149,17 +154,41 @@ def test_parameters_are_checked(context):
 
 
 def test_messages_carry_the_library_numbers_exactly():
-    state = cv.helicopter_state_msg(
-        123_000_000, [1.0, 2.0, 3.0], [0.1, 0.2, 0.3], [1.0, 0.0, 0.0, 0.0], [0.01, 0.02, 0.03], 167.0,
-        0.001, -0.002, (0.1 / 3.0, -math.pi / 7.0, 2.0 / 3.0),
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from nsb_ros import wire
+
+    euler = (0.1 / 3.0, -math.pi / 7.0, 2.0 / 3.0)
+    data = cv.helicopter_state_bytes(
+        123_000_000, [1.0, 2.0, 3.0], [0.1, 0.2, 0.3], [0.5, 0.5, -0.5, 0.5], [0.01, 0.02, 0.03], 167.0,
+        0.001, -0.002, euler,
     )  # fmt: skip
-    vs = cv.vehicle_state(state)
-    assert (vs.roll_rad, vs.pitch_rad, vs.yaw_rad) == (0.1 / 3.0, -math.pi / 7.0, 2.0 / 3.0)
-    assert cv.time_ns(state.header.stamp) == 123_000_000
-    servo = np.array([0.1 / 3.0, -0.05, 0.02, 0.3, 167.0])
-    assert np.array_equal(cv.servo_array(cv.servo_msg(0, 1, servo, 1)), servo)
-    v_c = np.array([1.0 / 3.0, -2.0 / 7.0, 0.5, math.pi / 100.0])
-    assert np.array_equal(cv.cmd_vel_array(cv.cmd_vel_msg(0, v_c)), v_c)
+    # The bytes are a HelicopterState to rclpy, with the quaternion's scalar where ROS puts it.
+    msg = deserialize_message(data, cv.HelicopterState)
+    assert (msg.orientation.w, msg.orientation.y, msg.flap_b1_rad) == (0.5, -0.5, -0.002)
+    assert msg.header.frame_id == "world" and cv.time_ns(msg.header.stamp) == 123_000_000
+    # Read back from the template's bytes and from rclpy's own serialisation alike.
+    codec = wire.helicopter_state()
+    for raw in (data, serialize_message(msg)):
+        vs = cv.vehicle_state(codec.unpack(raw))
+        assert (vs.roll_rad, vs.pitch_rad, vs.yaw_rad) == euler
+        assert vs.position_m == (1.0, 2.0, 3.0) and vs.rotor_speed_rad_s == 167.0
+    # Another frame id changes the size: rclpy deserialises it instead.
+    msg.header.frame_id = "map_frame"
+    assert wire.stamp_of(codec.unpack(serialize_message(msg))) == 123_000_000
+    servo = [0.1 / 3.0, -0.05, 0.02, 0.3, 167.0]
+    servo_msg = deserialize_message(cv.servo_bytes(0, 2, servo, 1), cv.ServoCommand)
+    assert servo_msg.header.frame_id == "uav2/base_link" and servo_msg.mode == 1
+    assert np.array_equal(cv.servo_array(wire.servo_command(2).unpack(serialize_message(servo_msg))), servo)
+    v_c = [1.0 / 3.0, -2.0 / 7.0, 0.5, math.pi / 100.0]
+    twist = deserialize_message(cv.cmd_vel_bytes(0, v_c), cv.TwistStamped)
+    assert twist.twist.angular.z == v_c[3] and twist.twist.angular.x == 0.0
+    assert np.array_equal(cv.cmd_vel_array(wire.twist_stamped().unpack(cv.cmd_vel_bytes(0, v_c))), v_c)
+    odom = deserialize_message(
+        cv.vehicle_odometry_bytes(0, 1, [0, 0, 0], [0.0, 0, 0, 1.0], [1.0, 0, 0], [0] * 3), cv.Odometry
+    )
+    assert odom.child_frame_id == "uav1/base_link"
+    assert np.allclose([odom.twist.twist.linear.x, odom.twist.twist.linear.y], [-1.0, 0.0])  # yaw 180 deg
     rng = np.array([1.0 / 3.0, 7.123456789012345])
     az, el = np.array([0.1, -0.2]) / 3.0, np.array([0.05, 0.0])
     pts = np.column_stack((rng * np.cos(az), rng * np.sin(az), np.zeros(2)))

@@ -219,6 +219,8 @@ class RunMetrics:
     steady_after_change_s: load shares count as steady this long [s] after each rho change (and
         after the start); default 10.0 (about ten time constants of the altitude loop of (7)).
     thresholds: the pass/fail thresholds of ``checks``.
+    obstacle_names: a label per obstacle of ``world.obstacles`` for the summary (default
+        "obstacle k").
 
     Feed ``on_controller`` at the controller rate and ``on_physics`` at the physics-sampling rate,
     in increasing time; call ``summary`` at the end (also after an interruption).
@@ -236,6 +238,7 @@ class RunMetrics:
         obstacle_margin_s: float = 5.0,
         steady_after_change_s: float = 10.0,
         thresholds: ResultThresholds = ResultThresholds(),  # noqa: B008  (frozen, immutable)
+        obstacle_names: tuple[str, ...] | None = None,
     ) -> None:
         if int(n_vehicles) != n_vehicles or n_vehicles < 1:
             raise ValueError(f"RunMetrics: n_vehicles must be an integer >= 1, got {n_vehicles!r}")
@@ -255,6 +258,11 @@ class RunMetrics:
             steady_after_change_s, "steady_after_change_s", allow_zero=True
         )
         self.thresholds = thresholds
+        if obstacle_names is not None and len(obstacle_names) != len(world.obstacles):
+            raise ValueError(
+                f"obstacle_names: {len(obstacle_names)} names for {len(world.obstacles)} obstacles"
+            )
+        self.obstacle_names = obstacle_names
 
         # Controller-rate samples (kept: a 300 s run at 60 Hz is 18000 rows).
         self._t: list[float] = []
@@ -292,6 +300,9 @@ class RunMetrics:
             k = int(np.argmin(distance_xy_m))
             if distance_xy_m[k] < self._min_xy:
                 self._min_xy, self._min_xy_t = float(distance_xy_m[k]), float(t_s)
+
+    def _obstacle_name(self, k: int) -> str:
+        return self.obstacle_names[k] if self.obstacle_names else f"obstacle {k + 1}"
 
     def on_controller(self, t_s: float, status: StatusLike) -> None:
         """One controller update at sim time ``t_s`` [s]: path error [m], formation error (n,)
@@ -458,7 +469,7 @@ class RunMetrics:
         }
         obstacles = [
             {
-                "name": f"obstacle {k + 1}",
+                "name": self._obstacle_name(k),
                 "kind": "box" if isinstance(obstacle, Box) else "cylinder",
                 **{cls: self._clearance[k, c] for c, cls in enumerate(BODY_CLASSES)},
             }
