@@ -195,9 +195,8 @@ class Progress:
     """One-line progress bar on a terminal (sim time, real-time factor, path progress); silent
     when the stream is not a tty."""
 
-    def __init__(self, stream: TextIO, duration_s: float, enabled: bool | None = None) -> None:
+    def __init__(self, stream: TextIO, enabled: bool | None = None) -> None:
         self.stream = stream
-        self.duration_s = duration_s
         self.enabled = stream.isatty() if enabled is None else enabled
         self._last_wall = 0.0
         self._start = time.perf_counter()
@@ -262,9 +261,7 @@ def run_scenario(
     )
     setup_s = time.perf_counter() - t_setup
     compile_s = _warm_up(loop)
-    progress = Progress(
-        progress_stream or sys.stderr, scenario.duration_s, None if progress_stream is None else True
-    )
+    progress = Progress(progress_stream or sys.stderr, None if progress_stream is None else True)
     path_length = scenario.path.length_m
     physics_sample_s = 1.0 / scenario.record.states_hz
     state = {"next_physics_s": 0.0, "s_m": 0.0, "done": False}
