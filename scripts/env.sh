@@ -23,8 +23,8 @@ if [[ ! -f "$STAMP" ]] || [[ "$(cat "$STAMP")" != "$WANTED" ]]; then
     done
     echo "$WANTED" > "$STAMP"
 fi
-# nsb_transport_msgs: CMake (ament_cmake, rosidl) configured against the wheels in the venv and
-# installed into it; rebuilt only when its sources or the installed packages changed.
+# nsb_transport_msgs: CMake (the pinned PyPI cmake; ament_cmake, rosidl) configured against the
+# wheels in the venv and installed into it (needs the machine's C/C++ compiler and make); rebuilt only when its sources or the installed packages changed.
 MSG_SRC="$ROOT/msg_defs/nsb_transport_msgs"
 MSG_BUILD="$VENV/build/nsb_transport_msgs"
 MSG_STAMP="$VENV/.msgs-stamp"
@@ -33,11 +33,11 @@ if [[ ! -f "$MSG_STAMP" ]] || [[ "$(cat "$MSG_STAMP")" != "$MSG_WANTED" ]]; then
     echo "nsb_transport: building the nsb_transport_msgs interface package" >&2
     mkdir -p "$MSG_BUILD"
     if ! {
-        cmake -S "$MSG_SRC" -B "$MSG_BUILD" -DCMAKE_INSTALL_PREFIX="$VENV" \
+        "$VENV/bin/cmake" -S "$MSG_SRC" -B "$MSG_BUILD" -DCMAKE_INSTALL_PREFIX="$VENV" \
             -DPython3_EXECUTABLE="$VENV/bin/python" -DBUILD_TESTING=OFF \
             -DCMAKE_BUILD_TYPE=Release &&
-            cmake --build "$MSG_BUILD" -j "$(nproc)" &&
-            cmake --install "$MSG_BUILD"
+            "$VENV/bin/cmake" --build "$MSG_BUILD" -j "$(nproc)" &&
+            "$VENV/bin/cmake" --install "$MSG_BUILD"
     } >"$MSG_BUILD.log" 2>&1; then
         tail -n 40 "$MSG_BUILD.log" >&2
         echo "nsb_transport: building nsb_transport_msgs failed (full log: $MSG_BUILD.log)" >&2
