@@ -1,9 +1,12 @@
 """adaptation_node: one vehicle's X-Cell adaptation stage (paper VI-C) as a ROS 2 node, 500 Hz.
 
-Subscribes ``/uav{i}/state_compact``, ``/uav{i}/cmd_vel``, ``/uav{i}/cable_force_reading`` (the
-first reading sets the hover trim, as the embedded runner's) and /lockstep/tick; publishes
-``/uav{i}/servo_cmd`` stamped with the state it answers (lockstep: once the period's inputs are
-all there; real time: on every state, as an onboard loop clocked by its state estimate).
+Subscribes (raw CDR bytes, ``nsb_ros.wire``) ``/uav{i}/state_compact``, ``/uav{i}/cmd_vel``,
+``/uav{i}/cable_force_reading`` (the first reading sets the hover trim, as the embedded
+runner's; then it unsubscribes); publishes ``/uav{i}/servo_cmd`` (bytes)
+stamped with the state it answers. Lockstep: the node knows the controller schedule itself
+(``lockstep.ControllerSchedule`` on the state stamps), so it answers a state at once, or, at a
+controller tick, once the v_c of the same stamp is there. Real time: every state is answered at
+once with the newest v_c, as an onboard loop clocked by its state estimate.
 Parameters: ``scenario`` (path, required), ``mode`` (lockstep | realtime),
 ``vehicle`` (from 1; 0: from the namespace
 ``/uav{i}``), ``command_timeout_s`` (real time: v_c older than this sim time [s] is stale, 0.1),
@@ -18,21 +21,28 @@ from __future__ import annotations
 import argparse
 import re
 import sys
+import time
 
 import numpy as np
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from nsb_ros import convert as cv
 from nsb_ros import lockstep as ls
+from nsb_ros import wire
 from nsb_ros.realtime import CommandWatchdog
 from nsb_transport import frames
 from nsb_transport.bag.writer import MODE_ROTOR_SPEED
+from nsb_transport.control.adaptation import VehicleState
 from nsb_transport.control.xcell_adaptation import XCellAdaptation
 from nsb_transport.scenario import load_scenario
 from nsb_transport.sim.closed_loop import LoopRates
 from nsb_transport.vehicles.trim import hover_trim
+
+LINK_CHECK_S = 0.05  # wall-time period [s] of the check that the v_c link has matched
+END_CHECK_S = 0.5  # wall-time period [s] of the check that the simulator is gone
 
 
 class AdaptationNode(Node):
@@ -76,78 +86,114 @@ class AdaptationNode(Node):
             float(p("command_timeout_s").value), float(p("fallback_hold_s").value), start_s=0.0
         )
         self.adapter: XCellAdaptation | None = None
+        self.physics_step_s = dt
+        self.steps = LoopRates().physics_steps_per_adaptation(dt)
+        self.period_ns = round(self.adapt_dt * cv.NS_PER_S)
+        self.schedule = ls.ControllerSchedule(LoopRates().controller_hz)
         self.v_c = np.zeros(4)
         self.v_c_ns = -1
-        self.state_msg: cv.HelicopterState | None = None
+        self.state: VehicleState | None = None
         self.state_ns = -1
-        self.pending: cv.LockstepTick | None = None
+        self.waits_for_v_c = False  # lockstep: the state's period is a controller tick
         self.answered_ns = -1
         self.fallback = "ok"
-        self.finished = False
 
+        self._warm_up()
         qos = ls.graph_qos()
         vt = ls.vehicle_topic
+        self._state_codec = wire.helicopter_state()
+        self._cmd_codec = wire.twist_stamped()
+        self._force_codec = wire.cable_force()
+        self._servo_codec = wire.servo_command(i)
         self.pub_servo = self.create_publisher(cv.ServoCommand, vt(i, "servo_cmd"), qos)
-        self.create_subscription(cv.HelicopterState, vt(i, "state_compact"), self._on_state, qos)
-        self.create_subscription(cv.TwistStamped, vt(i, "cmd_vel"), self._on_cmd_vel, qos)
-        self.create_subscription(cv.CableForce, vt(i, "cable_force_reading"), self._on_force, qos)
-        self.create_subscription(cv.LockstepTick, ls.TICK_TOPIC, self._on_tick, qos)
+        sub = self.create_subscription
+        self._cmd_sub = sub(cv.TwistStamped, vt(i, "cmd_vel"), self._on_cmd_vel, qos, raw=True)
+        self._force_sub = sub(cv.CableForce, vt(i, "cable_force_reading"), self._on_force, qos, raw=True)
+        # The state subscription (what the simulator waits for) comes once the v_c link has
+        # matched: a v_c sent before would be lost and the lockstep would stall.
+        self._state_topic = vt(i, "state_compact")
+        self._state_sub = None
+        self._link_timer = self.create_timer(
+            LINK_CHECK_S, self._subscribe_states, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
 
-    def _on_force(self, m: cv.CableForce) -> None:
+    def _warm_up(self) -> None:
+        """Load the trim solver's and the adaptation kernel's compiled code now (~0.8 s), not at
+        the first cable-force reading, when a real-time run has already started."""
+        sc = self.scenario
+        trim = hover_trim(sc.heli, load_force_ned=np.zeros(3), yaw_ned_rad=0.0)
+        still = VehicleState((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 0.0, 0.0, (0.0, 0.0, 0.0), 0.0)
+        XCellAdaptation(sc.adaptation, trim=trim, heli=sc.heli).update(np.zeros(4), still, self.adapt_dt)
+
+    def _subscribe_states(self) -> None:
+        if self._cmd_sub.get_publisher_count() == 0:
+            return
+        self.destroy_timer(self._link_timer)
+        self._state_sub = self.create_subscription(
+            cv.HelicopterState, self._state_topic, self._on_state, ls.graph_qos(), raw=True
+        )
+
+    def _on_force(self, data: bytes) -> None:
         if self.adapter is not None:
             return
+        # Only the first reading is used: unsubscribe, each later delivery would cost ~0.1 ms.
+        self.destroy_subscription(self._force_sub)
         sc = self.scenario
-        force = np.array([m.force_n.x, m.force_n.y, m.force_n.z])
+        force = np.array(self._force_codec.unpack(data)[2:5])
         trim = hover_trim(
             sc.heli,
             load_force_ned=frames.enu_to_ned(force),
             yaw_ned_rad=frames.yaw_enu_to_ned(float(sc.vehicle_yaw_enu_rad[self.vehicle - 1])),
         )
         self.adapter = XCellAdaptation(sc.adaptation, trim=trim, heli=sc.heli)
-        if self.state_msg is not None:
-            self.adapter.reset(cv.vehicle_state(self.state_msg))
+        if self.state is not None:
+            self.adapter.reset(self.state)
         self._try_answer()
 
-    def _on_state(self, m: cv.HelicopterState) -> None:
-        first = self.state_msg is None
-        self.state_msg = m
-        self.state_ns = cv.time_ns(m.header.stamp)
+    def _on_state(self, data: bytes) -> None:
+        values = self._state_codec.unpack(data)
+        first = self.state is None
+        self.state = cv.vehicle_state(values)
+        self.state_ns = wire.stamp_of(values)
         if first and self.adapter is not None:
-            self.adapter.reset(cv.vehicle_state(m))
+            self.adapter.reset(self.state)
         if self.mode == "realtime":
             self._on_state_realtime()
-        else:
-            self._try_answer()
-
-    def _on_cmd_vel(self, m: cv.TwistStamped) -> None:
-        self.v_c = cv.cmd_vel_array(m)
-        self.v_c_ns = cv.time_ns(m.header.stamp)
-        self.watchdog.fresh(self.v_c_ns / cv.NS_PER_S)
+            return
+        # The period's start as the testbed computes it (steps * physics step), for the schedule.
+        period = round(self.state_ns / self.period_ns)
+        self.waits_for_v_c = self.schedule.due((period * self.steps) * self.physics_step_s)
         self._try_answer()
 
-    def _on_tick(self, m: cv.LockstepTick) -> None:
-        if m.final:
-            self.finished = True
-            return
+    def _on_cmd_vel(self, data: bytes) -> None:
+        values = self._cmd_codec.unpack(data)
+        self.v_c = cv.cmd_vel_array(values)
+        self.v_c_ns = wire.stamp_of(values)
+        self.watchdog.fresh(self.v_c_ns / cv.NS_PER_S)
         if self.mode == "lockstep":
-            self.pending = m
             self._try_answer()
 
+    @property
+    def finished(self) -> bool:
+        """The run is over: states came and their publisher (the simulator) is gone."""
+        return (
+            self._state_sub is not None
+            and self.state is not None
+            and self._state_sub.get_publisher_count() == 0
+        )
+
     def _try_answer(self) -> None:
-        """Lockstep: answer the pending period once its state (and v_c when due) is here."""
-        m = self.pending
-        if m is None or self.adapter is None:
+        """Lockstep: answer the newest state once the adapter exists and, at a controller tick,
+        the v_c of its stamp is here."""
+        ns = self.state_ns
+        if self.adapter is None or ns <= self.answered_ns or (self.waits_for_v_c and self.v_c_ns != ns):
             return
-        ns = cv.time_ns(m.header.stamp)
-        if self.state_ns != ns or (m.controller_due and self.v_c_ns != ns) or ns <= self.answered_ns:
-            return
-        self.pending = None
         self._publish(ns)
 
     def _on_state_realtime(self) -> None:
         """Real time: every state the simulator sends (500 Hz) is answered at once with the
         newest v_c, with the fallback for a stale v_c stream."""
-        if self.adapter is None or self.state_msg is None or self.state_ns <= self.answered_ns:
+        if self.adapter is None or self.state_ns <= self.answered_ns:
             return
         state = self.watchdog.state(self.state_ns / cv.NS_PER_S)
         if state != self.fallback:
@@ -161,14 +207,16 @@ class AdaptationNode(Node):
         self._publish(self.state_ns)
 
     def _publish(self, ns: int) -> None:
-        cmd = self.adapter.update(self.v_c, cv.vehicle_state(self.state_msg), self.adapt_dt)
+        cmd = self.adapter.update(self.v_c, self.state, self.adapt_dt)
         self.answered_ns = ns
-        self.pub_servo.publish(cv.servo_msg(ns, self.vehicle, cmd, MODE_ROTOR_SPEED))
+        self.pub_servo.publish(
+            self._servo_codec.pack((*wire.stamp_values(ns), *cmd.tolist(), MODE_ROTOR_SPEED))
+        )
 
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``adaptation_node`` (``--compose 1,2,...`` for several in one process)."""
-    from rclpy.experimental import EventsExecutor
+    from nsb_ros.wait_set_executor import WaitSetExecutor
 
     argv = sys.argv if args is None else args
     parser = argparse.ArgumentParser(prog="adaptation_node")
@@ -184,12 +232,17 @@ def main(args: list[str] | None = None) -> int:
         print(f"adaptation_node: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    executor = EventsExecutor()
+    executor = WaitSetExecutor()
     for node in nodes:
         executor.add_node(node)
     try:
-        while rclpy.ok() and not all(n.finished for n in nodes):
-            executor.spin_once(timeout_sec=0.5)
+        check_s = 0.0
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=END_CHECK_S)
+            if time.monotonic() >= check_s:  # a graph query, not on every message
+                if all(n.finished for n in nodes):
+                    break
+                check_s = time.monotonic() + END_CHECK_S
     except KeyboardInterrupt:
         pass
     finally:

@@ -1,10 +1,13 @@
 """controller_node: the null-space-based formation controller (Sections III-V) as a ROS 2 node.
 
-Subscribes every vehicle's ``state_compact``, ``cable_force_reading`` and ``lidar/points``,
-/payload/state and /lockstep/tick; publishes ``/uav{i}/cmd_vel`` (v_c, TwistStamped) and
-/controller/status at 60 Hz. Parameters: ``scenario`` (path, required), ``mode`` (lockstep:
-runs on the ticks the simulator marks ``controller_due``; realtime: a 60 Hz sim-time timer on the
-newest data).
+Subscribes every vehicle's ``state_telemetry`` (its HelicopterState at the controller's periods),
+``cable_force_reading`` (raw CDR bytes,
+``nsb_ros.wire``) and ``lidar/points``, /payload/state (raw) and /lockstep/tick; publishes
+``/uav{i}/cmd_vel`` (v_c, TwistStamped, as bytes) and /controller/status at 60 Hz: on every
+tick, which the simulator publishes at the controller's periods after their sensor messages.
+Parameters: ``scenario`` (path, required), ``mode`` (lockstep: a tick is answered once its
+inputs of the same stamp are all here; realtime: at once, on the newest inputs, as a controller
+triggered by its sensor frames).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from rclpy.parameter import Parameter
 
 from nsb_ros import convert as cv
 from nsb_ros import lockstep as ls
+from nsb_ros import wire
 from nsb_transport.control import NsbController
 from nsb_transport.scenario import load_scenario
 from nsb_transport.sim.closed_loop import LoopRates
@@ -56,6 +60,9 @@ class ControllerNode(Node):
         self.clouds = [dict() for _ in range(n)]
         self.payload: dict = {}
         self.pending: list[cv.LockstepTick] = []
+        self._state_unpack = wire.helicopter_state().unpack
+        self._force_unpack = wire.cable_force().unpack
+        self._payload_unpack = wire.payload_odometry().unpack
         self.scan_consumed_ns = -1
         self.last_run_ns = -1
         self.finished = False
@@ -67,22 +74,38 @@ class ControllerNode(Node):
             self.create_publisher(cv.TwistStamped, vt(i, "cmd_vel"), qos) for i in range(1, n + 1)
         ]
         self.pub_status = self.create_publisher(cv.ControllerStatus, ls.STATUS_TOPIC, qos)
+        sub = self.create_subscription
         for i in range(n):
-            self.create_subscription(
-                cv.HelicopterState, vt(i + 1, "state_compact"), self._store(self.states[i]), qos
+            sub(
+                cv.HelicopterState,
+                vt(i + 1, "state_telemetry"),
+                self._store(self.states[i], self._state_unpack),
+                qos,
+                raw=True,
             )
-            self.create_subscription(
-                cv.CableForce, vt(i + 1, "cable_force_reading"), self._store(self.forces[i]), qos
+            sub(
+                cv.CableForce,
+                vt(i + 1, "cable_force_reading"),
+                self._store(self.forces[i], self._force_unpack),
+                qos,
+                raw=True,
             )
-            self.create_subscription(cv.PointCloud2, vt(i + 1, "lidar/points"), self._on_cloud(i), qos)
-        self.create_subscription(cv.Odometry, ls.PAYLOAD_TOPIC, self._store(self.payload), qos)
-        self.create_subscription(cv.LockstepTick, ls.TICK_TOPIC, self._on_tick, qos)
-        if self.mode == "realtime":
-            self.create_timer(1.0 / rates.controller_hz, self._on_timer)
+            sub(cv.PointCloud2, vt(i + 1, "lidar/points"), self._on_cloud(i), qos)
+        sub(
+            cv.Odometry,
+            ls.PAYLOAD_TOPIC,
+            self._store(self.payload, self._payload_unpack),
+            qos,
+            raw=True,
+        )
+        sub(cv.LockstepTick, ls.TICK_TOPIC, self._on_tick, qos)
 
-    def _store(self, buffer: dict):
-        def callback(m) -> None:
-            _keep(buffer, cv.time_ns(m.header.stamp), m)
+    def _store(self, buffer: dict, unpack):
+        """Callback keeping unpacked values by stamp; an arrival may complete a pending tick."""
+
+        def callback(data: bytes) -> None:
+            values = unpack(data)
+            _keep(buffer, wire.stamp_of(values), values)
             self._try_run()
 
         return callback
@@ -97,7 +120,9 @@ class ControllerNode(Node):
     def _on_tick(self, m: cv.LockstepTick) -> None:
         if m.final:
             self.finished = True
-        elif self.mode == "lockstep" and m.controller_due:
+        elif self.mode == "realtime":
+            self._run_newest(m)
+        elif m.controller_due:
             self.pending.append(m)
             self._try_run()
 
@@ -123,28 +148,29 @@ class ControllerNode(Node):
             t_s = (m.tick * self.steps) * self.physics_step_s  # the testbed's time arithmetic
             self._update(ns, t_s, ns, ns, scan_ns)
 
-    def _on_timer(self) -> None:
-        """Real time: the newest state of every input."""
+    def _run_newest(self, m: cv.LockstepTick) -> None:
+        """Real time: the controller at the tick's time on the newest input of each kind."""
         if not (all(self.states) and all(self.forces) and self.payload):
             return
-        ns = self.get_clock().now().nanoseconds
+        ns = cv.time_ns(m.header.stamp)
         if ns <= self.last_run_ns:
             return
         common = set.intersection(*(set(c) for c in self.clouds)) if all(self.clouds) else set()
         newest = max(common) if common else None
         scan_ns = newest if newest is not None and newest > self.scan_consumed_ns else None
-        self._update(ns, ns / cv.NS_PER_S, None, max(self.payload), scan_ns)
+        t_s = (m.tick * self.steps) * self.physics_step_s
+        self._update(ns, t_s, None, max(self.payload), scan_ns)
 
     def _update(
         self, ns: int, t_s: float, state_ns: int | None, payload_ns: int, scan_ns: int | None
     ) -> None:
         states = [b[state_ns] if state_ns is not None else b[max(b)] for b in self.states]
         forces = [b[state_ns] if state_ns is not None else b[max(b)] for b in self.forces]
-        pos = np.array([[s.position.x, s.position.y, s.position.z] for s in states])
-        vel = np.array([[s.velocity.x, s.velocity.y, s.velocity.z] for s in states])
-        yaw = np.array([s.yaw_rad for s in states])
-        payload_pos, payload_vel = cv.odometry_position_velocity(self.payload[payload_ns])
-        norms = np.array([f.norm_n for f in forces])
+        pos = np.array([s[cv.S_POS : cv.S_POS + 3] for s in states])
+        vel = np.array([s[cv.S_VEL : cv.S_VEL + 3] for s in states])
+        yaw = np.array([s[cv.S_YAW] for s in states])
+        payload_pos, payload_vel = cv.payload_position_velocity(self.payload[payload_ns])
+        norms = np.array([f[5] for f in forces])  # CableForce values: stamp, force xyz, norm, ...
         scans = None
         if scan_ns is not None:
             scans = [c[scan_ns] for c in self.clouds]
@@ -153,13 +179,13 @@ class ControllerNode(Node):
         self.last_run_ns = ns
         self.updates += 1
         for i in range(self.n):
-            self.pub_cmd[i].publish(cv.cmd_vel_msg(ns, v_c[i]))
+            self.pub_cmd[i].publish(cv.cmd_vel_bytes(ns, v_c[i].tolist()))
         self.pub_status.publish(cv.status_msg(ns, status))
 
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``controller_node`` (``--ros-args -p scenario:=FILE ...``)."""
-    from rclpy.experimental import EventsExecutor
+    from nsb_ros.wait_set_executor import WaitSetExecutor
 
     rclpy.init(args=args)
     try:
@@ -168,7 +194,7 @@ def main(args: list[str] | None = None) -> int:
         print(f"controller_node: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    executor = EventsExecutor()
+    executor = WaitSetExecutor()
     executor.add_node(node)
     try:
         while rclpy.ok() and not node.finished:

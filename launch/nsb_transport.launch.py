@@ -17,7 +17,7 @@ def _nodes(context):
     common = {"scenario": scenario, "mode": mode, "use_sim_time": True}
     waited = ["/controller", "/recorder"] + [f"/uav{i}/adaptation" for i in range(1, n + 1)]
     nodes = [
-        Node(package="nsb_transport", executable="recorder_node", name="recorder",
+        Node(package="nsb_transport", executable="recorder_node", name="recorder", prefix="nice -n 10",
              parameters=[{"bag_dir": LaunchConfiguration("bag_dir").perform(context), "n_vehicles": n}]),
         Node(package="nsb_transport", executable="controller_node", name="controller", parameters=[common]),
         Node(package="nsb_transport", executable="sim_node", name="sim",

@@ -1,4 +1,10 @@
-"""Library values <-> rclpy messages of the node graph (ENU world frame, FLU body axes, SI units).
+"""Library values <-> messages of the node graph (ENU world frame, FLU body axes, SI units).
+
+The fixed-size messages of the high-rate topics (HelicopterState, ServoCommand, CableForce,
+TwistStamped, Odometry, WrenchStamped, Clock) are built as CDR bytes (``nsb_ros.wire``,
+``*_bytes``) and read from the raw bytes of their subscriptions (``wire.Codec.unpack`` gives
+the values, the functions here turn them into library values); the variable-size ones
+(PointCloud2, ControllerStatus, LockstepTick) stay rclpy messages.
 
 Every field the embedded loop computes in float64 crosses the graph in float64, so a node gets
 the very numbers of the embedded loop: positions, velocities, body rates, the Euler angles of
@@ -12,6 +18,7 @@ integer nanoseconds of sim time (``stamp_ns``).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from types import SimpleNamespace
 
 import numpy as np
@@ -23,7 +30,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Header
 
-from nsb_transport.bag.writer import lidar_frame, stamp_ns, vehicle_frame
+from nsb_ros import wire
+from nsb_transport.bag.types import POINT_CLOUD2, default_typestore
+from nsb_transport.bag.writer import lidar_frame, stamp_ns
 from nsb_transport.control.adaptation import VehicleState
 from nsb_transport.control.controller import ControllerStatus as LibraryStatus
 
@@ -51,7 +60,20 @@ _CLOUD_DTYPE = np.dtype(
     }
 )
 
-__all__ = ["stamp_ns"]
+# The message classes, for subscriptions and publishers (the bytes go to them).
+__all__ = [
+    "CableForce",
+    "Clock",
+    "ControllerStatus",
+    "HelicopterState",
+    "LockstepTick",
+    "Odometry",
+    "PointCloud2",
+    "ServoCommand",
+    "TwistStamped",
+    "WrenchStamped",
+    "stamp_ns",
+]
 
 
 def to_time(ns: int) -> Time:
@@ -70,15 +92,15 @@ def header(ns: int, frame_id: str = WORLD_FRAME) -> Header:
     return Header(stamp=to_time(ns), frame_id=frame_id)
 
 
-def clock_msg(ns: int) -> Clock:
-    """rosgraph_msgs/Clock at ``ns`` [ns]."""
-    return Clock(clock=to_time(ns))
+def clock_bytes(ns: int) -> bytes:
+    """rosgraph_msgs/Clock at ``ns`` [ns], serialised."""
+    return wire.clock().pack(wire.stamp_values(ns))
 
 
 def tick_msg(
     ns: int, tick: int, controller_due: bool, scan_ns: int | None, final: bool = False
 ) -> LockstepTick:
-    """The lockstep barrier of period ``tick`` starting at ``ns``; ``scan_ns`` the stamp of the
+    """The lockstep marker of period ``tick`` starting at ``ns``; ``scan_ns`` the stamp of the
     newest scans or None (``nsb_ros.lockstep``)."""
     return LockstepTick(
         header=header(ns),
@@ -90,97 +112,81 @@ def tick_msg(
     )
 
 
-def helicopter_state_msg(
+# HelicopterState values after the stamp (``wire.helicopter_state``): where each field starts.
+S_POS, S_VEL, S_QUAT_XYZW, S_RATES, S_ROTOR, S_A1, S_B1, S_ROLL, S_PITCH, S_YAW = (
+    2, 5, 8, 12, 15, 16, 17, 18, 19, 20
+)  # fmt: skip
+
+
+def helicopter_state_bytes(
     ns: int,
-    pos_enu: np.ndarray,
-    vel_enu: np.ndarray,
-    quat_wxyz_enu_flu: np.ndarray,
-    rates_flu: np.ndarray,
+    pos_enu: Sequence[float],
+    vel_enu: Sequence[float],
+    quat_wxyz_enu_flu: Sequence[float],
+    rates_flu: Sequence[float],
     rotor_speed_rad_s: float,
     flap_a1_rad: float,
     flap_b1_rad: float,
-    euler_flu_enu_rad: tuple[float, float, float],
-) -> HelicopterState:
-    """HelicopterState: position [m], velocity [m/s] (ENU), attitude (scalar-first, FLU -> ENU),
-    body rates [rad/s, FLU], rotor speed [rad/s], flaps a1, b1 [rad], and the (roll, pitch, yaw)
-    [rad] of ``VehicleState``."""
-    m = HelicopterState(header=header(ns))
-    m.position.x, m.position.y, m.position.z = (float(v) for v in pos_enu)
-    m.velocity.x, m.velocity.y, m.velocity.z = (float(v) for v in vel_enu)
-    q = m.orientation
-    q.w, q.x, q.y, q.z = (float(v) for v in quat_wxyz_enu_flu)
-    m.body_rates.x, m.body_rates.y, m.body_rates.z = (float(v) for v in rates_flu)
-    m.rotor_speed_rad_s = float(rotor_speed_rad_s)
-    m.flap_a1_rad = float(flap_a1_rad)
-    m.flap_b1_rad = float(flap_b1_rad)
-    m.roll_rad, m.pitch_rad, m.yaw_rad = (float(v) for v in euler_flu_enu_rad)
-    return m
+    euler_flu_enu_rad: Sequence[float],
+) -> bytes:
+    """HelicopterState, serialised: position [m], velocity [m/s] (ENU), attitude (scalar-first,
+    FLU -> ENU), body rates [rad/s, FLU], rotor speed [rad/s], flaps a1, b1 [rad], and the
+    (roll, pitch, yaw) [rad] of ``VehicleState``."""
+    w, x, y, z = quat_wxyz_enu_flu
+    return wire.helicopter_state().pack(
+        (*wire.stamp_values(ns), *pos_enu, *vel_enu, x, y, z, w, *rates_flu,
+         rotor_speed_rad_s, flap_a1_rad, flap_b1_rad, *euler_flu_enu_rad)
+    )  # fmt: skip
 
 
-def vehicle_state(m: HelicopterState) -> VehicleState:
-    """The adaptation stage's ``VehicleState`` of a HelicopterState."""
+def vehicle_state(values: Sequence) -> VehicleState:
+    """The adaptation stage's ``VehicleState`` of unpacked HelicopterState values."""
     return VehicleState(
-        position_m=(m.position.x, m.position.y, m.position.z),
-        velocity_m_s=(m.velocity.x, m.velocity.y, m.velocity.z),
-        roll_rad=m.roll_rad,
-        pitch_rad=m.pitch_rad,
-        yaw_rad=m.yaw_rad,
-        body_rates_rad_s=(m.body_rates.x, m.body_rates.y, m.body_rates.z),
-        rotor_speed_rad_s=m.rotor_speed_rad_s,
+        position_m=values[S_POS : S_POS + 3],
+        velocity_m_s=values[S_VEL : S_VEL + 3],
+        roll_rad=values[S_ROLL],
+        pitch_rad=values[S_PITCH],
+        yaw_rad=values[S_YAW],
+        body_rates_rad_s=values[S_RATES : S_RATES + 3],
+        rotor_speed_rad_s=values[S_ROTOR],
     )
 
 
-def servo_msg(ns: int, i: int, cmd5: np.ndarray, mode: int) -> ServoCommand:
-    """ServoCommand of vehicle ``i`` (from 1): [collective, lon, lat, tail [rad], rotor-speed
-    reference [rad/s] or throttle [-]] and its ``mode``."""
-    c = [float(v) for v in cmd5]
-    return ServoCommand(
-        header=header(ns, vehicle_frame(i)),
-        collective_rad=c[0],
-        lon_cyclic_rad=c[1],
-        lat_cyclic_rad=c[2],
-        tail_pitch_rad=c[3],
-        throttle_or_rotor_speed=c[4],
-        mode=mode,
-    )
+def servo_bytes(ns: int, i: int, cmd5: Sequence[float], mode: int) -> bytes:
+    """ServoCommand of vehicle ``i`` (from 1), serialised: [collective, lon, lat, tail [rad],
+    rotor-speed reference [rad/s] or throttle [-]] and its ``mode``."""
+    return wire.servo_command(i).pack((*wire.stamp_values(ns), *cmd5, mode))
 
 
-def servo_array(m: ServoCommand) -> np.ndarray:
-    """The five commands (5,) of a ServoCommand."""
-    return np.array(
-        [m.collective_rad, m.lon_cyclic_rad, m.lat_cyclic_rad, m.tail_pitch_rad, m.throttle_or_rotor_speed]
-    )
+def servo_array(values: Sequence) -> np.ndarray:
+    """The five commands (5,) of unpacked ServoCommand values."""
+    return np.array(values[2:7])
 
 
-def cmd_vel_msg(ns: int, vc4: np.ndarray) -> TwistStamped:
-    """TwistStamped (frame world): v_c = [vx, vy, vz [m/s, ENU], yaw rate [rad/s]] as linear
-    x, y, z and angular z (the embedded bag's layout)."""
-    m = TwistStamped(header=header(ns))
-    m.twist.linear.x, m.twist.linear.y, m.twist.linear.z, m.twist.angular.z = (float(v) for v in vc4)
-    return m
+def cmd_vel_bytes(ns: int, vc4: Sequence[float]) -> bytes:
+    """TwistStamped (frame world), serialised: v_c = [vx, vy, vz [m/s, ENU], yaw rate [rad/s]]
+    as linear x, y, z and angular z (the embedded bag's layout)."""
+    vx, vy, vz, yaw_rate = vc4
+    return wire.twist_stamped().pack((*wire.stamp_values(ns), vx, vy, vz, 0.0, 0.0, yaw_rate))
 
 
-def cmd_vel_array(m: TwistStamped) -> np.ndarray:
-    """v_c (4,) [m/s, m/s, m/s, rad/s] of a TwistStamped."""
-    t = m.twist
-    return np.array([t.linear.x, t.linear.y, t.linear.z, t.angular.z])
+def cmd_vel_array(values: Sequence) -> np.ndarray:
+    """v_c (4,) [m/s, m/s, m/s, rad/s] of unpacked TwistStamped values."""
+    return np.array((values[2], values[3], values[4], values[7]))
 
 
-def cable_force_msg(ns: int, force_enu: np.ndarray, norm_n: float, filtered_n: float) -> CableForce:
-    """CableForce: force of the cable on its vehicle [N, ENU], its norm and filtered norm [N]."""
-    m = CableForce(header=header(ns), norm_n=float(norm_n), filtered_norm_n=float(filtered_n))
-    m.force_n.x, m.force_n.y, m.force_n.z = (float(v) for v in force_enu)
-    return m
+def cable_force_bytes(ns: int, force_enu: Sequence[float], norm_n: float, filtered_n: float) -> bytes:
+    """CableForce, serialised: force of the cable on its vehicle [N, ENU], its norm and filtered
+    norm [N]."""
+    return wire.cable_force().pack((*wire.stamp_values(ns), *force_enu, norm_n, filtered_n))
 
 
-def wrench_msg(ns: int, force_enu: np.ndarray) -> WrenchStamped:
-    """WrenchStamped (frame world, zero torque) of a cable force [N, ENU], for viewers."""
-    m = WrenchStamped(header=header(ns))
-    m.wrench.force.x, m.wrench.force.y, m.wrench.force.z = (float(v) for v in force_enu)
-    return m
+def wrench_bytes(ns: int, force_enu: Sequence[float]) -> bytes:
+    """WrenchStamped (frame world, zero torque) of a cable force [N, ENU], serialised."""
+    return wire.wrench_stamped().pack((*wire.stamp_values(ns), *force_enu, 0.0, 0.0, 0.0))
 
 
-def _rotate_inverse(q_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
+def _rotate_inverse(q_wxyz: Sequence[float], v: Sequence[float]) -> np.ndarray:
     w, x, y, z = (float(c) for c in q_wxyz)
     r = np.array(
         [
@@ -192,57 +198,48 @@ def _rotate_inverse(q_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
     return r.T @ np.asarray(v, dtype=float)
 
 
-def vehicle_odometry_msg(
+def vehicle_odometry_bytes(
     ns: int,
     i: int,
-    pos_enu: np.ndarray,
-    quat_wxyz_enu_flu: np.ndarray,
-    vel_enu: np.ndarray,
-    rates_flu: np.ndarray,
-) -> Odometry:
-    """nav_msgs/Odometry of vehicle ``i`` (frame world, child uav{i}/base_link); the twist in the
-    child frame as Odometry requires (linear = R(q)^T vel_enu)."""
-    m = Odometry(header=header(ns), child_frame_id=vehicle_frame(i))
-    p = m.pose.pose
-    p.position.x, p.position.y, p.position.z = (float(v) for v in pos_enu)
-    p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z = (float(v) for v in quat_wxyz_enu_flu)
-    lin = _rotate_inverse(quat_wxyz_enu_flu, vel_enu)
-    t = m.twist.twist
-    t.linear.x, t.linear.y, t.linear.z = (float(v) for v in lin)
-    t.angular.x, t.angular.y, t.angular.z = (float(v) for v in rates_flu)
-    return m
+    pos_enu: Sequence[float],
+    quat_wxyz_enu_flu: Sequence[float],
+    vel_enu: Sequence[float],
+    rates_flu: Sequence[float],
+) -> bytes:
+    """nav_msgs/Odometry of vehicle ``i`` (frame world, child uav{i}/base_link), serialised; the
+    twist in the child frame as Odometry requires (linear = R(q)^T vel_enu)."""
+    w, x, y, z = quat_wxyz_enu_flu
+    lin = _rotate_inverse(quat_wxyz_enu_flu, vel_enu).tolist()
+    return wire.vehicle_odometry(i).pack((*wire.stamp_values(ns), *pos_enu, x, y, z, w, *lin, *rates_flu))
 
 
-def payload_odometry_msg(ns: int, pos_enu: np.ndarray, vel_enu: np.ndarray) -> Odometry:
-    """nav_msgs/Odometry of the payload (frame world, child payload, identity attitude): position
-    [m] and velocity [m/s], ENU."""
-    m = Odometry(header=header(ns), child_frame_id="payload")
-    p = m.pose.pose
-    p.position.x, p.position.y, p.position.z = (float(v) for v in pos_enu)
-    p.orientation.w = 1.0
-    t = m.twist.twist
-    t.linear.x, t.linear.y, t.linear.z = (float(v) for v in vel_enu)
-    return m
+def payload_odometry_bytes(ns: int, pos_enu: Sequence[float], vel_enu: Sequence[float]) -> bytes:
+    """nav_msgs/Odometry of the payload (frame world, child payload, identity attitude),
+    serialised: position [m] and velocity [m/s], ENU."""
+    return wire.payload_odometry().pack(
+        (*wire.stamp_values(ns), *pos_enu, 0.0, 0.0, 0.0, 1.0, *vel_enu, 0.0, 0.0, 0.0)
+    )
 
 
-def odometry_position_velocity(m: Odometry) -> tuple[np.ndarray, np.ndarray]:
-    """Position (3,) [m] and twist linear velocity (3,) [m/s] of an Odometry (the world velocity
-    for the payload, whose child frame is parallel to world)."""
-    p = m.pose.pose.position
-    v = m.twist.twist.linear
-    return np.array([p.x, p.y, p.z]), np.array([v.x, v.y, v.z])
+def payload_position_velocity(values: Sequence) -> tuple[np.ndarray, np.ndarray]:
+    """Position (3,) [m] and velocity (3,) [m/s] of unpacked payload Odometry values (its child
+    frame is parallel to world)."""
+    return np.array(values[2:5]), np.array(values[9:12])
 
 
-def cloud_msg(
+def cloud_bytes(
     ns: int,
     i: int,
     points_sensor: np.ndarray,
     range_m: np.ndarray,
     azimuth_rad: np.ndarray,
     elevation_rad: np.ndarray,
-) -> PointCloud2:
-    """PointCloud2 (frame uav{i}/lidar, unordered, little-endian) of one scan: x, y, z [m] in the
-    sensor frame, range [m], azimuth, elevation [rad] as float32, and the last three as float64."""
+) -> bytes:
+    """PointCloud2 (frame uav{i}/lidar, unordered, little-endian) of one scan, serialised by
+    rosbags (~15 us; rclpy takes ~1 ms for the point bytes): x, y, z [m] in the sensor frame,
+    range [m], azimuth, elevation [rad] as float32, and the last three as float64."""
+    store = default_typestore()
+    types = store.types
     count = len(range_m)
     table = np.zeros(count, dtype=_CLOUD_DTYPE)
     points = np.asarray(points_sensor, dtype=float).reshape(count, 3)
@@ -251,17 +248,24 @@ def cloud_msg(
     for name, values in (("range", range_m), ("azimuth", azimuth_rad), ("elevation", elevation_rad)):
         table[name] = values
         table[f"{name}_f64"] = values
-    return PointCloud2(
-        header=header(ns, lidar_frame(i)),
+    sec, nanosec = divmod(int(ns), NS_PER_S)
+    msg = types[POINT_CLOUD2](
+        header=types["std_msgs/msg/Header"](
+            stamp=types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec), frame_id=lidar_frame(i)
+        ),
         height=1,
         width=count,
-        fields=[PointField(name=n, offset=o, datatype=d, count=1) for n, o, d in CLOUD_FIELDS],
+        fields=[
+            types["sensor_msgs/msg/PointField"](name=n, offset=o, datatype=d, count=1)
+            for n, o, d in CLOUD_FIELDS
+        ],
         is_bigendian=False,
         point_step=CLOUD_POINT_STEP,
         row_step=CLOUD_POINT_STEP * count,
-        data=table.tobytes(),
+        data=table.view(np.uint8),
         is_dense=True,
     )
+    return bytes(store.serialize_cdr(msg, POINT_CLOUD2))
 
 
 def cloud_scan(m: PointCloud2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

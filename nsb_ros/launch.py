@@ -8,6 +8,12 @@ Processes: ``sim_node``, ``controller_node``, one ``adaptation_node`` per vehicl
 then the others get SIGINT (the recorder finalises the bag) and the figures are drawn. Ctrl-C
 stops the simulator first the same way (summary with ``complete: false``), then the rest.
 
+The recorder runs at niceness ``--recorder-nice`` (10): it is on no critical path and catches up
+from its subscriptions' queues, so on a small machine the cores go first to the lockstep chain
+simulator -> adaptation -> simulator. ``--benchmark`` runs the graph several times instead of
+once and prints the lockstep real-time factor (separate and composed adaptation nodes) and the
+real-time mode's state -> servo latency and missed deadlines (``benchmark``).
+
 DDS isolation: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless ``--discovery-range`` says
 otherwise, and ``ROS_DOMAIN_ID`` from ``--domain-id`` (default: the environment's, else 0).
 This module imports no ROS: the nodes run in their own processes.
@@ -29,6 +35,11 @@ from pathlib import Path
 from nsb_transport.scenario import load_scenario
 
 STOP_TIMEOUT_S = 20.0  # SIGINT -> exit of a node, before SIGTERM and SIGKILL
+# The recorder is on no critical path (its subscriptions keep QOS_DEPTH messages): on a small
+# machine it should take the cores only when the simulator and the adaptation nodes wait.
+RECORDER_NICE = 10
+BENCH_LOCKSTEP_S = 10.0  # default simulated stretch of a lockstep benchmark run [s]
+BENCH_REALTIME_S = 5.0  # simulated (= wall) time of the real-time benchmark run [s]
 DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "SYSTEM_DEFAULT", "OFF")
 
 
@@ -47,6 +58,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-record", action="store_true", help="no recorder node (no bag, no figures)")
     parser.add_argument("--no-plot", action="store_true", help="skip the figures")
     parser.add_argument("--log-dir", type=Path, help="node logs (default RUN_DIR/logs)")
+    parser.add_argument(
+        "--benchmark",
+        action="store_true",
+        help="benchmark instead of one run: the lockstep real-time factor over --duration "
+        f"(default {BENCH_LOCKSTEP_S:g} s), then the real-time mode's state->servo latency over "
+        f"{BENCH_REALTIME_S:g} s, each with separate and with composed adaptation nodes "
+        "(recorded, no figures)",
+    )
+    parser.add_argument(
+        "--recorder-nice",
+        type=int,
+        default=RECORDER_NICE,
+        help=f"scheduling niceness of the recorder (default {RECORDER_NICE}: it buffers and catches up, "
+        "the lockstep chain simulator -> adaptation -> simulator gets the cores first)",
+    )
 
 
 @dataclass
@@ -56,13 +82,19 @@ class Graph:
     processes: dict[str, subprocess.Popen] = field(default_factory=dict)
     logs: dict[str, Path] = field(default_factory=dict)
 
-    def start(self, name: str, argv: list[str], env: dict[str, str], log_dir: Path) -> None:
-        """Start ``argv`` as node ``name`` with stdout and stderr in ``log_dir/<name>.log``."""
+    def start(self, name: str, argv: list[str], env: dict[str, str], log_dir: Path, nice: int = 0) -> None:
+        """Start ``argv`` as node ``name`` with stdout and stderr in ``log_dir/<name>.log``, at
+        scheduling niceness ``nice`` (added to this process's)."""
         log = log_dir / f"{name.strip('/').replace('/', '_')}.log"
         self.logs[name] = log
         with open(log, "w") as stream:
             self.processes[name] = subprocess.Popen(
-                argv, env=env, stdout=stream, stderr=subprocess.STDOUT, start_new_session=True
+                argv,
+                env=env,
+                stdout=stream,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+                preexec_fn=(lambda: os.nice(nice)) if nice else None,
             )
 
     def stop(self, names: list[str] | None = None, timeout_s: float = STOP_TIMEOUT_S) -> dict[str, int]:
@@ -125,6 +157,7 @@ def start_graph(
     record: bool = True,
     log_dir: Path | None = None,
     sim_params: dict | None = None,
+    recorder_nice: int = RECORDER_NICE,
 ) -> Graph:
     """Start every process of the graph for ``scenario_path``; the simulator writes
     ``run_dir/summary.json`` when it ends."""
@@ -145,6 +178,7 @@ def start_graph(
             ),
             env,
             log_dir,
+            nice=recorder_nice,
         )
     graph.start(
         "/controller", node_command("controller_node.controller_node", _params(**common)), env, log_dir
@@ -222,6 +256,8 @@ def run(args: argparse.Namespace) -> int:
     except (OSError, ValueError) as exc:
         print(f"nsb-transport launch: {exc}", file=sys.stderr)
         return 2
+    if args.benchmark:
+        return benchmark(args)
     run_dir = args.out or Path("runs") / f"{scenario.name}-graph-{datetime.now():%Y%m%d-%H%M%S}"
     if run_dir.exists():
         if not args.overwrite:
@@ -242,6 +278,7 @@ def run(args: argparse.Namespace) -> int:
             duration_s=args.duration,
             record=record,
             log_dir=args.log_dir,
+            recorder_nice=args.recorder_nice,
         )
     except ValueError as exc:
         print(f"nsb-transport launch: {exc}", file=sys.stderr)
@@ -255,3 +292,58 @@ def run(args: argparse.Namespace) -> int:
     summary = finish_run(run_dir, record, not args.no_plot)
     print(json.dumps({"run_dir": str(run_dir), "exit_codes": codes, **summary.get("graph", {})}, indent=2))
     return status if status in (0, 1, 2, 3, 130) else 1
+
+
+def benchmark(args: argparse.Namespace) -> int:
+    """``nsb-transport launch SCENARIO --benchmark``: one recorded graph run per configuration
+    (lockstep and real time, each with separate and with composed adaptation nodes), each in a
+    temporary run directory (or under ``--out``); prints one JSON line per run and returns 0
+    when every run completed."""
+    import tempfile
+
+    runs = [
+        ("lockstep", False, args.duration or BENCH_LOCKSTEP_S),
+        ("lockstep", True, args.duration or BENCH_LOCKSTEP_S),
+        ("realtime", False, BENCH_REALTIME_S),
+        ("realtime", True, BENCH_REALTIME_S),
+    ]
+    failed = 0
+    with tempfile.TemporaryDirectory(prefix="nsb-bench-") as tmp:
+        base = args.out or Path(tmp)
+        for k, (mode, composed, duration_s) in enumerate(runs):
+            run_dir = base / f"bench-{k}-{mode}{'-composed' if composed else ''}"
+            if run_dir.exists():
+                shutil.rmtree(run_dir)
+            run_dir.mkdir(parents=True)
+            graph = start_graph(
+                args.scenario,
+                run_dir,
+                mode=mode,
+                domain_id=args.domain_id,
+                discovery_range=args.discovery_range,
+                compose_adaptation=composed,
+                duration_s=duration_s,
+                recorder_nice=args.recorder_nice,
+            )
+            status = supervise(graph)
+            graph.stop()
+            summary = finish_run(run_dir, record=True, plot=False)
+            g = summary.get("graph", {})
+            line = {
+                "mode": mode,
+                "adaptation": "composed" if composed else "separate",
+                "sim_s": summary.get("sim_time_s"),
+                "real_time_factor": g.get("real_time_factor"),
+                "sim_ms_per_period": g.get("sim_ms_per_period"),
+            }
+            if mode == "realtime":
+                line |= {
+                    key: g.get(key)
+                    for key in ("state_to_servo_latency_ms", "missed_deadlines", "periods", "sim_overruns")
+                }
+                line["fallback_events"] = len(g.get("fallback_events", []))
+            print(json.dumps(line), flush=True)
+            failed += status != 0
+            if status == 130:
+                return 130
+    return 1 if failed else 0

@@ -2,43 +2,51 @@
 
 Lockstep protocol (``mode:=lockstep``, the default). Time advances in adaptation periods of
 ``steps_per_tick`` physics steps (2 ms); period k starts at t_k = (k * steps_per_tick) *
-physics_step_s, the testbed's own time arithmetic. For each period the simulator
+physics_step_s, the testbed's own time arithmetic. Every node knows the controller schedule
+(``ControllerSchedule``: the first period at or after j/60 s, the embedded loop's rule). For
+each period the simulator
 
 1. publishes, stamped with the sim time they describe: the LiDAR clouds of every vehicle when a
    scan was taken since the previous period (stamp: the scan's time, <= t_k); every vehicle's
-   ``state_compact`` (t_k); when the controller is due at t_k or a recording sample is due, every
-   ``cable_force_reading`` and ``/payload/state`` (t_k); the viewer copies and markers at their
-   rates; ``/clock`` (t_k); and last ``/lockstep/tick`` (LockstepTick: t_k, k, controller_due,
-   scan_stamp = stamp of the newest scans);
-2. the controller node, on a tick with ``controller_due``, waits until it holds every vehicle's
-   state and cable-force reading of stamp t_k, the payload state of t_k and, when scan_stamp is
-   newer than the scans it consumed, every vehicle's cloud of that stamp; it runs the NSB
-   controller at t_k and publishes every ``/uav{i}/cmd_vel`` and ``/controller/status``
-   stamped t_k;
-3. adaptation node i, on every tick, waits for its ``state_compact`` of t_k and, when
-   ``controller_due``, its ``cmd_vel`` of t_k (otherwise it keeps the last v_c); it runs its
-   adapter with dt = one period and publishes ``/uav{i}/servo_cmd`` stamped t_k;
+   ``state_compact`` (t_k); when the controller is due at t_k, the same states on
+   ``state_telemetry`` (the controller's 60 Hz link: it is not woken by the 500 Hz states);
+   when the controller is due or a recording sample is due, every ``cable_force_reading`` and
+   ``/payload/state`` (t_k); the viewer copies and markers at their
+   rates; ``/clock`` at its own rate (``clock_hz``); and, only when the controller is due, last
+   ``/lockstep/tick`` (LockstepTick: t_k, k, controller_due, scan_stamp = stamp of the newest
+   scans);
+2. the controller node, on a tick, waits until it holds every vehicle's state and cable-force
+   reading of stamp t_k, the payload state of t_k and, when scan_stamp is newer than the scans
+   it consumed, every vehicle's cloud of that stamp; it runs the NSB controller at t_k and
+   publishes every ``/uav{i}/cmd_vel`` and ``/controller/status`` stamped t_k;
+3. adaptation node i, on its ``state_compact`` of t_k, answers at once when the controller is
+   not due at t_k (keeping the last v_c), otherwise once its ``cmd_vel`` of t_k is there; it
+   runs its adapter with dt = one period and publishes ``/uav{i}/servo_cmd`` stamped t_k;
 4. the simulator waits for every ``servo_cmd`` of stamp t_k and, when the controller was due,
    ``/controller/status`` of t_k (for the metrics and the end-of-path check); then it holds the
    commands over the period's physics steps and goes on with period k + 1.
 
-Messages are matched by their stamp (integer nanoseconds), never by arrival order: DDS orders
-messages within a topic, not across topics. Every topic is reliable with a deep keep-last
-history (``graph_qos``), so nothing is dropped while a node is busy. The schedule (controller at
-the first period at or after j/60 s) is the embedded loop's (``nsb_transport.sim.closed_loop``),
+So a period between controller ticks costs one message per vehicle each way. The fixed-size
+messages travel as CDR bytes (``nsb_ros.wire``): built from a template and read with ``struct``,
+no rclpy message objects on the 500 Hz path. Messages are matched by their stamp (integer
+nanoseconds), never by arrival order: DDS orders messages within a topic, not across topics.
+Every topic is reliable with a deep keep-last history (``graph_qos``), so nothing is dropped
+while a node is busy. The schedule is the embedded loop's (``nsb_transport.sim.closed_loop``),
 so a lockstep run computes the same numbers as the embedded runner.
 
-Real time (``mode:=realtime``): the simulator paces the periods to the wall clock and applies,
-at each period, the newest servo commands it holds (late ones late); the other nodes run on
-sim-time timers on the newest data; the last message of the run is a LockstepTick with
-``final`` set in both modes.
+Real time (``mode:=realtime``): the simulator paces the periods to the wall clock (a period's
+commands are due one period after its states) and applies, at each period, the newest servo
+commands it holds (late ones late); the adaptation nodes answer every state as it arrives with
+their newest v_c; the controller runs on each tick at once on its newest inputs. In both modes
+the last message of the run is a LockstepTick with ``final`` set (the controller exits on it; an
+adaptation node, which takes no ticks, once the simulator's state publisher is gone).
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -83,13 +91,13 @@ def subscriptions_of(node_name: str, n_vehicles: int) -> list[str]:
     if node_name == CONTROLLER_NODE:
         topics = [TICK_TOPIC, PAYLOAD_TOPIC]
         for i in range(1, n_vehicles + 1):
-            topics += [vehicle_topic(i, t) for t in ("state_compact", "cable_force_reading", "lidar/points")]
+            topics += [
+                vehicle_topic(i, t) for t in ("state_telemetry", "cable_force_reading", "lidar/points")
+            ]
         return topics
     for i in range(1, n_vehicles + 1):
         if node_name == adaptation_node_name(i):
-            return [TICK_TOPIC] + [
-                vehicle_topic(i, t) for t in ("state_compact", "cmd_vel", "cable_force_reading")
-            ]
+            return [vehicle_topic(i, t) for t in ("state_compact", "cmd_vel", "cable_force_reading")]
     return []
 
 
@@ -102,6 +110,7 @@ def graph_topics(n_vehicles: int) -> list[str]:
             for t in (
                 "state",
                 "state_compact",
+                "state_telemetry",
                 "cable_force",
                 "cable_force_reading",
                 "lidar/points",
@@ -170,20 +179,26 @@ def wait_for_graph(
     publishers: list[str],
     timeout_s: float,
     settle_s: float = 0.3,
+    matched: Iterable[tuple[str, Callable[[], int], int]] = (),
 ) -> None:
-    """Spin ``executor`` until every (node, topic) of ``wanted`` is subscribed and every topic of
-    ``publishers`` has a publisher, then ``settle_s`` [s] more for the endpoints to match;
-    TimeoutError after ``timeout_s`` [s] (wall time) naming what is missing."""
+    """Spin ``executor`` until every (node, topic) of ``wanted`` is subscribed, every topic of
+    ``publishers`` has a publisher and every (label, count, expected) of ``matched`` has
+    ``count() >= expected`` (matched endpoints of the node's own publishers and subscriptions:
+    a message sent before its reader matched is lost), then ``settle_s`` [s] more; TimeoutError
+    after ``timeout_s`` [s] (wall time) naming what is missing."""
     deadline = time.monotonic() + timeout_s
+    matched = list(matched)
     while True:
         missing = missing_subscriptions(node, wanted)
         silent = [t for t in publishers if node.count_publishers(t) == 0]
-        if not missing and not silent:
+        unmatched = [label for label, count, expected in matched if count() < expected]
+        if not missing and not silent and not unmatched:
             break
         if time.monotonic() > deadline:
             raise TimeoutError(
                 f"the node graph did not come up within {timeout_s:g} s: missing subscriptions "
-                f"{missing[:6]}{' ...' if len(missing) > 6 else ''}, topics without publisher {silent}"
+                f"{missing[:6]}{' ...' if len(missing) > 6 else ''}, topics without publisher {silent}, "
+                f"endpoints not matched {unmatched[:6]}"
             )
         executor.spin_once(timeout_sec=0.05)
     end = time.monotonic() + settle_s

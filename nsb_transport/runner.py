@@ -260,7 +260,7 @@ def run_scenario(
         obstacle_names=scenario.obstacle_names,
     )
     setup_s = time.perf_counter() - t_setup
-    compile_s = _warm_up(loop)
+    compile_s = warm_up(loop)
     progress = Progress(progress_stream or sys.stderr, None if progress_stream is None else True)
     path_length = scenario.path.length_m
     physics_sample_s = 1.0 / scenario.record.states_hz
@@ -343,7 +343,7 @@ def run_scenario(
     return RunResult(run_dir, summary, figures, complete, error)
 
 
-def _warm_up(loop: ClosedLoop) -> float:
+def warm_up(loop: ClosedLoop) -> float:
     """Compile (or load from numba's cache) the kernels the loop will call, without advancing
     it; returns the time it took [s]."""
     t0 = time.perf_counter()

@@ -1,18 +1,33 @@
 """sim_node: the physics testbed of a scenario as a ROS 2 node (``nsb_ros.lockstep`` protocol).
 
-Publishes /clock, /lockstep/tick, per vehicle ``/uav{i}/state_compact`` (every 2 ms period),
-``cable_force_reading`` (at controller ticks and at the scenario's ``record.states_hz``),
-``lidar/points`` (every scan), ``state`` and ``cable_force`` (``record.viewer_hz``), and
-/payload/state, /markers (``record.markers_hz``), /sim/events (fallback events, JSON text).
-Subscribes ``/uav{i}/servo_cmd``, ``/uav{i}/cmd_vel`` (for the fallback) and /controller/status.
+Publishes per vehicle ``/uav{i}/state_compact`` (every 2 ms period), ``state_telemetry`` (the
+same at the controller's periods, for the controller), ``cable_force_reading``
+(at controller ticks and at the scenario's ``record.states_hz``), ``lidar/points`` (every
+scan), ``state`` and ``cable_force`` (``record.viewer_hz``), and /payload/state (with the
+readings), /markers (``record.markers_hz``), /clock (``clock_hz``), /lockstep/tick (at the
+controller ticks, and a last one marked final), /sim/events (fallback events, JSON text). The
+fixed-size messages go out as CDR bytes (``nsb_ros.wire``). Subscribes (raw)
+``/uav{i}/servo_cmd``, ``/uav{i}/cmd_vel`` (real time: for the fallback) and /controller/status.
 
 Parameters: ``scenario`` (path, required), ``mode`` (lockstep | realtime), ``duration_s``
 (0: the scenario's), ``run_dir`` (where summary.json goes; '' for none), ``wait_for_nodes``
 (fully qualified node names that must be up before the start, e.g. /controller,
 /uav1/adaptation, /recorder), ``startup_timeout_s`` (30), ``lockstep_timeout_s`` (wall time a
-lockstep period may wait for its answers, 10), ``command_timeout_s`` (real time: a vehicle whose
-servo commands stop for this wall time [s] falls back, 0.1), ``fallback_hold_s`` (sim time [s]
-the fallback holds the last v_c before hovering, 1.0).
+lockstep period may wait for its answers, 10), ``clock_hz`` (rate of /clock in sim time, 50:
+every node receives it and the nodes need sim time only for their logs and the recorder's receive
+times; published before the markers of the same period),
+``command_timeout_s`` (real time: a vehicle whose newest servo command answers a state older
+than this [s] of sim time falls back, 0.1), ``fallback_hold_s`` (sim time [s] the fallback
+holds the last v_c before hovering, 1.0), ``resync_s`` (real time: a simulator behind the wall
+clock by more than this [s] drops the lag instead of racing to catch up, 0.05).
+
+summary.json gets, besides the embedded runner's keys, ``graph``: ``mode``, ``real_time_factor``,
+``fallback_events``, ``sim_ms_per_period`` (wall time [ms] per period the simulator spends
+publishing, waiting for the answers, stepping the physics); in real time also
+``state_to_servo_latency_ms`` (count, p50, p99, max), per vehicle ``missed_deadlines`` (periods
+whose own answer was not there when the physics stepped) and ``late_commands`` (of those, the
+ones flown on an older command), ``periods``, ``deadline_s``, ``sim_overruns`` (periods the
+simulator itself started late), ``sim_resyncs`` and ``sim_max_lag_ms``.
 
 In real time a vehicle whose adaptation node stopped answering is flown by an X-Cell adaptation
 stage inside the simulator (the vehicle's onboard fail-safe): last v_c for ``fallback_hold_s``,
@@ -35,6 +50,7 @@ from std_msgs.msg import String
 
 from nsb_ros import convert as cv
 from nsb_ros import lockstep as ls
+from nsb_ros import wire
 from nsb_ros.realtime import LatencyStats
 from nsb_transport.analysis.metrics import RunMetrics
 from nsb_transport.bag import markers as mk
@@ -44,6 +60,8 @@ from nsb_transport.runner import END_OF_PATH_TOLERANCE_M, PATH_MARKER_POINTS, PA
 from nsb_transport.scenario import load_scenario
 from nsb_transport.sim.testbed import SimulationDivergedError
 from nsb_transport.vehicles import xcell60_kernel as xk
+
+STARTUP_GRACE_S = 1.0  # real time: extra sim time [s] a node may take for its first command
 
 
 class SimNode(Node):
@@ -60,6 +78,8 @@ class SimNode(Node):
         self.declare_parameter("lockstep_timeout_s", 10.0)
         self.declare_parameter("command_timeout_s", 0.1)
         self.declare_parameter("fallback_hold_s", 1.0)
+        self.declare_parameter("clock_hz", 50.0)
+        self.declare_parameter("resync_s", 0.05)
         p = self.get_parameter
         path = p("scenario").value
         if not path:
@@ -80,6 +100,14 @@ class SimNode(Node):
         self.lockstep_timeout_s = float(p("lockstep_timeout_s").value)
         self.command_timeout_s = float(p("command_timeout_s").value)
         self.fallback_hold_s = float(p("fallback_hold_s").value)
+        clock_hz = float(p("clock_hz").value)
+        if not (math.isfinite(clock_hz) and clock_hz > 0.0):
+            raise ValueError(f"sim_node: parameter clock_hz must be a finite number > 0 [Hz], got {clock_hz}")
+        self.resync_s = float(p("resync_s").value)
+        if not (math.isfinite(self.resync_s) and self.resync_s > 0.0):
+            raise ValueError(
+                f"sim_node: parameter resync_s must be a finite number > 0 [s], got {self.resync_s!r}"
+            )
 
         t0 = time.perf_counter()
         self.loop = build_loop(self.scenario)  # the embedded runner's testbed and adapters
@@ -89,12 +117,14 @@ class SimNode(Node):
         self.n = self.tb.n_vehicles
         self.steps = self.loop.rates.physics_steps_per_adaptation(self.tb.params.physics_step_s)
         self.adapt_dt = self.steps * self.tb.params.physics_step_s
+        self.period_ns = round(self.adapt_dt * cv.NS_PER_S)
         rec = self.scenario.record
         self.schedule = ls.ControllerSchedule(self.loop.rates.controller_hz, self.tb.time_s)
         self.sample_due = ls.RatedSample(1.0 / rec.states_hz)
         self.viewer_due = ls.RatedSample(1.0 / rec.viewer_hz)
         self.marker_due = ls.RatedSample(1.0 / rec.markers_hz)
         self.physics_due = ls.RatedSample(1.0 / rec.states_hz)
+        self.clock_due = ls.RatedSample(1.0 / clock_hz)
         self.metrics = RunMetrics(
             n_vehicles=self.n,
             distance_min_m=self.scenario.controller.distance_min_m,
@@ -113,7 +143,8 @@ class SimNode(Node):
         self.pub_events = pub(String, ls.EVENTS_TOPIC, qos)
         vt = ls.vehicle_topic
         r = range(1, self.n + 1)
-        self.pub_state = [pub(cv.HelicopterState, vt(i, "state_compact"), qos) for i in r]
+        self.pub_state = [pub(cv.HelicopterState, vt(i, "state_compact"), qos).publish for i in r]
+        self.pub_telemetry = [pub(cv.HelicopterState, vt(i, "state_telemetry"), qos) for i in r]
         self.pub_odom = [pub(cv.Odometry, vt(i, "state"), qos) for i in r]
         self.pub_force = [pub(cv.CableForce, vt(i, "cable_force_reading"), qos) for i in r]
         self.pub_wrench = [pub(cv.WrenchStamped, vt(i, "cable_force"), qos) for i in r]
@@ -121,20 +152,28 @@ class SimNode(Node):
 
         self.servo_ns = [-1] * self.n
         self.servo_cmd = self.tb.servo_cmd.copy()  # the trim commands until the first answers
-        self.servo_rx_wall = [math.nan] * self.n
         self.v_c = np.zeros((self.n, 4))
         self.status_ns = -1
         self.status_s_m = 0.0
         self.published_wall: dict[int, float] = {}
         self.latency = LatencyStats()
         self.missed_deadlines = [0] * self.n
+        self.late_commands = [0] * self.n
         self.sim_overruns = 0
+        self.resyncs = 0
+        self.max_lag_s = 0.0
+        self.busy_s = {"publish": 0.0, "wait": 0.0, "physics": 0.0}  # wall time per phase [s]
         self.fallback = [None] * self.n  # None or the sim time [s] the fallback engaged
         self.hovering = [False] * self.n
         self.events: list[dict] = []
         for i in r:
-            self.create_subscription(cv.ServoCommand, vt(i, "servo_cmd"), self._on_servo(i - 1), qos)
-            self.create_subscription(cv.TwistStamped, vt(i, "cmd_vel"), self._on_cmd_vel(i - 1), qos)
+            self.create_subscription(
+                cv.ServoCommand, vt(i, "servo_cmd"), self._on_servo(i - 1), qos, raw=True
+            )
+            if self.mode == "realtime":  # v_c is only needed by the fallback
+                self.create_subscription(
+                    cv.TwistStamped, vt(i, "cmd_vel"), self._on_cmd_vel(i - 1), qos, raw=True
+                )
         self.create_subscription(cv.ControllerStatus, ls.STATUS_TOPIC, self._on_status, qos)
 
         self._store = default_typestore()
@@ -146,21 +185,23 @@ class SimNode(Node):
     def _warm_up(self) -> float:
         """The embedded runner's warm-up (compiles the kernels; like it, it takes the t = 0
         scans), plus the plain physics step the graph uses."""
-        from nsb_transport.runner import _warm_up
+        from nsb_transport.runner import warm_up
 
-        return _warm_up(self.loop)
+        return warm_up(self.loop)
 
     # -- subscriptions -----------------------------------------------------------------------
 
     def _on_servo(self, index: int):
-        def callback(m: cv.ServoCommand) -> None:
-            ns = cv.time_ns(m.header.stamp)
+        unpack = wire.servo_command(index + 1).unpack
+
+        def callback(data: bytes) -> None:
             now = time.perf_counter()
+            values = unpack(data)
+            ns = wire.stamp_of(values)
             if ns <= self.servo_ns[index]:
                 return
             self.servo_ns[index] = ns
-            self.servo_cmd[index] = cv.servo_array(m)
-            self.servo_rx_wall[index] = now
+            self.servo_cmd[index] = values[2:7]
             sent = self.published_wall.get(ns)
             if sent is not None:
                 self.latency.add(now - sent)
@@ -168,8 +209,10 @@ class SimNode(Node):
         return callback
 
     def _on_cmd_vel(self, index: int):
-        def callback(m: cv.TwistStamped) -> None:
-            self.v_c[index] = cv.cmd_vel_array(m)
+        unpack = wire.twist_stamped().unpack
+
+        def callback(data: bytes) -> None:
+            self.v_c[index] = cv.cmd_vel_array(unpack(data))
 
         return callback
 
@@ -186,12 +229,33 @@ class SimNode(Node):
     def _publish_period(self, k: int, ns: int, controller_due: bool) -> None:
         tb = self.tb
         t = tb.time_s
+        # The values of vehicle_states(tb), as the embedded loop's adapters read them.
+        pos, vel = tb.position_enu().tolist(), tb.velocity_enu().tolist()
+        quat, rates = tb.attitude_enu().tolist(), tb.body_rates_flu().tolist()
+        rotor, yaw = tb.rotor_speed_rad_s().tolist(), tb.yaw_enu().tolist()
+        euler_ned = tb.euler_ned().tolist()
+        flaps = tb.heli_states[:, (xk.I_A1, xk.I_B1)].tolist()
+        states = [
+            cv.helicopter_state_bytes(
+                ns, pos[i], vel[i], quat[i], rates[i], rotor[i], *flaps[i],
+                (euler_ned[i][0], -euler_ned[i][1], yaw[i]),  # FLU pitch: the FRD one, sign turned
+            )
+            for i in range(self.n)
+        ]  # fmt: skip
+        # The states first and back to back: they are what the adaptation nodes wait for.
+        self.published_wall[ns] = time.perf_counter()
+        self.published_wall.pop(ns - 200 * self.period_ns, None)
+        for publish, state in zip(self.pub_state, states, strict=True):
+            publish(state)
+        if controller_due:
+            for publisher, state in zip(self.pub_telemetry, states, strict=True):
+                publisher.publish(state)
         scans = tb.latest_scans
         if scans and cv.stamp_ns(scans[0].stamp_s) != self._scan_ns:
             self._scan_ns = cv.stamp_ns(scans[0].stamp_s)
             for i, scan in enumerate(scans):
                 self.pub_cloud[i].publish(
-                    cv.cloud_msg(
+                    cv.cloud_bytes(
                         self._scan_ns,
                         i + 1,
                         scan.points_sensor,
@@ -200,37 +264,29 @@ class SimNode(Node):
                         scan.elevation_rad,
                     )
                 )
-        pos, vel, quat = tb.position_enu(), tb.velocity_enu(), tb.attitude_enu()
-        rates, rotor = tb.body_rates_flu(), tb.rotor_speed_rad_s()
-        states = vehicle_states(tb)
-        for i in range(self.n):
-            s = states[i]
-            self.pub_state[i].publish(
-                cv.helicopter_state_msg(
-                    ns, pos[i], vel[i], quat[i], rates[i], rotor[i],
-                    tb.heli_states[i, xk.I_A1], tb.heli_states[i, xk.I_B1],
-                    (s.roll_rad, s.pitch_rad, s.yaw_rad),
-                )
-            )  # fmt: skip
         if controller_due or self.sample_due.due(t):
-            norm = tb.cable_force_norm_n()
+            norm = tb.cable_force_norm_n().tolist()
+            force = tb.cable_force_enu.tolist()
             for i in range(self.n):
-                self.pub_force[i].publish(cv.cable_force_msg(ns, tb.cable_force_enu[i], norm[i], norm[i]))
+                self.pub_force[i].publish(cv.cable_force_bytes(ns, force[i], norm[i], norm[i]))
             self.pub_payload.publish(
-                cv.payload_odometry_msg(ns, tb.payload_position_enu(), tb.payload_velocity_enu())
+                cv.payload_odometry_bytes(
+                    ns, tb.payload_position_enu().tolist(), tb.payload_velocity_enu().tolist()
+                )
             )
         if self.viewer_due.due(t):
+            force = tb.cable_force_enu.tolist()
             for i in range(self.n):
                 self.pub_odom[i].publish(
-                    cv.vehicle_odometry_msg(ns, i + 1, pos[i], quat[i], vel[i], rates[i])
+                    cv.vehicle_odometry_bytes(ns, i + 1, pos[i], quat[i], vel[i], rates[i])
                 )
-                self.pub_wrench[i].publish(cv.wrench_msg(ns, tb.cable_force_enu[i]))
+                self.pub_wrench[i].publish(cv.wrench_bytes(ns, force[i]))
+        if self.clock_due.due(t):
+            self.pub_clock.publish(cv.clock_bytes(ns))
         if self.marker_due.due(t):
             self.pub_markers.publish(self._markers_bytes(ns))
-        self.pub_clock.publish(cv.clock_msg(ns))
-        self.published_wall[ns] = time.perf_counter()
-        self.published_wall.pop(ns - 200 * round(self.adapt_dt * cv.NS_PER_S), None)
-        self.pub_tick.publish(cv.tick_msg(ns, k, controller_due, self._scan_ns))
+        if controller_due:
+            self.pub_tick.publish(cv.tick_msg(ns, k, True, self._scan_ns))
 
     def _markers_bytes(self, ns: int) -> bytes:
         """/markers as CDR bytes built by the bag layer's marker code (rosbags)."""
@@ -252,8 +308,8 @@ class SimNode(Node):
         array = mk.marker_array(markers, self._store)
         return bytes(self._store.serialize_cdr(array, "visualization_msgs/msg/MarkerArray"))
 
-    def _event(self, kind: str, vehicle: int, detail: str) -> None:
-        event = {"t_s": self.tb.time_s, "vehicle": vehicle, "event": kind, "detail": detail}
+    def _event(self, kind: str, vehicle: int, detail: str, **values: float) -> None:
+        event = {"t_s": self.tb.time_s, "vehicle": vehicle, "event": kind, "detail": detail, **values}
         self.events.append(event)
         self.get_logger().warning(f"t = {self.tb.time_s:.3f} s, vehicle {vehicle}: {kind}: {detail}")
         self.pub_events.publish(String(data=json.dumps(event)))
@@ -269,13 +325,32 @@ class SimNode(Node):
             wanted += [(name, t) for t in topics]
         return wanted
 
+    def _matches(self, wanted: list[tuple[str, str]]) -> list:
+        """(topic, matched count, expected) of the simulator's own endpoints: its publishers
+        matched by every waited-for subscriber, its command subscriptions by their publisher."""
+        readers: dict[str, int] = {}
+        for _, topic in wanted:
+            readers[topic] = readers.get(topic, 0) + 1
+        checks = [
+            (pub.topic_name, pub.get_subscription_count, readers[pub.topic_name])
+            for pub in self.publishers
+            if pub.topic_name in readers
+        ]
+        for sub in self.subscriptions:
+            if sub.topic_name in publishers_of(self.wait_for_nodes, self.n):
+                checks.append((sub.topic_name, sub.get_publisher_count, 1))
+        return checks
+
     def run(self, executor) -> int:
         """Wait for the graph, run the scenario, write the summary; exit status as the embedded
         CLI's (0 complete, 3 diverged, 130 interrupted, 1 a node stopped answering)."""
         publishers = [ls.vehicle_topic(i, "servo_cmd") for i in range(1, self.n + 1)]
         if ls.CONTROLLER_NODE in self.wait_for_nodes:
             publishers.append(ls.STATUS_TOPIC)
-        ls.wait_for_graph(self, executor, self._wanted_subscriptions(), publishers, self.startup_timeout_s)
+        wanted = self._wanted_subscriptions()
+        ls.wait_for_graph(
+            self, executor, wanted, publishers, self.startup_timeout_s, matched=self._matches(wanted)
+        )
         self.get_logger().info(f"graph up: {self.scenario.name}, {self.mode}, {self.duration_s:g} s")
         error, complete = None, False
         t_start = time.perf_counter()
@@ -304,35 +379,54 @@ class SimNode(Node):
     def _run_periods(self, executor) -> bool:
         tb = self.tb
         end_s = tb.time_s + self.duration_s - 1e-9
-        period_ns = round(self.adapt_dt * cv.NS_PER_S)
         ends_at_path_end = self.scenario.ends_at_path_end
         path_length = self.scenario.path.length_m
-        wall_next = time.perf_counter()
+        deadline = time.perf_counter()
         k = 0
+        self.start_ns = cv.stamp_ns(tb.time_s)
         while tb.time_s < end_s:
+            t0 = time.perf_counter()
             t = tb.time_s
             ns = cv.stamp_ns(t)
             due = self.schedule.due(t)
             self._publish_period(k, ns, due)
+            t1 = time.perf_counter()
             if self.mode == "lockstep":
                 self._wait_answers(executor, ns, due)
                 cmd = self.servo_cmd
             else:
-                wall_next += self.adapt_dt
-                if time.perf_counter() > wall_next:
-                    self.sim_overruns += 1
-                while (remaining := wall_next - time.perf_counter()) > 0.0:
-                    executor.spin_once(timeout_sec=remaining)
-                cmd = self._realtime_commands(ns, period_ns)
+                deadline = self._pace(executor, deadline + self.adapt_dt)
+                cmd = self._realtime_commands(ns)
+            t2 = time.perf_counter()
             tb.step(cmd, n_steps=self.steps)
             if self.physics_due.due(tb.time_s):
                 self.metrics.on_physics(
                     tb.time_s, tb.position_enu(), tb.cables.mass_pos_enu, tb.payload_position_enu()
                 )
+            t3 = time.perf_counter()
+            self.busy_s["publish"] += t1 - t0
+            self.busy_s["wait"] += t2 - t1
+            self.busy_s["physics"] += t3 - t2
             k += 1
             if ends_at_path_end and path_length - self.status_s_m < END_OF_PATH_TOLERANCE_M:
                 return True
         return not ends_at_path_end
+
+    def _pace(self, executor, deadline: float) -> float:
+        """Real time: take messages until the wall-clock ``deadline`` [s, perf_counter] of this
+        period; returns the deadline used. A simulator behind by more than ``resync_s`` starts
+        again from now (counted, the lag reported) rather than racing through late periods."""
+        now = time.perf_counter()
+        if now > deadline:
+            self.sim_overruns += 1
+            self.max_lag_s = max(self.max_lag_s, now - deadline)
+            if now - deadline > self.resync_s:
+                self.resyncs += 1
+                deadline = now
+        while True:
+            executor.spin_once(timeout_sec=max(0.0, deadline - time.perf_counter()))
+            if time.perf_counter() >= deadline:
+                return deadline
 
     def _wait_answers(self, executor, ns: int, due: bool) -> None:
         deadline = time.monotonic() + self.lockstep_timeout_s
@@ -346,25 +440,31 @@ class SimNode(Node):
                     f"{', controller status' if due and self.status_ns < ns else ''})"
                 )
 
-    def _realtime_commands(self, ns: int, period_ns: int) -> np.ndarray:
-        """Newest commands; a missed deadline when a vehicle's newest command is not the answer
-        to this period's state; the fallback for vehicles whose commands stopped."""
-        now = time.perf_counter()
+    def _realtime_commands(self, ns: int) -> np.ndarray:
+        """Newest commands (a late one is used late); a missed deadline when a vehicle's newest
+        command is not the answer to this period's state; the fallback for vehicles whose
+        commands stopped."""
         cmd = self.servo_cmd.copy()
         states = None
         for i in range(self.n):
-            if self.servo_ns[i] < ns:
+            if self.servo_ns[i] < ns and self.fallback[i] is None:
                 self.missed_deadlines[i] += 1
-            silent_s = now - self.servo_rx_wall[i] if self.servo_ns[i] >= 0 else now - self._first_wall(now)
+                if self.servo_ns[i] >= 0:
+                    self.late_commands[i] += 1
+            # Silence in sim time: how old the newest answered state is (a stalled simulator sends
+            # no states, so its own stalls do not count against the nodes).
+            answered = self.servo_ns[i] >= 0
+            silent_s = (ns - (self.servo_ns[i] if answered else self.start_ns)) / cv.NS_PER_S
             if self.fallback[i] is None:
-                if silent_s > self.command_timeout_s + (0.0 if self.servo_ns[i] >= 0 else 1.0):
+                if silent_s > self.command_timeout_s + (0.0 if answered else STARTUP_GRACE_S):
                     self.fallback[i] = self.tb.time_s
                     states = states or vehicle_states(self.tb)
                     self.loop.adapters[i].reset(states[i])
                     self._event(
                         "servo_timeout", i + 1,
-                        f"no servo command for {silent_s * 1e3:.0f} ms: holding v_c "
+                        f"no servo command for {silent_s * 1e3:.0f} ms of sim time: holding v_c "
                         f"{np.round(self.v_c[i], 3).tolist()} for {self.fallback_hold_s:g} s, then hover",
+                        silent_s=silent_s,
                     )  # fmt: skip
             elif silent_s < self.command_timeout_s:
                 self.fallback[i] = None
@@ -381,11 +481,6 @@ class SimNode(Node):
                 v_c = np.zeros(4) if self.hovering[i] else self.v_c[i]
                 cmd[i] = self.loop.adapters[i].update(v_c, states[i], self.adapt_dt)
         return cmd
-
-    def _first_wall(self, now: float) -> float:
-        if not hasattr(self, "_wall_start"):
-            self._wall_start = now
-        return self._wall_start
 
     def _summary(self, complete: bool, error: str | None, wall_s: float) -> dict:
         sc = self.scenario
@@ -418,16 +513,34 @@ class SimNode(Node):
             "mode": self.mode,
             "real_time_factor": tb.time_s / wall_s if wall_s > 0.0 else None,
             "fallback_events": self.events,
+            "sim_ms_per_period": {
+                phase: seconds * 1e3 / max(1, round(tb.time_s / self.adapt_dt))
+                for phase, seconds in self.busy_s.items()
+            },
         }
         if self.mode == "realtime":
             graph |= {
                 "state_to_servo_latency_ms": self.latency.percentiles_ms(),
                 "missed_deadlines": self.missed_deadlines,
+                "late_commands": self.late_commands,
                 "periods": int(round(tb.time_s / self.adapt_dt)),
+                "deadline_s": self.adapt_dt,
                 "sim_overruns": self.sim_overruns,
+                "sim_resyncs": self.resyncs,
+                "sim_max_lag_ms": self.max_lag_s * 1e3,
             }
         summary["graph"] = graph
         return summary
+
+
+def publishers_of(node_names: list[str], n_vehicles: int) -> set[str]:
+    """Topics the simulator subscribes that the waited-for nodes ``node_names`` publish."""
+    topics = {ls.STATUS_TOPIC, *(ls.vehicle_topic(i, "cmd_vel") for i in range(1, n_vehicles + 1))}
+    topics = topics if ls.CONTROLLER_NODE in node_names else set()
+    for i in range(1, n_vehicles + 1):
+        if ls.adaptation_node_name(i) in node_names:
+            topics.add(ls.vehicle_topic(i, "servo_cmd"))
+    return topics
 
 
 def mk_type() -> type:
@@ -447,7 +560,7 @@ def _json_default(value: object) -> object:
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``sim_node``: run the scenario (``--ros-args -p scenario:=FILE ...``)."""
-    from rclpy.experimental import EventsExecutor
+    from nsb_ros.wait_set_executor import WaitSetExecutor
 
     rclpy.init(args=args)
     try:
@@ -456,7 +569,7 @@ def main(args: list[str] | None = None) -> int:
         print(f"sim_node: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    executor = EventsExecutor()
+    executor = WaitSetExecutor()
     executor.add_node(node)
     try:
         status = node.run(executor)

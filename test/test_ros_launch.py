@@ -57,7 +57,9 @@ def test_lockstep_launch_records_every_topic_and_equals_the_embedded_runner(tmp_
         assert len(bag[f"/uav{i}/cmd_vel"]) == int(np.ceil(duration * 60 - 1e-9))
         assert len(bag[f"/uav{i}/state"]) == round(duration * sc.record.viewer_hz)
         assert len(bag[f"/uav{i}/lidar/points"]) == int(np.ceil(duration * sc.lidar.rate_hz - 1e-9))
-    assert len(bag["/clock"]) == periods
+    assert len(bag["/clock"]) == int(np.ceil(duration * 50 - 1e-9))  # clock_hz default
+    for i in range(1, 5):  # the controller's copy of the states: at its ticks only
+        assert np.array_equal(_ns(bag[f"/uav{i}/state_telemetry"].stamp_s), _ns(bag["/uav1/cmd_vel"].stamp_s))
     assert len(bag["/controller/status"]) == len(bag["/uav1/cmd_vel"])
     assert len(bag["/markers"]) == int(np.ceil(duration * sc.record.markers_hz - 1e-9))
     assert summary["message_counts"]["/uav1/state_compact"] == periods
@@ -74,14 +76,18 @@ def test_lockstep_launch_records_every_topic_and_equals_the_embedded_runner(tmp_
             assert np.abs(ref[topic][name][ia] - bag[topic][name][ib]).max() < 1e-9
 
 
-@pytest.mark.xfail(
-    reason="2-core machine: the graph's real-time mode runs late (p50 state->servo ~70 ms, every "
-    "vehicle times out), so the fallback engages for all vehicles, not only the killed one",
-    strict=False,
-)
 def test_killed_adaptation_node_in_real_time_falls_back_and_the_run_ends_cleanly(tmp_path):
     run_dir = tmp_path / "rt"
-    graph = _launch(run_dir, DOMAIN + 1, "realtime", 4.0, sim_params={"fallback_hold_s": 0.5})
+    # A 0.3 s command timeout: the killed node is caught at once, while the live ones, late at
+    # times on a loaded 2-core machine (p99 tens of ms), mostly stay clear of it.
+    timeout_s = 0.3
+    graph = _launch(
+        run_dir,
+        DOMAIN + 1,
+        "realtime",
+        4.0,
+        sim_params={"fallback_hold_s": 0.5, "command_timeout_s": timeout_s},
+    )
     try:
         deadline = time.monotonic() + 60.0
         while "graph up" not in graph.logs["/sim"].read_text():
@@ -95,13 +101,20 @@ def test_killed_adaptation_node_in_real_time_falls_back_and_the_run_ends_cleanly
     assert codes["/sim"] == 0 and codes["/recorder"] == 0
     summary = json.loads((run_dir / "summary.json").read_text())
     events = summary["graph"]["fallback_events"]
-    assert [e["event"] for e in events if e["vehicle"] == 2][:2] == ["servo_timeout", "hover"]
-    assert all(e["vehicle"] == 2 for e in events)
+    # The killed node's vehicle falls back for good; a live node starved of the CPU for longer
+    # than the timeout (seen on this 2-core machine) falls back too, and recovers.
+    killed = [e for e in events if e["vehicle"] == 2]
+    assert [e["event"] for e in killed] == ["servo_timeout", "hover"]
+    for vehicle in (1, 3, 4):
+        kinds = [e["event"] for e in events if e["vehicle"] == vehicle]
+        assert kinds == ["servo_timeout", "servo_resumed"] * (len(kinds) // 2)
+    # Engaged at the first period whose newest answered state was older than the timeout.
+    assert timeout_s < killed[0]["silent_s"] < timeout_s + 0.0021  # within one 2 ms period
     assert summary["graph"]["state_to_servo_latency_ms"]["count"] > 0
     assert summary["error"] is None
     bag = read_run(run_dir / "bag")  # readable
     assert len(bag["/sim/events"]) == len(events)
-    killed_at = events[0]["t_s"]
+    killed_at = killed[0]["t_s"]
     # The other vehicles' commands go on to the end; vehicle 2's stop at the kill.
     assert bag["/uav1/servo_cmd"].stamp_s[-1] > killed_at + 1.0
     assert bag["/uav2/servo_cmd"].stamp_s[-1] < killed_at

@@ -1,5 +1,6 @@
 """The graph's nodes in one process (issue 5): topics, types, rates, namespaces, parameters, under
-a SingleThreadedExecutor and the EventsExecutor, and lockstep equal to the embedded loop."""
+a SingleThreadedExecutor, the EventsExecutor and the nodes' own WaitSetExecutor, and lockstep
+equal to the embedded loop."""
 
 import itertools
 import math
@@ -20,6 +21,7 @@ from adaptation_node.adaptation_node import AdaptationNode  # noqa: E402
 from controller_node.controller_node import ControllerNode  # noqa: E402
 from nsb_ros import convert as cv  # noqa: E402
 from nsb_ros import lockstep as ls  # noqa: E402
+from nsb_ros.wait_set_executor import WaitSetExecutor  # noqa: E402
 from nsb_transport.bag import decode_scan  # noqa: E402
 from nsb_transport.runner import build_loop  # noqa: E402
 from nsb_transport.scenario import load_scenario  # noqa: E402
@@ -84,7 +86,7 @@ def _graph(ctx, executor_cls):
     return sim, controller, adapters, probe, executor, nodes, received
 
 
-@pytest.mark.parametrize("executor_cls", [SingleThreadedExecutor, EventsExecutor])
+@pytest.mark.parametrize("executor_cls", [SingleThreadedExecutor, EventsExecutor, WaitSetExecutor])
 def test_lockstep_graph_in_one_process_equals_the_embedded_loop(context, executor_cls):
     sim, controller, adapters, probe, executor, nodes, received = _graph(context, executor_cls)
     try:
@@ -116,8 +118,8 @@ def test_lockstep_graph_in_one_process_equals_the_embedded_loop(context, executo
         assert np.all(np.isin(np.round(np.diff(cmd), 9), [0.016, 0.018]))
         assert len(received["/controller/status"]) == len(cmd)
         assert len(received["/uav1/state"]) == round(RUN_S * sim.scenario.record.viewer_hz)
-        # /clock at its 100 Hz default; a tick at every controller period, then the final one.
-        assert len(received["/clock"]) == math.ceil(RUN_S * 100 - 1e-9)
+        # /clock at its 50 Hz default; a tick at every controller period, then the final one.
+        assert len(received["/clock"]) == math.ceil(RUN_S * 50 - 1e-9)
         ticks = received["/lockstep/tick"]
         assert [cv.time_ns(m.header.stamp) for m in ticks[:-1]] == list(np.round(cmd * 1e9).astype(int))
         assert ticks[-1].final and not any(m.final for m in ticks[:-1])
@@ -192,7 +194,8 @@ def test_messages_carry_the_library_numbers_exactly():
     rng = np.array([1.0 / 3.0, 7.123456789012345])
     az, el = np.array([0.1, -0.2]) / 3.0, np.array([0.05, 0.0])
     pts = np.column_stack((rng * np.cos(az), rng * np.sin(az), np.zeros(2)))
-    cloud = cv.cloud_msg(0, 1, pts, rng, az, el)
+    cloud = deserialize_message(cv.cloud_bytes(0, 1, pts, rng, az, el), cv.PointCloud2)
+    assert cloud.header.frame_id == "uav1/lidar" and cloud.width == 2
     out = cv.cloud_scan(cloud)
     assert all(np.array_equal(a, b) for a, b in zip(out, (rng, az, el), strict=True))
     schedule = ls.ControllerSchedule(60.0)

@@ -242,7 +242,8 @@ class FixedLayout:
         if unknown:
             raise BagError(f"{typename}: not primitive fields: {unknown}")
         fields = [(offsets[p][0] + _CDR_HEADER, offsets[p][1]) for p in self.paths]
-        self._fields = fields
+        # (byte offset in the serialised message, struct code) of each path, in path order.
+        self.fields = tuple(fields)
         # Strings: (offset of the length word, length word) that every message must repeat.
         self.string_words = tuple(
             (off + _CDR_HEADER, int.from_bytes(self.template[off + 4 : off + 8], "little"))
@@ -281,15 +282,15 @@ class FixedLayout:
         """Values of the paths of every row of ``raw`` (n, size) uint8, as float64 (n, len(paths))."""
         dtype = np.dtype(
             {
-                "names": [f"f{k}" for k in range(len(self._fields))],
-                "formats": ["<" + code for _, code in self._fields],
-                "offsets": [offset for offset, _ in self._fields],
+                "names": [f"f{k}" for k in range(len(self.fields))],
+                "formats": ["<" + code for _, code in self.fields],
+                "offsets": [offset for offset, _ in self.fields],
                 "itemsize": self.size,
             }
         )
         records = np.ascontiguousarray(raw).view(dtype)[:, 0]
-        out = np.empty((raw.shape[0], len(self._fields)))
-        for k in range(len(self._fields)):
+        out = np.empty((raw.shape[0], len(self.fields)))
+        for k in range(len(self.fields)):
             out[:, k] = records[f"f{k}"]
         return out
 
