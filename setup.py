@@ -16,8 +16,6 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/scenarios", glob("scenarios/*.yaml")),
-        # The bag layer registers these with rosbags when nsb_transport_msgs is not built.
-        ("share/nsb_transport_msgs/msg", glob("msg_defs/nsb_transport_msgs/msg/*.msg")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
