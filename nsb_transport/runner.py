@@ -333,7 +333,7 @@ def run_scenario(
     }
     summary["message_counts"] = counts
     Path(run_dir, "summary.json").write_text(
-        json.dumps(summary, indent=2, default=_json_default, allow_nan=False)
+        json.dumps(summary, indent=2, default=json_default, allow_nan=False)
     )
     figures = []
     if plot and tb.time_s > 0.0:
@@ -355,7 +355,8 @@ def warm_up(loop: ClosedLoop) -> float:
     return time.perf_counter() - t0
 
 
-def _json_default(value: object) -> object:
+def json_default(value: object) -> object:
+    """``json.dumps`` default for numpy arrays and scalars."""
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):

@@ -56,7 +56,13 @@ from nsb_transport.analysis.metrics import RunMetrics
 from nsb_transport.bag import markers as mk
 from nsb_transport.bag.types import default_typestore
 from nsb_transport.control.adaptation import vehicle_states
-from nsb_transport.runner import END_OF_PATH_TOLERANCE_M, PATH_MARKER_POINTS, PATH_SUMMARY_POINTS, build_loop
+from nsb_transport.runner import (
+    END_OF_PATH_TOLERANCE_M,
+    PATH_MARKER_POINTS,
+    PATH_SUMMARY_POINTS,
+    build_loop,
+    json_default,
+)
 from nsb_transport.scenario import load_scenario
 from nsb_transport.sim.testbed import SimulationDivergedError
 from nsb_transport.vehicles import xcell60_kernel as xk
@@ -369,7 +375,7 @@ class SimNode(Node):
         self.summary = self._summary(complete, error, wall_s)
         if self.run_dir:
             out = Path(self.run_dir, "summary.json")
-            out.write_text(json.dumps(self.summary, indent=2, default=_json_default, allow_nan=False))
+            out.write_text(json.dumps(self.summary, indent=2, default=json_default, allow_nan=False))
         if error == "interrupted":
             return 130
         if error is not None:
@@ -548,14 +554,6 @@ def mk_type() -> type:
     from visualization_msgs.msg import MarkerArray
 
     return MarkerArray
-
-
-def _json_default(value: object) -> object:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
 def main(args: list[str] | None = None) -> int:
