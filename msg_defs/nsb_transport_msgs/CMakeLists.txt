@@ -1,4 +1,4 @@
-cmake_minimum_required(VERSION 3.8)
+cmake_minimum_required(VERSION 3.21)  # 3.21: the IMPORTED_TARGETS directory property below
 project(nsb_transport_msgs)
 
 # Without a ROS install (the PyPI wheels of ROS 2 Jazzy in a venv, scripts/env.sh): the wheels
@@ -12,7 +12,6 @@ if(NOT DEFINED ENV{AMENT_PREFIX_PATH} OR "$ENV{AMENT_PREFIX_PATH}" STREQUAL "")
   if(EXISTS "${NSB_WHEEL_PREFIX}/share/rosidl_default_generators")
     list(APPEND CMAKE_PREFIX_PATH "${NSB_WHEEL_PREFIX}")
     set(ENV{AMENT_PREFIX_PATH} "${NSB_WHEEL_PREFIX}")
-    set(NSB_FROM_WHEELS TRUE)
   endif()
 endif()
 
@@ -37,27 +36,25 @@ ament_package()
 # Bug of the wheels: their exported *__rosidl_generator_py targets carry the include directories
 # of the interpreter they were built with (/opt/python/cp311-cp311/...), absent here, and CMake's
 # generate step rejects non-existent include paths. Keep the existing ones and add this
-# interpreter's Python and NumPy headers. A real ROS install has no such paths: nothing changes.
-if(NSB_FROM_WHEELS)
-  cmake_minimum_required(VERSION 3.21)  # IMPORTED_TARGETS directory property
-  get_property(nsb_imported DIRECTORY PROPERTY IMPORTED_TARGETS)
-  foreach(target IN LISTS nsb_imported)
-    get_target_property(dirs ${target} INTERFACE_INCLUDE_DIRECTORIES)
-    if(NOT dirs)
-      continue()
-    endif()
-    set(kept "")
-    set(dropped FALSE)
-    foreach(dir IN LISTS dirs)
-      if(dir MATCHES "^\\$<" OR EXISTS "${dir}")
-        list(APPEND kept "${dir}")
-      else()
-        set(dropped TRUE)
-      endif()
-    endforeach()
-    if(dropped)
-      list(APPEND kept ${Python3_INCLUDE_DIRS} ${Python3_NumPy_INCLUDE_DIRS})
-      set_target_properties(${target} PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${kept}")
+# interpreter's Python and NumPy headers. Done whether or not AMENT_PREFIX_PATH was set (colcon
+# sets it also over the wheels); a real ROS install has no such paths, so nothing changes there.
+get_property(nsb_imported DIRECTORY PROPERTY IMPORTED_TARGETS)
+foreach(target IN LISTS nsb_imported)
+  get_target_property(dirs ${target} INTERFACE_INCLUDE_DIRECTORIES)
+  if(NOT dirs)
+    continue()
+  endif()
+  set(kept "")
+  set(dropped FALSE)
+  foreach(dir IN LISTS dirs)
+    if(dir MATCHES "^\\$<" OR EXISTS "${dir}")
+      list(APPEND kept "${dir}")
+    else()
+      set(dropped TRUE)
     endif()
   endforeach()
-endif()
+  if(dropped)
+    list(APPEND kept ${Python3_INCLUDE_DIRS} ${Python3_NumPy_INCLUDE_DIRS})
+    set_target_properties(${target} PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${kept}")
+  endif()
+endforeach()
