@@ -103,15 +103,17 @@ def advance(
     heli_states (n, STATE_SIZE) model states; cmds (n, 5) servo commands held over the call;
     winds_enu (k, 3) air velocity for each step [m/s]; load_force_enu (n, 3) cable-force readings
     F_i [N, ENU], read as the load of the first step and overwritten with the newest readings.
-    With cable_p None-like (n_masses 0) there is no cable. Returns (health code, index, steps done).
+    With mass_pos of zero masses per cable there is no cable stage. Returns (health code, index,
+    steps done).
     """
     n = heli_states.shape[0]
     anchor_start = np.empty((n, 3))
     anchor_end = np.empty((n, 3))
+    for i in range(n):
+        anchor_start[i] = ned_to_enu(xk.joint_position_ned(heli_states[i], heli_p))
     for k in range(winds_enu.shape[0]):
         wind_ned = enu_to_ned(winds_enu[k])
         for i in range(n):
-            anchor_start[i] = ned_to_enu(xk.joint_position_ned(heli_states[i], heli_p))
             heli_states[i] = xk.rk4_step(
                 heli_states[i], cmds[i], wind_ned, enu_to_ned(load_force_enu[i]), heli_p, dt
             )
@@ -136,6 +138,7 @@ def advance(
             code, c = cable_health(anchor_end, mass_pos, payload_pos, rest_length_m, limits[4])
             if code != HEALTH_OK:
                 return code, c, k
+        anchor_start[:] = anchor_end  # this step's end is the next step's start
     return HEALTH_OK, -1, winds_enu.shape[0]
 
 
