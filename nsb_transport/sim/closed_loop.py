@@ -130,13 +130,17 @@ class ClosedLoop:
         )
         return self.status
 
+    def _controller_if_due(self) -> ControllerStatus | None:
+        """Run the controller if its tick has come (see the module docstring); its status."""
+        if self.testbed.time_s < self._next_controller_s - 1e-9:
+            return None
+        self._next_controller_s += self._controller_period
+        return self._run_controller()
+
     def tick(self) -> LoopTick:
         """One adaptation period: controller (when due), adapters, physics."""
         tb = self.testbed
-        status = None
-        if tb.time_s >= self._next_controller_s - 1e-9:
-            status = self._run_controller()
-            self._next_controller_s += self._controller_period
+        status = self._controller_if_due()
         states = vehicle_states(tb)
         cmd = np.array(
             [a.update(self.v_c[i], states[i], self._adapt_dt) for i, a in enumerate(self.adapters)]
@@ -174,27 +178,23 @@ class ClosedLoop:
                 observer(tick)
             if stop is not None and stop(tick):
                 return
-        if fused is not None:
-            self._return_fused_memory(fused)
 
     def _fused_arrays(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The adapters' memory and constants stacked (n, .) for the kernel; each adapter's own
+        arrays become rows of them, so the kernel updates the adapters in place."""
         if not all(isinstance(a, XCellAdaptation) for a in self.adapters):
             return None
         memory = np.array([a.memory for a in self.adapters])
         constants = np.array([a.constants for a in self.adapters])
+        for i, adapter in enumerate(self.adapters):
+            adapter.memory = memory[i]
+            adapter.constants = constants[i]
         return memory, constants
-
-    def _return_fused_memory(self, fused: tuple[np.ndarray, np.ndarray]) -> None:
-        for adapter, memory in zip(self.adapters, fused[0], strict=True):
-            adapter.memory[:] = memory
 
     def _fused_segment(self, fused: tuple[np.ndarray, np.ndarray], until_s: float) -> LoopTick:
         tb = self.testbed
         t = tb.time_s
-        status = None
-        if t >= self._next_controller_s - 1e-9:
-            status = self._run_controller()
-            self._next_controller_s += self._controller_period
+        status = self._controller_if_due()
         segment_end = min(self._next_controller_s, tb.next_scan_s, until_s)
         n_ticks = max(1, math.ceil((segment_end - t) / self._adapt_dt - 1e-9))
         v_c = self.v_c.copy()
