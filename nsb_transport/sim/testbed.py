@@ -151,7 +151,8 @@ class Testbed:
             self._no_payload = np.zeros(3)
         self._lidar = Lidar(self.lidar) if self.lidar is not None else None
         self._next_scan_s = self.time_s
-        self._step_count = 0
+        # Time is kept as a whole number of steps (no drift); a non-zero start time counts too.
+        self._step_count = round(self.time_s / dt)
         self._obs = np.zeros((n, tk.OBS_SIZE))
         self._obs_step = -1
 
