@@ -32,6 +32,7 @@ from rclpy.parameter import Parameter
 from nsb_ros import convert as cv
 from nsb_ros import lockstep as ls
 from nsb_ros import wire
+from nsb_ros.node_main import run_nodes
 from nsb_ros.realtime import CommandWatchdog
 from nsb_transport import frames
 from nsb_transport.bag.writer import MODE_ROTOR_SPEED
@@ -216,26 +217,17 @@ class AdaptationNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``adaptation_node`` (``--compose 1,2,...`` for several in one process)."""
-    from nsb_ros.wait_set_executor import WaitSetExecutor
-
     argv = sys.argv if args is None else args
     parser = argparse.ArgumentParser(prog="adaptation_node")
     parser.add_argument("--compose", help="vehicles (from 1) to run in this process, e.g. 1,2,3,4")
     options = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)
-    try:
+
+    def make_nodes() -> list:
         if options.compose:
-            nodes = [AdaptationNode(f"/uav{int(v)}", int(v)) for v in options.compose.split(",")]
-        else:
-            nodes = [AdaptationNode()]
-    except ValueError as exc:
-        print(f"adaptation_node: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    executor = WaitSetExecutor()
-    for node in nodes:
-        executor.add_node(node)
-    try:
+            return [AdaptationNode(f"/uav{int(v)}", int(v)) for v in options.compose.split(",")]
+        return [AdaptationNode()]
+
+    def spin(executor: object, nodes: list) -> int:
         check_s = 0.0
         while rclpy.ok():
             executor.spin_once(timeout_sec=END_CHECK_S)
@@ -243,14 +235,9 @@ def main(args: list[str] | None = None) -> int:
                 if all(n.finished for n in nodes):
                     break
                 check_s = time.monotonic() + END_CHECK_S
-    except KeyboardInterrupt:
-        pass
-    finally:
-        executor.shutdown()
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+        return 0
+
+    return run_nodes("adaptation_node", argv, make_nodes, spin)
 
 
 if __name__ == "__main__":

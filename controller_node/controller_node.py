@@ -22,6 +22,7 @@ from rclpy.parameter import Parameter
 from nsb_ros import convert as cv
 from nsb_ros import lockstep as ls
 from nsb_ros import wire
+from nsb_ros.node_main import run_nodes
 from nsb_transport.control import NsbController
 from nsb_transport.scenario import load_scenario
 from nsb_transport.sim.closed_loop import LoopRates
@@ -185,27 +186,13 @@ class ControllerNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``controller_node`` (``--ros-args -p scenario:=FILE ...``)."""
-    from nsb_ros.wait_set_executor import WaitSetExecutor
 
-    rclpy.init(args=args)
-    try:
-        node = ControllerNode()
-    except ValueError as exc:
-        print(f"controller_node: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    executor = WaitSetExecutor()
-    executor.add_node(node)
-    try:
-        while rclpy.ok() and not node.finished:
+    def spin(executor: object, nodes: list) -> int:
+        while rclpy.ok() and not nodes[0].finished:
             executor.spin_once(timeout_sec=0.5)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+        return 0
+
+    return run_nodes("controller_node", args, lambda: [ControllerNode()], spin)
 
 
 if __name__ == "__main__":

@@ -43,7 +43,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
@@ -51,6 +50,7 @@ from std_msgs.msg import String
 from nsb_ros import convert as cv
 from nsb_ros import lockstep as ls
 from nsb_ros import wire
+from nsb_ros.node_main import run_nodes
 from nsb_ros.realtime import LatencyStats
 from nsb_transport.analysis.metrics import RunMetrics
 from nsb_transport.bag import markers as mk
@@ -558,26 +558,9 @@ def mk_type() -> type:
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``sim_node``: run the scenario (``--ros-args -p scenario:=FILE ...``)."""
-    from nsb_ros.wait_set_executor import WaitSetExecutor
-
-    rclpy.init(args=args)
-    try:
-        node = SimNode()
-    except ValueError as exc:
-        print(f"sim_node: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    executor = WaitSetExecutor()
-    executor.add_node(node)
-    try:
-        status = node.run(executor)
-    except KeyboardInterrupt:
-        status = 130
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return status
+    return run_nodes(
+        "sim_node", args, lambda: [SimNode()], lambda executor, nodes: nodes[0].run(executor), 130
+    )
 
 
 if __name__ == "__main__":
