@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from nsb_transport.cables.cable_params import CableParams, CableSystemParams
+from nsb_transport.control.objectives import Formation
 from nsb_transport.sensors.lidar import LidarParams
 from nsb_transport.sim.testbed import Testbed
 
@@ -34,9 +35,8 @@ def regular_polygon(n: int, side_m: float, altitude_m: float) -> np.ndarray:
     (two vehicles: side_m apart; one: the origin)."""
     if n == 1:
         return np.array([[0.0, 0.0, altitude_m]])
-    radius = side_m / (2.0 * math.sin(math.pi / n))
-    angles = 2.0 * math.pi * np.arange(n) / n + math.pi / n
-    return np.column_stack((radius * np.cos(angles), radius * np.sin(angles), np.full(n, altitude_m)))
+    offsets = Formation.regular_polygon(n, side_m, math.pi / n).offsets_m(0.0)
+    return np.column_stack((offsets, np.full(n, altitude_m)))
 
 
 @dataclass(frozen=True)
