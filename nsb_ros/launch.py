@@ -32,6 +32,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from nsb_transport.cli import EXIT_BAD_INPUT, EXIT_CHECKS_FAILED, EXIT_DIVERGED, EXIT_INTERRUPTED, EXIT_OK
 from nsb_transport.scenario import load_scenario
 
 STOP_TIMEOUT_S = 20.0  # SIGINT -> exit of a node, before SIGTERM and SIGKILL
@@ -224,7 +225,7 @@ def supervise(graph: Graph, drain_s: float = 1.0) -> int:
             time.sleep(0.1)
     except KeyboardInterrupt:
         graph.stop(["/sim"])
-        return 130
+        return EXIT_INTERRUPTED
     time.sleep(drain_s)
     return status
 
@@ -255,14 +256,14 @@ def run(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.scenario)
     except (OSError, ValueError) as exc:
         print(f"nsb-transport launch: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     if args.benchmark:
         return benchmark(args)
     run_dir = args.out or Path("runs") / f"{scenario.name}-graph-{datetime.now():%Y%m%d-%H%M%S}"
     if run_dir.exists():
         if not args.overwrite:
             print(f"nsb-transport launch: run directory {run_dir} exists (use --overwrite)", file=sys.stderr)
-            return 2
+            return EXIT_BAD_INPUT
         shutil.rmtree(run_dir)
     run_dir.mkdir(parents=True)
     Path(run_dir, "scenario.yaml").write_text(Path(args.scenario).read_text())
@@ -282,7 +283,7 @@ def run(args: argparse.Namespace) -> int:
         )
     except ValueError as exc:
         print(f"nsb-transport launch: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     print(
         f"nsb-transport launch: {len(graph.processes)} processes, logs in {graph.logs['/sim'].parent}",
         file=sys.stderr,
@@ -291,7 +292,8 @@ def run(args: argparse.Namespace) -> int:
     codes = graph.stop()
     summary = finish_run(run_dir, record, not args.no_plot)
     print(json.dumps({"run_dir": str(run_dir), "exit_codes": codes, **summary.get("graph", {})}, indent=2))
-    return status if status in (0, 1, 2, 3, 130) else 1
+    known = (EXIT_OK, EXIT_CHECKS_FAILED, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED)
+    return status if status in known else 1
 
 
 def benchmark(args: argparse.Namespace) -> int:
@@ -344,6 +346,6 @@ def benchmark(args: argparse.Namespace) -> int:
                 line["fallback_events"] = len(g.get("fallback_events", []))
             print(json.dumps(line), flush=True)
             failed += status != 0
-            if status == 130:
-                return 130
+            if status == EXIT_INTERRUPTED:
+                return EXIT_INTERRUPTED
     return 1 if failed else 0

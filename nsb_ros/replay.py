@@ -34,10 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-EXIT_OK = 0
-EXIT_CHECK_FAILED = 1
-EXIT_BAD_INPUT = 2
-EXIT_INTERRUPTED = 130
+from nsb_transport.cli import EXIT_BAD_INPUT, EXIT_CHECKS_FAILED, EXIT_INTERRUPTED, EXIT_OK
+
 CLOCK_TOPIC = "/clock"
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 PUBLISHER_DEPTH = 1000
@@ -223,7 +221,7 @@ def _check(args: argparse.Namespace, bag_dir: Path, run_dir: Path) -> int:
         f"uav{result.worst_vehicle} at t = {result.worst_time_s:.3f} s); tolerance {args.tolerance:g}: "
         f"{'ok' if ok else 'FAILED'}"
     )
-    return EXIT_OK if ok else EXIT_CHECK_FAILED
+    return EXIT_OK if ok else EXIT_CHECKS_FAILED
 
 
 def run(args: argparse.Namespace) -> int:
