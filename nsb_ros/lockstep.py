@@ -140,22 +140,6 @@ class ControllerSchedule:
         return False
 
 
-class RatedSample:
-    """A sample due every ``period_s`` [s] of sim time from ``start_s``: the embedded recorder's
-    rule (``t + 1e-9 >= next``, next advancing by one period)."""
-
-    def __init__(self, period_s: float, start_s: float = 0.0) -> None:
-        self.period_s = period_s
-        self._next_s = start_s
-
-    def due(self, t_s: float) -> bool:
-        """Whether a sample is due at ``t_s`` [s]; advances if so."""
-        if t_s + 1e-9 >= self._next_s:
-            self._next_s += self.period_s
-            return True
-        return False
-
-
 def missing_subscriptions(node: Node, wanted: Iterable[tuple[str, str]]) -> list[tuple[str, str]]:
     """The (node, topic) pairs of ``wanted`` whose node has no subscription on the topic yet, as
     the graph seen from ``node`` tells."""

@@ -57,6 +57,77 @@ class RunResult:
     error: str | None = None
 
 
+class RatedSample:
+    """A sample due every ``period_s`` [s] of sim time from ``start_s``: due at the first time
+    ``t + 1e-9 >= next``, next then advancing by one period (no drift)."""
+
+    def __init__(self, period_s: float, start_s: float = 0.0) -> None:
+        self.period_s = period_s
+        self._next_s = start_s
+
+    def due(self, t_s: float) -> bool:
+        """Whether a sample is due at ``t_s`` [s]; advances if so."""
+        if t_s + 1e-9 >= self._next_s:
+            self._next_s += self.period_s
+            return True
+        return False
+
+
+def run_metrics(scenario: Scenario) -> RunMetrics:
+    """The metrics accumulator of a run of ``scenario`` (embedded or as a node graph)."""
+    return RunMetrics(
+        n_vehicles=len(scenario.vehicle_pos_enu),
+        distance_min_m=scenario.controller.distance_min_m,
+        world=scenario.world,
+        vehicle_radius_m=scenario.lidar.vehicle_radius_m,
+        payload_edge_m=scenario.cables.payload.edge_m,
+        wind_onset_s=scenario.wind_onsets_s[0] if scenario.wind_onsets_s else None,
+        obstacle_names=scenario.obstacle_names,
+    )
+
+
+def run_summary(
+    metrics: RunMetrics,
+    scenario: Scenario,
+    loop: ClosedLoop,
+    *,
+    complete: bool,
+    error: str | None,
+    setup_s: float,
+    compile_s: float,
+    wall_s: float,
+    s_m: float,
+) -> dict:
+    """summary.json of a run: the metrics plus the scenario, outcome, timing and rates.
+    wall_s: wall time of the loop [s], compile time excluded; s_m: the last s(t) [m]."""
+    tb = loop.testbed
+    length = scenario.path.length_m
+    summary = metrics.summary(
+        complete=complete,
+        sim_time_s=tb.time_s,
+        wall_time_s=wall_s + compile_s,
+        path_progress=s_m / length,
+        compile_time_s=compile_s,
+        path_points_m=scenario.path.position(np.linspace(0.0, length, PATH_SUMMARY_POINTS)),
+    )
+    summary["scenario"] = scenario.name
+    summary["error"] = error
+    summary["setup_time_s"] = setup_s
+    summary["rates_hz"] = {
+        "physics": 1.0 / tb.params.physics_step_s,
+        "adaptation": loop.rates.adaptation_hz,
+        "controller": loop.rates.controller_hz,
+        "lidar": scenario.lidar.rate_hz,
+    }
+    summary["record_hz"] = {
+        "states": scenario.record.states_hz,
+        "viewer": scenario.record.viewer_hz,
+        "scans": scenario.record.scans_hz,
+        "markers": scenario.record.markers_hz,
+    }
+    return summary
+
+
 def build_loop(scenario: Scenario) -> ClosedLoop:
     """Testbed at hover trim with the payload hanging, controller and adapters for a scenario."""
     testbed = Testbed.hovering(
@@ -89,14 +160,12 @@ class Recorder:
     def __init__(self, writer: RunBagWriter, scenario: Scenario, testbed: Testbed) -> None:
         self.writer = writer
         self.testbed = testbed
-        self.state_period_s = 1.0 / scenario.record.states_hz
-        self.scan_period_s = 1.0 / scenario.record.scans_hz
-        self.marker_period_s = 1.0 / scenario.record.markers_hz
-        self.viewer_period_s = 1.0 / scenario.record.viewer_hz
-        self._next_state_s = 0.0
-        self._next_viewer_s = 0.0
+        rec = scenario.record
+        self._state_due = RatedSample(1.0 / rec.states_hz)
+        self._viewer_due = RatedSample(1.0 / rec.viewer_hz)
+        self._marker_due = RatedSample(1.0 / rec.markers_hz)
+        self.scan_period_s = 1.0 / rec.scans_hz
         self._next_scan_s = 0.0
-        self._next_marker_s = 0.0
         self._scan_stamp_s = -math.inf
         path = scenario.path
         s = np.linspace(0.0, path.length_m, PATH_MARKER_POINTS)
@@ -129,11 +198,8 @@ class Recorder:
                 obstacle_active_vehicles=np.flatnonzero(np.any(st.fictitious_force_world != 0.0, axis=1)) + 1,
             )
         t = tb.time_s
-        if t + 1e-9 >= self._next_state_s:
-            self._next_state_s += self.state_period_s
-            viewer = t + 1e-9 >= self._next_viewer_s
-            if viewer:
-                self._next_viewer_s += self.viewer_period_s
+        if self._state_due.due(t):
+            viewer = self._viewer_due.due(t)
             w.write_clock(t)
             pos, vel, quat = tb.position_enu(), tb.velocity_enu(), tb.attitude_enu()
             rates = tb.body_rates_flu()
@@ -169,8 +235,7 @@ class Recorder:
                     scan.azimuth_rad,
                     scan.elevation_rad,
                 )
-        if t + 1e-9 >= self._next_marker_s and tb.cables is not None:
-            self._next_marker_s += self.marker_period_s
+        if tb.cables is not None and self._marker_due.due(t):
             static = not self._static_written
             w.write_markers(
                 t,
@@ -249,22 +314,14 @@ def run_scenario(
     t_setup = time.perf_counter()
     loop = build_loop(scenario)
     tb = loop.testbed
-    ctrl_params = scenario.controller
-    metrics = RunMetrics(
-        n_vehicles=tb.n_vehicles,
-        distance_min_m=ctrl_params.distance_min_m,
-        world=scenario.world,
-        vehicle_radius_m=scenario.lidar.vehicle_radius_m,
-        payload_edge_m=scenario.cables.payload.edge_m,
-        wind_onset_s=scenario.wind_onsets_s[0] if scenario.wind_onsets_s else None,
-        obstacle_names=scenario.obstacle_names,
-    )
+    metrics = run_metrics(scenario)
     setup_s = time.perf_counter() - t_setup
     compile_s = warm_up(loop)
     progress = Progress(progress_stream or sys.stderr, None if progress_stream is None else True)
     path_length = scenario.path.length_m
     physics_sample_s = 1.0 / scenario.record.states_hz
-    state = {"next_physics_s": 0.0, "s_m": 0.0, "done": False}
+    physics_due = RatedSample(physics_sample_s)
+    state = {"s_m": 0.0, "done": False}
 
     def observe(tick: LoopTick) -> None:
         recorder.record(tick, loop)
@@ -273,8 +330,7 @@ def run_scenario(
             state["s_m"] = tick.status.s_m
             if scenario.ends_at_path_end and path_length - tick.status.s_m < END_OF_PATH_TOLERANCE_M:
                 state["done"] = True
-        if tb.time_s + 1e-9 >= state["next_physics_s"]:
-            state["next_physics_s"] += physics_sample_s
+        if physics_due.due(tb.time_s):
             cable = tb.cables.mass_pos_enu if tb.cables is not None else None
             metrics.on_physics(tb.time_s, tb.position_enu(), cable, tb.payload_position_enu())
         progress.update(tick.time_s, state["s_m"] / path_length)
@@ -308,29 +364,10 @@ def run_scenario(
         progress.update(tb.time_s, state["s_m"] / path_length, force=True)
         progress.close()
     wall_s = time.perf_counter() - t_start
-    summary = metrics.summary(
-        complete=complete,
-        sim_time_s=tb.time_s,
-        wall_time_s=wall_s + compile_s,
-        path_progress=state["s_m"] / path_length,
-        compile_time_s=compile_s,
-        path_points_m=scenario.path.position(np.linspace(0.0, path_length, PATH_SUMMARY_POINTS)),
-    )
-    summary["scenario"] = scenario.name
-    summary["error"] = error
-    summary["setup_time_s"] = setup_s
-    summary["rates_hz"] = {
-        "physics": 1.0 / tb.params.physics_step_s,
-        "adaptation": loop.rates.adaptation_hz,
-        "controller": loop.rates.controller_hz,
-        "lidar": scenario.lidar.rate_hz,
-    }
-    summary["record_hz"] = {
-        "states": scenario.record.states_hz,
-        "viewer": scenario.record.viewer_hz,
-        "scans": scenario.record.scans_hz,
-        "markers": scenario.record.markers_hz,
-    }
+    summary = run_summary(
+        metrics, scenario, loop, complete=complete, error=error, setup_s=setup_s,
+        compile_s=compile_s, wall_s=wall_s, s_m=state["s_m"],
+    )  # fmt: skip
     summary["message_counts"] = counts
     Path(run_dir, "summary.json").write_text(
         json.dumps(summary, indent=2, default=json_default, allow_nan=False)

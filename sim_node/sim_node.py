@@ -52,16 +52,17 @@ from nsb_ros import lockstep as ls
 from nsb_ros import wire
 from nsb_ros.node_main import run_nodes
 from nsb_ros.realtime import LatencyStats
-from nsb_transport.analysis.metrics import RunMetrics
 from nsb_transport.bag import markers as mk
 from nsb_transport.bag.types import default_typestore
 from nsb_transport.control.adaptation import vehicle_states
 from nsb_transport.runner import (
     END_OF_PATH_TOLERANCE_M,
     PATH_MARKER_POINTS,
-    PATH_SUMMARY_POINTS,
+    RatedSample,
     build_loop,
     json_default,
+    run_metrics,
+    run_summary,
 )
 from nsb_transport.scenario import load_scenario
 from nsb_transport.sim.testbed import SimulationDivergedError
@@ -126,19 +127,12 @@ class SimNode(Node):
         self.period_ns = round(self.adapt_dt * cv.NS_PER_S)
         rec = self.scenario.record
         self.schedule = ls.ControllerSchedule(self.loop.rates.controller_hz, self.tb.time_s)
-        self.sample_due = ls.RatedSample(1.0 / rec.states_hz)
-        self.viewer_due = ls.RatedSample(1.0 / rec.viewer_hz)
-        self.marker_due = ls.RatedSample(1.0 / rec.markers_hz)
-        self.physics_due = ls.RatedSample(1.0 / rec.states_hz)
-        self.clock_due = ls.RatedSample(1.0 / clock_hz)
-        self.metrics = RunMetrics(
-            n_vehicles=self.n,
-            distance_min_m=self.scenario.controller.distance_min_m,
-            world=self.scenario.world,
-            vehicle_radius_m=self.scenario.lidar.vehicle_radius_m,
-            payload_edge_m=self.scenario.cables.payload.edge_m,
-            wind_onset_s=self.scenario.wind_onsets_s[0] if self.scenario.wind_onsets_s else None,
-        )
+        self.sample_due = RatedSample(1.0 / rec.states_hz)
+        self.viewer_due = RatedSample(1.0 / rec.viewer_hz)
+        self.marker_due = RatedSample(1.0 / rec.markers_hz)
+        self.physics_due = RatedSample(1.0 / rec.states_hz)
+        self.clock_due = RatedSample(1.0 / clock_hz)
+        self.metrics = run_metrics(self.scenario)
 
         qos = ls.graph_qos()
         pub = self.create_publisher
@@ -489,32 +483,11 @@ class SimNode(Node):
         return cmd
 
     def _summary(self, complete: bool, error: str | None, wall_s: float) -> dict:
-        sc = self.scenario
         tb = self.tb
-        length = sc.path.length_m
-        summary = self.metrics.summary(
-            complete=complete,
-            sim_time_s=tb.time_s,
-            wall_time_s=wall_s + self.compile_s,
-            path_progress=self.status_s_m / length,
-            compile_time_s=self.compile_s,
-            path_points_m=sc.path.position(np.linspace(0.0, length, PATH_SUMMARY_POINTS)),
-        )
-        summary["scenario"] = sc.name
-        summary["error"] = error
-        summary["setup_time_s"] = self.setup_s
-        summary["rates_hz"] = {
-            "physics": 1.0 / tb.params.physics_step_s,
-            "adaptation": self.loop.rates.adaptation_hz,
-            "controller": self.loop.rates.controller_hz,
-            "lidar": sc.lidar.rate_hz,
-        }
-        summary["record_hz"] = {
-            "states": sc.record.states_hz,
-            "viewer": sc.record.viewer_hz,
-            "scans": sc.record.scans_hz,
-            "markers": sc.record.markers_hz,
-        }
+        summary = run_summary(
+            self.metrics, self.scenario, self.loop, complete=complete, error=error,
+            setup_s=self.setup_s, compile_s=self.compile_s, wall_s=wall_s, s_m=self.status_s_m,
+        )  # fmt: skip
         graph = {
             "mode": self.mode,
             "real_time_factor": tb.time_s / wall_s if wall_s > 0.0 else None,
