@@ -34,10 +34,10 @@ from nsb_ros import lockstep as ls
 from nsb_ros import wire
 from nsb_ros.node_main import run_nodes
 from nsb_ros.realtime import CommandWatchdog
-from nsb_transport import frames
 from nsb_transport.bag.writer import MODE_ROTOR_SPEED
 from nsb_transport.control.adaptation import VehicleState
 from nsb_transport.control.xcell_adaptation import XCellAdaptation
+from nsb_transport.runner import scenario_adapter
 from nsb_transport.scenario import load_scenario
 from nsb_transport.sim.closed_loop import LoopRates
 from nsb_transport.vehicles.trim import hover_trim
@@ -139,14 +139,8 @@ class AdaptationNode(Node):
             return
         # Only the first reading is used: unsubscribe, each later delivery would cost ~0.1 ms.
         self.destroy_subscription(self._force_sub)
-        sc = self.scenario
         force = np.array(self._force_codec.unpack(data)[2:5])
-        trim = hover_trim(
-            sc.heli,
-            load_force_ned=frames.enu_to_ned(force),
-            yaw_ned_rad=frames.yaw_enu_to_ned(float(sc.vehicle_yaw_enu_rad[self.vehicle - 1])),
-        )
-        self.adapter = XCellAdaptation(sc.adaptation, trim=trim, heli=sc.heli)
+        self.adapter = scenario_adapter(self.scenario, self.vehicle - 1, force)
         if self.state is not None:
             self.adapter.reset(self.state)
         self._try_answer()

@@ -23,7 +23,7 @@ from nsb_ros import convert as cv
 from nsb_ros import lockstep as ls
 from nsb_ros import wire
 from nsb_ros.node_main import run_nodes
-from nsb_transport.control import NsbController
+from nsb_transport.runner import scenario_controller
 from nsb_transport.scenario import load_scenario
 from nsb_transport.sim.closed_loop import LoopRates
 
@@ -52,7 +52,7 @@ class ControllerNode(Node):
             raise ValueError(f"controller_node: parameter mode must be one of {ls.MODES}, got {self.mode!r}")
         sc = load_scenario(path)
         self.n = n = len(sc.vehicle_pos_enu)
-        self.controller = NsbController(sc.controller, n, sc.path, sc.formation, sc.load_shares)
+        self.controller = scenario_controller(sc)
         self.physics_step_s = sc.testbed.physics_step_s
         rates = LoopRates()
         self.steps = rates.physics_steps_per_adaptation(self.physics_step_s)

@@ -33,7 +33,7 @@ from nsb_transport.bag.reader import (
     decode_scan,
     read_run,
 )
-from nsb_transport.control import NsbController
+from nsb_transport.runner import scenario_controller
 from nsb_transport.scenario import Scenario
 
 # Stamps come from integer nanoseconds: two equal sim times differ by less than this [s].
@@ -79,9 +79,7 @@ def check_controller(scenario: Scenario, bag_dir: Path | str) -> ControllerCheck
     (TopicNotFoundError names the missing topics)."""
     n = len(scenario.vehicle_pos_enu)
     bag = _read_inputs(bag_dir, n)
-    controller = NsbController(
-        scenario.controller, n, scenario.path, scenario.formation, scenario.load_shares
-    )
+    controller = scenario_controller(scenario)
     cmd = [bag[f"/uav{i}/cmd_vel"] for i in range(1, n + 1)]
     times = cmd[0].stamp_s
     if any(len(c) != len(times) or np.any(np.abs(c.stamp_s - times) > STAMP_TOLERANCE_S) for c in cmd):

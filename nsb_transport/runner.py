@@ -140,18 +140,30 @@ def build_loop(scenario: Scenario) -> ClosedLoop:
         wind=scenario.wind,
         params=scenario.testbed,
     )
-    controller = NsbController(
-        scenario.controller, testbed.n_vehicles, scenario.path, scenario.formation, scenario.load_shares
+    adapters = [scenario_adapter(scenario, i, testbed.cable_force_enu[i]) for i in range(testbed.n_vehicles)]
+    return ClosedLoop(testbed, adapters, controller=scenario_controller(scenario))
+
+
+def scenario_controller(scenario: Scenario) -> NsbController:
+    """The NSB controller of ``scenario`` (embedded, in the controller node, in replay checks)."""
+    return NsbController(
+        scenario.controller,
+        len(scenario.vehicle_pos_enu),
+        scenario.path,
+        scenario.formation,
+        scenario.load_shares,
     )
-    adapters = []
-    for i in range(testbed.n_vehicles):
-        trim = hover_trim(
-            scenario.heli,
-            load_force_ned=frames.enu_to_ned(testbed.cable_force_enu[i]),
-            yaw_ned_rad=frames.yaw_enu_to_ned(float(scenario.vehicle_yaw_enu_rad[i])),
-        )
-        adapters.append(XCellAdaptation(scenario.adaptation, trim=trim, heli=scenario.heli))
-    return ClosedLoop(testbed, adapters, controller=controller)
+
+
+def scenario_adapter(scenario: Scenario, i: int, cable_force_enu: np.ndarray) -> XCellAdaptation:
+    """The adaptation stage of vehicle ``i`` (from 0) of ``scenario``, its feed-forward the hover
+    trim under its start heading and the cable force ``cable_force_enu`` (3,) [N, ENU]."""
+    trim = hover_trim(
+        scenario.heli,
+        load_force_ned=frames.enu_to_ned(np.asarray(cable_force_enu, dtype=float)),
+        yaw_ned_rad=frames.yaw_enu_to_ned(float(scenario.vehicle_yaw_enu_rad[i])),
+    )
+    return XCellAdaptation(scenario.adaptation, trim=trim, heli=scenario.heli)
 
 
 class Recorder:
