@@ -195,8 +195,7 @@ class Recorder:
         tb = self.testbed
         if tick.status is not None:
             st = tick.status
-            for i in range(tb.n_vehicles):
-                w.write_cmd_vel(t, i + 1, tick.v_c[i])
+            w.write_cmd_vels(t, tick.v_c)
             w.write_status(
                 t,
                 st.path_error_m,
@@ -215,23 +214,20 @@ class Recorder:
             w.write_clock(t)
             pos, vel, quat = tb.position_enu(), tb.velocity_enu(), tb.attitude_enu()
             rates = tb.body_rates_flu()
-            rotor = tb.rotor_speed_rad_s()
             euler = tb.euler_ned()  # roll, pitch, yaw of the model (NED/FRD)
-            yaw = tb.yaw_enu()
-            force = tb.cable_force_enu
+            # As VehicleState: FLU pitch (the FRD one, sign turned), ENU yaw.
+            euler_vehicle = np.column_stack((euler[:, 0], -euler[:, 1], tb.yaw_enu()))
+            w.write_helicopter_states(
+                t, pos, vel, quat, rates, tb.rotor_speed_rad_s(),
+                tb.heli_states[:, xk.I_A1], tb.heli_states[:, xk.I_B1], euler_vehicle,
+            )  # fmt: skip
             norm = tb.cable_force_norm_n()
             filtered = loop.status.filtered_force_n if loop.status is not None else norm
-            for i in range(tb.n_vehicles):
-                w.write_helicopter_state(
-                    t, i + 1, pos[i], vel[i], quat[i], rates[i], rotor[i],
-                    tb.heli_states[i, xk.I_A1], tb.heli_states[i, xk.I_B1],
-                    (euler[i, 0], -euler[i, 1], yaw[i]),  # as VehicleState: FLU pitch, ENU yaw
-                )  # fmt: skip
-                w.write_cable_force(t, i + 1, force[i], norm[i], filtered[i], wrench=viewer)
-                # The servo commands in force are those of the last adaptation tick.
-                w.write_servo_cmd(t - loop.adaptation_period_s, i + 1, tb.servo_cmd[i], MODE_ROTOR_SPEED)
-                if viewer:
-                    w.write_vehicle_state(t, i + 1, pos[i], quat[i], vel[i], rates[i])
+            w.write_cable_forces(t, tb.cable_force_enu, norm, filtered, wrench=viewer)
+            # The servo commands in force are those of the last adaptation tick.
+            w.write_servo_cmds(t - loop.adaptation_period_s, tb.servo_cmd, MODE_ROTOR_SPEED)
+            if viewer:
+                w.write_vehicle_states(t, pos, quat, vel, rates)
             if tb.cables is not None:
                 w.write_payload_state(t, tb.payload_position_enu(), tb.payload_velocity_enu())
         scans = tb.latest_scans

@@ -621,3 +621,190 @@ def test_writer_rejects_bad_arguments(run, tmp_path):
         with pytest.raises(ValueError, match="active_pairs"):
             writer.write_status(0.0, 0.0, np.zeros(2), 0.0, 0.0, np.zeros(2), np.zeros(2), [[1, 3]], 1.0)
     assert len(read_run(tmp_path / "b")) == 0  # nothing valid was written
+
+
+# -- the short write paths equal rosbags' own -------------------------------------------------
+
+
+def _raw_messages(bag_dir: Path) -> dict[str, list[tuple[int, bytes]]]:
+    """topic -> [(log time [ns], CDR bytes)] as the mcap reader finds them, in file order."""
+    (mcap_file,) = bag_dir.glob("*.mcap")
+    out: dict = defaultdict(list)
+    with mcap_file.open("rb") as stream:
+        for _, channel, message in make_reader(stream).iter_messages(log_time_order=False):
+            out[channel.topic].append((message.log_time, bytes(message.data)))
+    return out
+
+
+def test_status_and_scan_bytes_equal_rosbags_serialisation(tmp_path):
+    store = default_typestore()
+    types = store.types
+    rng = np.random.default_rng(3)
+    cases = []
+    with RunBagWriter(tmp_path / "bag", 3) as writer:
+        for k, (pairs, vehicles, hits) in enumerate(
+            (([], [], 0), ([[1, 2]], [3], 7), ([[1, 2], [2, 3]], [1, 2], 40))
+        ):
+            t = 0.25 * (k + 1)
+            status = dict(
+                path_error_m=rng.random(),
+                formation_error_m=rng.random(3),
+                s_m=10.0 * k,
+                nu_m_s=2.5,
+                load_share=rng.dirichlet(np.ones(3)),
+                load_share_target=np.full(3, 1.0 / 3.0),
+                active_pairs=np.array(pairs, dtype=int).reshape(-1, 2),
+                min_distance_m=3.0,
+                obstacle_active_vehicles=vehicles,
+                min_obstacle_distance_m=math.inf if not vehicles else 4.5,
+            )
+            writer.write_status(t, **status)
+            points = rng.normal(size=(hits, 3))
+            rng_m, az, el = rng.random(hits), rng.normal(size=hits), rng.normal(size=hits)
+            writer.write_scan(t, 2, points, rng_m, az, el)
+            cases.append((t, status, points, rng_m, az, el))
+    raw = _raw_messages(tmp_path / "bag")
+    for k, (t, status, points, rng_m, az, el) in enumerate(cases):
+        sec, nanosec = divmod(round(t * 1e9), 1_000_000_000)
+        header = types["std_msgs/msg/Header"](types["builtin_interfaces/msg/Time"](sec, nanosec), "world")
+        expected = types["nsb_transport_msgs/msg/ControllerStatus"](
+            header=header,
+            path_error_m=status["path_error_m"],
+            formation_error_m=status["formation_error_m"],
+            s_m=status["s_m"],
+            nu_m_s=status["nu_m_s"],
+            load_share=status["load_share"],
+            load_share_target=status["load_share_target"],
+            active_pairs=status["active_pairs"].reshape(-1).astype(np.uint32),
+            min_distance_m=status["min_distance_m"],
+            obstacle_active_vehicles=np.array(status["obstacle_active_vehicles"], dtype=np.uint32),
+            min_obstacle_distance_m=status["min_obstacle_distance_m"],
+        )
+        serialized = store.serialize_cdr(
+            expected, "nsb_transport_msgs/msg/ControllerStatus", little_endian=True
+        )
+        assert raw["/controller/status"][k][1] == bytes(serialized)
+        table = np.column_stack((points, rng_m, az, el)).astype("<f4")
+        field = types["sensor_msgs/msg/PointField"]
+        cloud = types["sensor_msgs/msg/PointCloud2"](
+            header=types["std_msgs/msg/Header"](
+                types["builtin_interfaces/msg/Time"](sec, nanosec), "uav2/lidar"
+            ),
+            height=1,
+            width=len(points),
+            fields=[
+                field(name, 4 * j, field.FLOAT32, 1)
+                for j, name in enumerate(("x", "y", "z", "range", "azimuth", "elevation"))
+            ],
+            is_bigendian=False,
+            point_step=24,
+            row_step=24 * len(points),
+            data=table.view(np.uint8).ravel(),
+            is_dense=True,
+        )
+        serialized = store.serialize_cdr(cloud, "sensor_msgs/msg/PointCloud2", little_endian=True)
+        assert raw["/uav2/lidar/points"][k][1] == bytes(serialized)
+
+
+def test_all_vehicle_writes_equal_per_vehicle_writes(tmp_path):
+    rng = np.random.default_rng(5)
+    n = 3
+    steps = []
+    for k in range(20):
+        quat = rng.normal(size=(n, 4))
+        steps.append(
+            dict(
+                t=0.02 * k,
+                pos=rng.normal(size=(n, 3)),
+                vel=rng.normal(size=(n, 3)),
+                quat=quat / np.linalg.norm(quat, axis=1, keepdims=True),
+                rates=rng.normal(size=(n, 3)),
+                rotor=rng.random(n) * 170.0,
+                a1=rng.normal(size=n),
+                b1=rng.normal(size=n),
+                euler=rng.normal(size=(n, 3)),
+                force=rng.normal(size=(n, 3)),
+                norm=rng.random(n),
+                filtered=rng.random(n),
+                v_c=rng.normal(size=(n, 4)),
+                servo=rng.normal(size=(n, 5)),
+            )
+        )
+    with RunBagWriter(tmp_path / "all", n) as writer:
+        for s in steps:
+            writer.write_helicopter_states(
+                s["t"], s["pos"], s["vel"], s["quat"], s["rates"], s["rotor"], s["a1"], s["b1"], s["euler"]
+            )
+            writer.write_vehicle_states(s["t"], s["pos"], s["quat"], s["vel"], s["rates"])
+            writer.write_cable_forces(s["t"], s["force"], s["norm"], s["filtered"])
+            writer.write_cmd_vels(s["t"], s["v_c"])
+            writer.write_servo_cmds(s["t"], s["servo"], MODE_THROTTLE)
+    with RunBagWriter(tmp_path / "each", n) as writer:
+        for s in steps:
+            for i in range(n):
+                writer.write_helicopter_state(
+                    s["t"],
+                    i + 1,
+                    s["pos"][i],
+                    s["vel"][i],
+                    s["quat"][i],
+                    s["rates"][i],
+                    s["rotor"][i],
+                    s["a1"][i],
+                    s["b1"][i],
+                    s["euler"][i],
+                )
+                writer.write_vehicle_state(
+                    s["t"], i + 1, s["pos"][i], s["quat"][i], s["vel"][i], s["rates"][i]
+                )
+                writer.write_cable_force(s["t"], i + 1, s["force"][i], s["norm"][i], s["filtered"][i])
+                writer.write_cmd_vel(s["t"], i + 1, s["v_c"][i])
+                writer.write_servo_cmd(s["t"], i + 1, s["servo"][i], MODE_THROTTLE)
+    every, each = _raw_messages(tmp_path / "all"), _raw_messages(tmp_path / "each")
+    assert len(every) == 6 * n
+    assert every == each
+    with RunBagWriter(tmp_path / "bad", n) as writer, pytest.raises(ValueError, match="vel_enu"):
+        writer.write_helicopter_states(
+            0.0,
+            np.zeros((n, 3)),
+            np.zeros((n - 1, 3)),
+            *[np.zeros((n, 4)), np.zeros((n, 3))],
+            *[np.zeros(n)] * 3,
+            np.zeros((n, 3)),
+        )
+
+
+def test_message_appender_writes_the_file_rosbags_writes(tmp_path):
+    """The short append path leaves a byte-identical MCAP file (chunks closing included)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+    from rosbags.rosbag2.storage_mcap import McapWriter
+
+    from nsb_transport.bag.mcap_append import MessageAppender, appender_supported
+
+    store = default_typestore()
+    rng = np.random.default_rng(11)
+    payloads = [
+        rng.integers(0, 256, size=int(rng.integers(20, 40_000)), dtype=np.uint8).tobytes() for _ in range(120)
+    ]
+    files = []
+    for name, fast in (("plain", False), ("appended", True)):
+        bag = tmp_path / name
+        bag.mkdir()
+        writer = Writer(bag / "bag", version=9, storage_plugin=StoragePlugin.MCAP)
+        writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        writer.open()
+        assert isinstance(writer.storage, McapWriter) and appender_supported(writer.storage)
+        connections = [
+            writer.add_connection(f"/t{j}", "std_msgs/msg/String", typestore=store) for j in range(3)
+        ]
+        appender = MessageAppender(writer.storage)
+        for k, data in enumerate(payloads):
+            connection = connections[k % 3]
+            time_ns = 1_000_000 * (k + 10 if k % 7 else k)  # some out of order
+            (appender.write if fast else writer.storage.write)(connection, time_ns, data)
+            writer.counts[connection.id] += 1
+        writer.close()
+        files.append((bag / "bag" / "bag.mcap").read_bytes())
+    assert len(files[0]) > 2 * 2**20  # chunks were closed on the way
+    assert files[0] == files[1]

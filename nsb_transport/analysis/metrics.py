@@ -369,12 +369,11 @@ class RunMetrics:
         if not self.world.obstacles:
             return
 
-        # One clearance query for every body, rows [vehicles | cable masses | payload], then the
+        # One clearance query for every body, rows [vehicles | cable masses | payload], the
         # smallest per class and obstacle.
-        clearance = self.world.clearance_per_obstacle(np.concatenate(parts))
-        starts = np.cumsum([0] + [len(p) for p in parts[:-1]])
         now = np.full(self._clearance.shape, math.inf)
-        now[:, columns] = (np.minimum.reduceat(clearance, starts, axis=0) - np.array(radii)[:, None]).T
+        per_class = self.world.clearance_per_group(np.concatenate(parts), tuple(len(p) for p in parts))
+        now[:, columns] = per_class - np.array(radii)
         self._clearance = np.minimum(self._clearance, now)
         contact = now <= 0.0
         self._contacts += contact & ~self._in_contact

@@ -40,6 +40,7 @@ from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.typesys.store import Typestore
 
 from nsb_transport.bag import markers as mk
+from nsb_transport.bag.mcap_append import MessageAppender
 from nsb_transport.bag.types import (
     CABLE_FORCE,
     CLOCK,
@@ -49,6 +50,7 @@ from nsb_transport.bag.types import (
     ODOMETRY,
     POINT_CLOUD2,
     SERVO_COMMAND,
+    STAMP_PATHS,
     TWIST_STAMPED,
     WRENCH_STAMPED,
     BagError,
@@ -56,6 +58,7 @@ from nsb_transport.bag.types import (
     default_message,
     default_typestore,
     fixed_paths,
+    stamp_paths,
 )
 
 BAG_VERSION = 9
@@ -68,6 +71,20 @@ COMPLETE_KEY = "nsb_transport.complete"
 VEHICLES_KEY = "nsb_transport.n_vehicles"
 _NS_PER_S = 1_000_000_000
 _MARKER_LAYOUTS_KEPT = 8
+_STATUS_LAYOUTS_KEPT = 64  # (active pair, obstacle vehicle) counts seen: few in a run
+# ControllerStatus fields after the header, in message order.
+STATUS_FIELDS = (
+    "path_error_m",
+    "formation_error_m",
+    "s_m",
+    "nu_m_s",
+    "load_share",
+    "load_share_target",
+    "active_pairs",
+    "min_distance_m",
+    "obstacle_active_vehicles",
+    "min_obstacle_distance_m",
+)
 _CHECKED_WRITES = 1  # messages per topic written through rosbags' fully checked Writer.write
 
 
@@ -120,11 +137,17 @@ def _rotate_inverse(q_wxyz: list[float], v: list[float]) -> tuple[float, float, 
     )
 
 
-def _floats(values: object, count: int, name: str) -> list[float]:
-    out = np.asarray(values, dtype=float).ravel().tolist()
-    if len(out) != count:
-        raise ValueError(f"{name} must hold {count} numbers, got {len(out)}")
-    return out
+def _table(n: int, *columns: tuple[str, object, int]) -> list[list[float]]:
+    """The inputs ``(name, values, width)`` side by side as n rows of floats: each ``values``
+    holds n * width numbers ((n, width), or (width,) when n = 1); ValueError naming it if not."""
+    parts = []
+    for name, values, width in columns:
+        array = np.asarray(values, dtype=float)
+        if array.size != n * width:
+            shape = f"({width},)" if n == 1 else f"({n}, {width})"
+            raise ValueError(f"{name} must hold {shape} numbers, got shape {array.shape}")
+        parts.append(array.reshape(n, width))
+    return np.hstack(parts).tolist()
 
 
 class RunBagWriter:
@@ -152,8 +175,10 @@ class RunBagWriter:
         self.compression = compression
         self.store = typestore or default_typestore()
         self._bag: Writer | None = None
+        self._appender: MessageAppender | None = None
         self._topics: dict[str, _Channel] = {}
         self._marker_layouts: dict[tuple, FixedLayout] = {}
+        self._status_layouts: dict[tuple[int, int], FixedLayout] = {}
 
         vehicles = range(1, self.n_vehicles + 1)
         self._state = [self._fixed(f"/uav{i}/state", ODOMETRY, vehicle_frame(i)) for i in vehicles]
@@ -170,6 +195,7 @@ class RunBagWriter:
         self._markers = self._variable("/markers", MARKER_ARRAY)
         self._clock = self._fixed("/clock", CLOCK)
         self._point_fields = self._scan_point_fields()
+        self._cloud_layouts = [self._cloud_layout(i) for i in vehicles]
 
     # -- set-up ---------------------------------------------------------------------------------
 
@@ -212,6 +238,7 @@ class RunBagWriter:
         except WriterError as exc:
             raise BagExistsError(f"cannot write bag {self.bag_dir}: {exc}") from exc
         self._bag = bag
+        self._appender = MessageAppender(bag.storage)
         return self
 
     def set_custom_data(self, key: str, value: str) -> None:
@@ -266,9 +293,9 @@ class RunBagWriter:
         else:
             # The connection is known to be registered: skip rosbags' per-message linear
             # `connection in self.connections` check (dataclass equality against every
-            # connection, ~30 here), the largest cost of a write. Same storage call and count
-            # as Writer.write of the pinned rosbags 0.11.9 (no per-message compression used).
-            bag.storage.write(channel.connection, time_ns, data)
+            # connection, ~30 here). Same storage bytes and count as Writer.write of the pinned
+            # rosbags 0.11.9 (no per-message compression used), by the appender's short path.
+            self._appender.write(channel.connection, time_ns, data)
             bag.counts[channel.connection.id] += 1
         channel.written += 1
 
@@ -293,24 +320,41 @@ class RunBagWriter:
         vel_enu: np.ndarray,
         rates_flu: np.ndarray,
     ) -> None:
-        """/uav{i}/state (Odometry, frame world, child uav{i}/base_link): position [m, ENU],
-        attitude (scalar-first quaternion, body FLU -> ENU), velocity [m/s, ENU] and body rates
-        [rad/s, FLU]. As nav_msgs/Odometry requires, the twist is stored in the child (body)
-        frame: linear = R(q)^T vel_enu."""
-        channel = self._vehicle(self._state, i)
+        """/uav{i}/state (Odometry, frame world, child uav{i}/base_link): position (3,) [m, ENU],
+        attitude (4,) (scalar-first quaternion, body FLU -> ENU), velocity (3,) [m/s, ENU] and
+        body rates (3,) [rad/s, FLU]. As nav_msgs/Odometry requires, the twist is stored in the
+        child (body) frame: linear = R(q)^T vel_enu."""
+        self._vehicle_states(
+            [self._vehicle(self._state, i)], t_s, pos_enu, quat_wxyz_enu_flu, vel_enu, rates_flu
+        )
+
+    def write_vehicle_states(
+        self,
+        t_s: float,
+        pos_enu: np.ndarray,
+        quat_wxyz_enu_flu: np.ndarray,
+        vel_enu: np.ndarray,
+        rates_flu: np.ndarray,
+    ) -> None:
+        """``write_vehicle_state`` for every vehicle at once: arrays (n, 3), (n, 4), (n, 3), (n, 3)."""
+        self._vehicle_states(self._state, t_s, pos_enu, quat_wxyz_enu_flu, vel_enu, rates_flu)
+
+    def _vehicle_states(
+        self, channels: list[_Channel], t_s: float, pos: object, quat: object, vel: object, rates: object
+    ) -> None:
         ns = stamp_ns(t_s)
-        q = _floats(quat_wxyz_enu_flu, 4, "quat_wxyz_enu_flu")
-        values = [
-            *divmod(ns, _NS_PER_S),
-            *_floats(pos_enu, 3, "pos_enu"),
-            q[1],
-            q[2],
-            q[3],
-            q[0],
-            *_rotate_inverse(q, _floats(vel_enu, 3, "vel_enu")),
-            *_floats(rates_flu, 3, "rates_flu"),
-        ]
-        self._emit(channel, ns, channel.layout.pack(values))
+        stamp = divmod(ns, _NS_PER_S)
+        rows = _table(
+            len(channels),
+            ("pos_enu", pos, 3),
+            ("quat_wxyz_enu_flu", quat, 4),
+            ("vel_enu", vel, 3),
+            ("rates_flu", rates, 3),
+        )
+        for channel, r in zip(channels, rows, strict=True):
+            q = r[3:7]
+            values = (*stamp, *r[:3], q[1], q[2], q[3], q[0], *_rotate_inverse(q, r[7:10]), *r[10:])
+            self._emit(channel, ns, channel.layout.pack(values))
 
     def write_helicopter_state(
         self,
@@ -325,45 +369,71 @@ class RunBagWriter:
         flap_b1_rad: float,
         euler_rad: tuple[float, float, float] = (0.0, 0.0, 0.0),
     ) -> None:
-        """/uav{i}/state_compact (HelicopterState): position [m, ENU], velocity [m/s, ENU],
-        attitude (scalar-first, FLU -> ENU), body rates [rad/s, FLU], rotor speed [rad/s], the
-        flapping angles a1, b1 [rad] and the (roll, pitch, yaw) of ``VehicleState`` [rad]."""
-        channel = self._vehicle(self._compact, i)
+        """/uav{i}/state_compact (HelicopterState): position (3,) [m, ENU], velocity (3,) [m/s,
+        ENU], attitude (4,) (scalar-first, FLU -> ENU), body rates (3,) [rad/s, FLU], rotor speed
+        [rad/s], the flapping angles a1, b1 [rad] and the (roll, pitch, yaw) of ``VehicleState``
+        [rad]."""
+        self._helicopter_states(
+            [self._vehicle(self._compact, i)], t_s, pos_enu, vel_enu, quat_wxyz_enu_flu, rates_flu,
+            rotor_speed_rad_s, flap_a1_rad, flap_b1_rad, euler_rad,
+        )  # fmt: skip
+
+    def write_helicopter_states(
+        self,
+        t_s: float,
+        pos_enu: np.ndarray,
+        vel_enu: np.ndarray,
+        quat_wxyz_enu_flu: np.ndarray,
+        rates_flu: np.ndarray,
+        rotor_speed_rad_s: np.ndarray,
+        flap_a1_rad: np.ndarray,
+        flap_b1_rad: np.ndarray,
+        euler_rad: np.ndarray,
+    ) -> None:
+        """``write_helicopter_state`` for every vehicle at once: arrays (n, 3), (n, 3), (n, 4),
+        (n, 3), (n,), (n,), (n,), (n, 3)."""
+        self._helicopter_states(
+            self._compact, t_s, pos_enu, vel_enu, quat_wxyz_enu_flu, rates_flu,
+            rotor_speed_rad_s, flap_a1_rad, flap_b1_rad, euler_rad,
+        )  # fmt: skip
+
+    def _helicopter_states(
+        self,
+        channels: list[_Channel],
+        t_s: float,
+        pos: object,
+        vel: object,
+        quat: object,
+        rates: object,
+        rotor: object,
+        flap_a1: object,
+        flap_b1: object,
+        euler: object,
+    ) -> None:
         ns = stamp_ns(t_s)
-        q = _floats(quat_wxyz_enu_flu, 4, "quat_wxyz_enu_flu")
-        values = [
-            *divmod(ns, _NS_PER_S),
-            *_floats(pos_enu, 3, "pos_enu"),
-            *_floats(vel_enu, 3, "vel_enu"),
-            q[1],
-            q[2],
-            q[3],
-            q[0],
-            *_floats(rates_flu, 3, "rates_flu"),
-            rotor_speed_rad_s,
-            flap_a1_rad,
-            flap_b1_rad,
-            *_floats(euler_rad, 3, "euler_rad"),
-        ]
-        self._emit(channel, ns, channel.layout.pack(values))
+        stamp = divmod(ns, _NS_PER_S)
+        rows = _table(
+            len(channels),
+            ("pos_enu", pos, 3),
+            ("vel_enu", vel, 3),
+            ("quat_wxyz_enu_flu", quat, 4),
+            ("rates_flu", rates, 3),
+            ("rotor_speed_rad_s", rotor, 1),
+            ("flap_a1_rad", flap_a1, 1),
+            ("flap_b1_rad", flap_b1, 1),
+            ("euler_rad", euler, 3),
+        )
+        for channel, r in zip(channels, rows, strict=True):
+            values = (*stamp, *r[:6], r[7], r[8], r[9], r[6], *r[10:])
+            self._emit(channel, ns, channel.layout.pack(values))
 
     def write_payload_state(self, t_s: float, pos: np.ndarray, vel: np.ndarray) -> None:
         """/payload/state (Odometry, frame world, child payload): payload position [m, ENU] and
         velocity [m/s, ENU]; the point-mass payload keeps the identity attitude, so its child
         frame is parallel to world and the twist is the world velocity."""
         ns = stamp_ns(t_s)
-        values = [
-            *divmod(ns, _NS_PER_S),
-            *_floats(pos, 3, "pos"),
-            0.0,
-            0.0,
-            0.0,
-            1.0,
-            *_floats(vel, 3, "vel"),
-            0.0,
-            0.0,
-            0.0,
-        ]
+        (r,) = _table(1, ("pos", pos, 3), ("vel", vel, 3))
+        values = (*divmod(ns, _NS_PER_S), *r[:3], 0.0, 0.0, 0.0, 1.0, *r[3:], 0.0, 0.0, 0.0)
         self._emit(self._payload, ns, self._payload.layout.pack(values))
 
     def write_cable_force(
@@ -376,37 +446,69 @@ class RunBagWriter:
         *,
         wrench: bool = True,
     ) -> None:
-        """/uav{i}/cable_force_reading (CableForce): the force of cable i on its vehicle
+        """/uav{i}/cable_force_reading (CableForce): the force (3,) of cable i on its vehicle
         [N, ENU], its norm f_i [N] and the filtered norm [N]; with ``wrench`` also
         /uav{i}/cable_force (WrenchStamped, frame world, zero torque) for viewers."""
-        reading = self._vehicle(self._reading, i)
+        self._vehicle(self._reading, i)  # checks i
+        self._cable_forces(slice(i - 1, i), t_s, force_enu, norm, filtered, wrench)
+
+    def write_cable_forces(
+        self,
+        t_s: float,
+        force_enu: np.ndarray,
+        norm: np.ndarray,
+        filtered: np.ndarray,
+        *,
+        wrench: bool = True,
+    ) -> None:
+        """``write_cable_force`` for every vehicle at once: arrays (n, 3), (n,), (n,) [N]."""
+        self._cable_forces(slice(0, self.n_vehicles), t_s, force_enu, norm, filtered, wrench)
+
+    def _cable_forces(
+        self, vehicles: slice, t_s: float, force: object, norm: object, filtered: object, wrench: bool
+    ) -> None:
         ns = stamp_ns(t_s)
         stamp = divmod(ns, _NS_PER_S)
-        force = _floats(force_enu, 3, "force_enu")
-        self._emit(reading, ns, reading.layout.pack([*stamp, *force, norm, filtered]))
+        readings = self._reading[vehicles]
+        rows = _table(len(readings), ("force_enu", force, 3), ("norm", norm, 1), ("filtered", filtered, 1))
+        for reading, r in zip(readings, rows, strict=True):
+            self._emit(reading, ns, reading.layout.pack((*stamp, *r)))
         if wrench:
-            channel = self._wrench[i - 1]
-            self._emit(channel, ns, channel.layout.pack([*stamp, *force, 0.0, 0.0, 0.0]))
+            for channel, r in zip(self._wrench[vehicles], rows, strict=True):
+                self._emit(channel, ns, channel.layout.pack((*stamp, *r[:3], 0.0, 0.0, 0.0)))
 
     def write_cmd_vel(self, t_s: float, i: int, vc4: np.ndarray) -> None:
         """/uav{i}/cmd_vel (TwistStamped, frame world): v_c = [vx, vy, vz [m/s, ENU], yaw rate
         [rad/s]] as linear x, y, z and angular z."""
-        channel = self._vehicle(self._cmd_vel, i)
+        self._cmd_vels([self._vehicle(self._cmd_vel, i)], t_s, vc4)
+
+    def write_cmd_vels(self, t_s: float, v_c: np.ndarray) -> None:
+        """``write_cmd_vel`` for every vehicle at once: v_c (n, 4)."""
+        self._cmd_vels(self._cmd_vel, t_s, v_c)
+
+    def _cmd_vels(self, channels: list[_Channel], t_s: float, v_c: object) -> None:
         ns = stamp_ns(t_s)
-        vx, vy, vz, yaw_rate = _floats(vc4, 4, "vc4")
-        values = (*divmod(ns, _NS_PER_S), vx, vy, vz, 0.0, 0.0, yaw_rate)
-        self._emit(channel, ns, channel.layout.pack(values))
+        stamp = divmod(ns, _NS_PER_S)
+        for channel, r in zip(channels, _table(len(channels), ("vc4", v_c, 4)), strict=True):
+            self._emit(channel, ns, channel.layout.pack((*stamp, r[0], r[1], r[2], 0.0, 0.0, r[3])))
 
     def write_servo_cmd(self, t_s: float, i: int, cmd5: np.ndarray, mode: int) -> None:
         """/uav{i}/servo_cmd (ServoCommand): [collective, lon cyclic, lat cyclic, tail pitch
         [rad], throttle [-] or rotor-speed reference [rad/s]]; ``mode`` is MODE_THROTTLE (0) or
         MODE_ROTOR_SPEED (1) and says which."""
-        channel = self._vehicle(self._servo, i)
+        self._servo_cmds([self._vehicle(self._servo, i)], t_s, cmd5, mode)
+
+    def write_servo_cmds(self, t_s: float, cmd5: np.ndarray, mode: int) -> None:
+        """``write_servo_cmd`` for every vehicle at once: cmd5 (n, 5), one ``mode`` for all."""
+        self._servo_cmds(self._servo, t_s, cmd5, mode)
+
+    def _servo_cmds(self, channels: list[_Channel], t_s: float, cmd5: object, mode: int) -> None:
         if mode not in (MODE_THROTTLE, MODE_ROTOR_SPEED):
             raise ValueError(f"servo mode must be MODE_THROTTLE (0) or MODE_ROTOR_SPEED (1), got {mode!r}")
         ns = stamp_ns(t_s)
-        values = (*divmod(ns, _NS_PER_S), *_floats(cmd5, 5, "cmd5"), int(mode))
-        self._emit(channel, ns, channel.layout.pack(values))
+        stamp = divmod(ns, _NS_PER_S)
+        for channel, r in zip(channels, _table(len(channels), ("cmd5", cmd5, 5)), strict=True):
+            self._emit(channel, ns, channel.layout.pack((*stamp, *r, int(mode))))
 
     # -- variable-size topics -----------------------------------------------------------------
 
@@ -414,9 +516,6 @@ class RunBagWriter:
         types = self.store.types
         sec, nanosec = divmod(ns, _NS_PER_S)
         return types["std_msgs/msg/Header"](types["builtin_interfaces/msg/Time"](sec, nanosec), frame)
-
-    def _serialize(self, message: object, typename: str) -> memoryview:
-        return self.store.serialize_cdr(message, typename, little_endian=True)
 
     def write_scan(
         self,
@@ -444,19 +543,26 @@ class RunBagWriter:
             if array.shape != (count,):
                 raise ValueError(f"{name} must have shape ({count},) like points_sensor, got {array.shape}")
             table[:, column] = array
+        data = table.tobytes()
+        prefix = self._cloud_layouts[i - 1].pack((*divmod(ns, _NS_PER_S), count, len(data)))
+        # The template ends with the empty data's length word and is_dense: splice the data in.
+        self._emit(channel, ns, b"".join((prefix[:-5], len(data).to_bytes(4, "little"), data, prefix[-1:])))
+
+    def _cloud_layout(self, i: int) -> FixedLayout:
+        """Layout of vehicle i's PointCloud2 without data: stamp, width and row_step packed."""
         step = 4 * len(SCAN_FIELDS)
         cloud = self.store.types[POINT_CLOUD2](
-            header=self._header(ns, lidar_frame(i)),
+            header=self._header(0, lidar_frame(i)),
             height=1,
-            width=count,
+            width=0,
             fields=self._point_fields,
             is_bigendian=False,
             point_step=step,
-            row_step=step * count,
-            data=table.view(np.uint8).ravel(),
+            row_step=0,
+            data=np.zeros(0, dtype=np.uint8),
             is_dense=True,
         )
-        self._emit(channel, ns, self._serialize(cloud, POINT_CLOUD2))
+        return FixedLayout(self.store, POINT_CLOUD2, cloud, (*STAMP_PATHS, "width", "row_step"))
 
     def _marker_layout(
         self,
@@ -528,7 +634,7 @@ class RunBagWriter:
         values: list = []
         for cable in cables.reshape(len(cables), -1).tolist():
             values += (sec, nanosec, *cable)
-        values += (sec, nanosec, *_floats(payload_pos, 3, "payload_pos"))
+        values += (sec, nanosec, *_table(1, ("payload_pos", payload_pos, 3))[0])
         self._emit(self._markers, ns, layout.pack(values))
 
     def write_status(
@@ -570,18 +676,42 @@ class RunBagWriter:
             raise ValueError(
                 f"obstacle_active_vehicles must be vehicle numbers in 1..{n}, got {vehicles.tolist()}"
             )
-        status = self.store.types[CONTROLLER_STATUS](
-            header=self._header(ns, WORLD_FRAME),
-            path_error_m=float(path_error_m),
-            s_m=float(s_m),
-            nu_m_s=float(nu_m_s),
-            active_pairs=pairs.astype(np.uint32),
-            min_distance_m=float(min_distance_m),
-            obstacle_active_vehicles=vehicles.astype(np.uint32),
-            min_obstacle_distance_m=float(min_obstacle_distance_m),
-            **per_vehicle,
-        )
-        self._emit(self._status, ns, self._serialize(status, CONTROLLER_STATUS))
+        layout = self._status_layout(pairs.size, vehicles.size)
+        values = [*divmod(ns, _NS_PER_S), float(path_error_m), *per_vehicle["formation_error_m"].tolist()]
+        values += (float(s_m), float(nu_m_s), *per_vehicle["load_share"].tolist())
+        values += (*per_vehicle["load_share_target"].tolist(), *pairs.tolist(), float(min_distance_m))
+        values += (*vehicles.tolist(), float(min_obstacle_distance_m))
+        self._emit(self._status, ns, layout.pack(values))
+
+    def _status_layout(self, pair_numbers: int, obstacle_vehicles: int) -> FixedLayout:
+        """Layout of a ControllerStatus with these sequence lengths; every number is packed, in
+        the message's field order."""
+        key = (pair_numbers, obstacle_vehicles)
+        layout = self._status_layouts.get(key)
+        if layout is not None:
+            return layout
+        n = self.n_vehicles
+        template = default_message(self.store, CONTROLLER_STATUS)
+        template.header.frame_id = WORLD_FRAME
+        lengths = {
+            "formation_error_m": n,
+            "load_share": n,
+            "load_share_target": n,
+            "active_pairs": pair_numbers,
+            "obstacle_active_vehicles": obstacle_vehicles,
+        }
+        paths = list(stamp_paths(CONTROLLER_STATUS))
+        for name in STATUS_FIELDS:
+            if name in lengths:
+                setattr(template, name, np.zeros(lengths[name], dtype=getattr(template, name).dtype))
+                paths += [f"{name}[{k}]" for k in range(lengths[name])]
+            else:
+                paths.append(name)
+        if len(self._status_layouts) >= _STATUS_LAYOUTS_KEPT:
+            self._status_layouts.clear()
+        layout = FixedLayout(self.store, CONTROLLER_STATUS, template, paths)
+        self._status_layouts[key] = layout
+        return layout
 
     # -- already serialised messages ------------------------------------------------------------
 

@@ -1,0 +1,69 @@
+"""Appending message records to the open chunk of rosbags' MCAP storage writer, cheaply.
+
+rosbags' ``McapWriter.write`` builds every message record in a fresh ``BytesIO`` with seven
+small writes (~5-10 us a message); a run writes ~1200 messages per simulated second, so that is
+a tenth of the embedded runner's time. ``MessageAppender`` appends the same bytes with one
+``struct`` call and keeps the same bookkeeping (message time bounds of the file and the chunk,
+per-channel statistics, chunk message index, chunk closing at 1 MiB), so the file is
+byte-identical (tested). It relies on the pinned rosbags (``SUPPORTED_ROSBAGS``); with any other
+version, or another storage plugin, it hands every message to the storage's own ``write``.
+"""
+
+from __future__ import annotations
+
+import struct
+from importlib.metadata import version
+
+from rosbags.rosbag2.storage_mcap import McapWriter
+
+SUPPORTED_ROSBAGS = ("0.11.9",)
+MESSAGE_OPCODE = 0x05
+CHUNK_SIZE_BYTES = 2**20  # McapWriter closes a chunk once it has grown past this
+# MCAP message record: opcode, record length, channel id, sequence, log time, publish time.
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")
+_MESSAGE_FIELDS_BYTES = _MESSAGE_HEAD.size - 9  # the record length excludes opcode and length
+
+
+def appender_supported(storage: object) -> bool:
+    """Whether ``storage`` is the MCAP writer of a rosbags version whose internals we mirror."""
+    return isinstance(storage, McapWriter) and version("rosbags") in SUPPORTED_ROSBAGS
+
+
+class MessageAppender:
+    """Writes serialised messages into ``storage`` (a rosbags storage writer) as its own
+    ``write(connection, timestamp, data)`` would, by the shorter path when supported."""
+
+    __slots__ = ("_fast", "storage")
+
+    def __init__(self, storage: object) -> None:
+        self.storage = storage
+        self._fast = appender_supported(storage)
+
+    def write(self, connection: object, timestamp_ns: int, data: bytes | bytearray | memoryview) -> None:
+        """Append one message of ``connection`` at log and publish time ``timestamp_ns`` [ns]."""
+        storage = self.storage
+        if not self._fast:
+            storage.write(connection, timestamp_ns, data)
+            return
+        cid = connection.id
+        if timestamp_ns < storage.message_start_time:
+            storage.message_start_time = timestamp_ns
+        if timestamp_ns > storage.message_end_time:
+            storage.message_end_time = timestamp_ns
+        storage.channel_stats[cid] += 1
+        chunk = storage.chunk
+        if timestamp_ns < chunk.message_start_time:
+            chunk.message_start_time = timestamp_ns
+        if timestamp_ns > chunk.message_end_time:
+            chunk.message_end_time = timestamp_ns
+        bio = chunk.bio
+        offset = bio.tell()
+        chunk.msgs[cid].append((timestamp_ns, offset))
+        bio.write(
+            _MESSAGE_HEAD.pack(
+                MESSAGE_OPCODE, _MESSAGE_FIELDS_BYTES + len(data), cid, 0, timestamp_ns, timestamp_ns
+            )
+        )
+        bio.write(data)
+        if bio.tell() > CHUNK_SIZE_BYTES:
+            storage.close_chunk()
