@@ -12,9 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from nsb_transport.control import avoidance, nullspace, objectives, tasks
+from nsb_transport.control import controller_kernel as ck
 from nsb_transport.control.controller_params import ControllerParams
 from nsb_transport.control.objectives import Formation, LoadShares
-from nsb_transport.paths.paths import Path
+from nsb_transport.paths.paths import Path, PathArrays
 from nsb_transport.paths.tracker import ClosestPointTracker
 
 Scan = tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -65,9 +66,54 @@ class ControllerStatus:
     """(n,) bool: vehicles whose formation offset (11) modified."""
 
 
+def kernel_constants(params: ControllerParams, tracker: ClosestPointTracker) -> np.ndarray:
+    """The constants array of ``controller_kernel`` (CONSTANTS_SIZE,) from the parameters and the
+    closest-point tracker's settings (units as in ControllerParams)."""
+    p = params
+    k = np.zeros(ck.CONSTANTS_SIZE)
+    k[ck.K_SPEED_MAX] = p.speed_max_m_s
+    k[ck.K_SPEED_GAIN_1] = p.speed_gain_1
+    k[ck.K_SPEED_GAIN_2] = p.speed_gain_2_1_m
+    k[ck.K_PATH_GAIN : ck.K_PATH_GAIN + 3] = p.path_gain_m_s
+    k[ck.K_PATH_GAIN_2 : ck.K_PATH_GAIN_2 + 3] = p.path_gain_2_1_m
+    k[ck.K_SWING] = p.swing_rate_gain
+    k[ck.K_END_SLOWDOWN] = p.end_slowdown_distance_m
+    k[ck.K_HEADING_STEP] = p.heading_rate_step_m
+    k[ck.K_FORMATION_GAIN] = p.formation_gain_m_s
+    k[ck.K_FORMATION_GAIN_2] = p.formation_gain_2_1_m
+    k[ck.K_ALTITUDE_GAIN] = p.altitude_gain_m
+    k[ck.K_FORCE_GAIN_1] = p.force_gain_1_n
+    k[ck.K_HEADING_GAIN] = p.heading_gain_rad_s
+    k[ck.K_HEADING_GAIN_2] = p.heading_gain_2_1_rad
+    k[ck.K_DISTANCE_MIN] = p.distance_min_m
+    k[ck.K_DISTANCE_GAIN] = p.distance_gain_1_s
+    k[ck.K_SINGULAR_MIN] = p.singular_value_min
+    k[ck.K_COINCIDENT] = p.coincident_distance_m
+    k[ck.K_RANGE_MIN] = p.lidar_range_min_m
+    k[ck.K_RANGE_MAX] = p.lidar_range_max_m
+    k[ck.K_GAIN_LON] = p.force_gain_lon
+    k[ck.K_GAIN_LAT] = p.force_gain_lat
+    k[ck.K_GAIN_VER] = p.force_gain_ver
+    k[ck.K_OFFSET_GAIN : ck.K_OFFSET_GAIN + 3] = p.path_offset_gain_m
+    k[ck.K_OFFSET_FORCE_GAIN : ck.K_OFFSET_FORCE_GAIN + 3] = p.path_offset_force_gain
+    k[ck.K_HOLD] = p.force_hold_s
+    k[ck.K_FLEX] = p.flex_gain_m
+    k[ck.K_REDUCTION_MAX] = p.speed_reduction_max
+    k[ck.K_REDUCTION_SCALE] = p.speed_reduction_force_scale
+    k[ck.K_TRACKER_WINDOW] = tracker.window_m
+    k[ck.K_TRACKER_STEP] = tracker.step_m
+    k[ck.K_TRACKER_ITERATIONS] = tracker.iterations
+    k[ck.K_TRACKER_TOLERANCE] = tracker.tolerance_m
+    return k
+
+
 class NsbController:
     """v_c = v_c^(1) + (I - J_1^+ J_1) v_c^(2) (13) with task 1 the inter-vehicle distances (15) and
-    task 2 formation + payload path + headings (14)."""
+    task 2 formation + payload path + headings (14).
+
+    ``kernel`` True runs each update in ``controller_kernel``; False in the plain numpy form
+    (tasks, objectives, nullspace, avoidance), kept as its reference. Both give the same numbers.
+    """
 
     def __init__(
         self,
@@ -76,6 +122,7 @@ class NsbController:
         path: Path,
         formation: Formation,
         rho: LoadShares,
+        kernel: bool = True,
     ) -> None:
         if n_vehicles < 2:
             raise ValueError(f"NsbController: n_vehicles must be >= 2, got {n_vehicles}")
@@ -104,11 +151,31 @@ class NsbController:
         # J_2 is constant (III-A, B, D): its pseudo-inverse is computed once.
         self._j2_pinv = np.linalg.pinv(tasks.task2_jacobian(n_vehicles))
         self._tracker = ClosestPointTracker(path, params.tracker_window_m, params.tracker_step_m)
-        self._force_filter = objectives.MovingAverage(n_vehicles, params.force_filter_window)
-        # Held per vehicle: varsigma_i (ENU, 3), varsigma_i without F_lon (ENU, 3), F_lon (1).
-        self._force_hold = avoidance.ForceHold(n_vehicles, 7, params.force_hold_s)
-        self._path_gain = np.asarray(params.path_gain_m_s)
-        self._path_gain_2 = np.asarray(params.path_gain_2_1_m)
+        self.kernel = kernel
+        if kernel:
+            self._k = kernel_constants(params, self._tracker)
+            arrays = path.arrays()
+            # A path kind the kernel cannot evaluate is tracked and evaluated in Python; the
+            # kernel then only reads its length and closedness.
+            self._path_in_kernel = arrays is not None
+            if arrays is None:
+                no_grid = np.zeros((2, 3))
+                arrays = PathArrays(-1, np.array([path.length_m, float(path.closed)]), no_grid, no_grid)
+            self._path_arrays = arrays
+            self._s_m: float | None = None  # s(t) once the tracker's global first search ran
+            self._filter_buffer = np.zeros((params.force_filter_window, n_vehicles))
+            self._filter_sum = np.zeros(n_vehicles)
+            self._filter_counters = np.zeros(2, dtype=np.int64)  # samples held, next index
+            self._hold_peak = np.zeros((n_vehicles, ck.HOLD_SIZE))
+            self._hold_stamp_s = np.zeros((n_vehicles, ck.HOLD_SIZE))
+            self._zero_rates = np.zeros((n_vehicles, 2))
+            self._no_points = np.zeros((3, 3))
+        else:
+            self._force_filter = objectives.MovingAverage(n_vehicles, params.force_filter_window)
+            # Held per vehicle: varsigma_i (ENU, 3), varsigma_i without F_lon (ENU, 3), F_lon (1).
+            self._force_hold = avoidance.ForceHold(n_vehicles, ck.HOLD_SIZE, params.force_hold_s)
+            self._path_gain = np.asarray(params.path_gain_m_s)
+            self._path_gain_2 = np.asarray(params.path_gain_2_1_m)
 
     def _ingest_scans(self, t_s: float, scans: Sequence[Scan | None] | None, yaw_rad: np.ndarray) -> None:
         """Fictitious forces (9) of the new scans, offered to the hold (``force_hold_s``)."""
@@ -156,6 +223,143 @@ class NsbController:
         in the gimbaled sensor frame, or None when that vehicle has no new scan (``scans`` itself
         may be None). Returns v_c (n, 4) [m/s, m/s, m/s, rad/s] and the status.
         """
+        step = self._update_kernel if self.kernel else self._update_plain
+        return step(
+            t_s, vehicle_pos, vehicle_vel, vehicle_yaw, payload_pos, payload_vel, cable_force_norm_n, scans
+        )
+
+    def _update_kernel(
+        self,
+        t_s: float,
+        vehicle_pos: np.ndarray,
+        vehicle_vel: np.ndarray,
+        vehicle_yaw: np.ndarray,
+        payload_pos: np.ndarray,
+        payload_vel: np.ndarray,
+        cable_force_norm_n: np.ndarray,
+        scans: Sequence[Scan | None] | None,
+    ) -> tuple[np.ndarray, ControllerStatus]:
+        n = self.n_vehicles
+        pos = np.ascontiguousarray(vehicle_pos, dtype=float).reshape(n, 3)
+        vel = np.ascontiguousarray(vehicle_vel, dtype=float).reshape(n, 3)
+        yaw = np.ascontiguousarray(vehicle_yaw, dtype=float).reshape(n)
+        payload = np.ascontiguousarray(payload_pos, dtype=float).reshape(3)
+        rho = self.rho.at(t_s)
+        formation = self.formation
+        offsets = np.ascontiguousarray(formation.offsets_m(t_s), dtype=float)
+        if formation.constant:
+            rates = self._zero_rates
+        else:
+            rates = np.ascontiguousarray(formation.rates_m_s(t_s), dtype=float)
+        if scans is not None:
+            if len(scans) != n:
+                raise ValueError(f"NsbController.update: scans must have {n} entries, got {len(scans)}")
+            for i, scan in enumerate(scans):
+                if scan is not None:
+                    range_m, azimuth_rad, elevation_rad = (
+                        np.ascontiguousarray(a, dtype=float).ravel() for a in scan
+                    )
+                    if not range_m.shape == azimuth_rad.shape == elevation_rad.shape:
+                        raise ValueError(f"NsbController.update: scan {i} has arrays of different shapes")
+                    ck.ingest_scan(
+                        float(t_s),
+                        i,
+                        float(yaw[i]),
+                        range_m,
+                        azimuth_rad,
+                        elevation_rad,
+                        self._k,
+                        self._hold_peak,
+                        self._hold_stamp_s,
+                    )
+
+        if self._path_in_kernel and self._s_m is not None:
+            mode, s, points, tangents = ck.TRACK, self._s_m, self._no_points, self._no_points
+        else:
+            # First update (global search) or a path without array form: s(t) and the path in Python.
+            mode, s = ck.GIVEN, self._tracker.update(payload)
+            ds = self.params.heading_rate_step_m
+            points, tangents = self.path.position_and_tangent(np.array([s, s - ds, s + ds]))
+            points, tangents = np.ascontiguousarray(points), np.ascontiguousarray(tangents)
+        kind, values, grid_pos, grid_tan = self._path_arrays
+
+        v_c = np.empty((n, 4))
+        result = np.empty(ck.result_size(n))
+        force_world = np.empty((n, 3))
+        flexed = np.empty(n, dtype=bool)
+        active = np.empty(len(self._pairs), dtype=bool)
+        ck.update(
+            float(t_s),
+            pos,
+            vel,
+            yaw,
+            payload,
+            np.ascontiguousarray(payload_vel, dtype=float).reshape(3),
+            np.ascontiguousarray(cable_force_norm_n, dtype=float).reshape(n),
+            rho,
+            offsets,
+            rates,
+            mode,
+            float(s),
+            points,
+            tangents,
+            kind,
+            values,
+            grid_pos,
+            grid_tan,
+            self._k,
+            self._j2_pinv,
+            self._pairs,
+            self._filter_buffer,
+            self._filter_sum,
+            self._filter_counters,
+            self._hold_peak,
+            self._hold_stamp_s,
+            v_c,
+            result,
+            force_world,
+            flexed,
+            active,
+        )
+        s = float(result[ck.R_S])
+        self._s_m = s
+        r_pairs = ck.r_pair_distance(n)
+        m = len(self._pairs)
+        status = ControllerStatus(
+            t_s=float(t_s),
+            s_m=s,
+            path_point_m=result[ck.R_PATH_POINT : ck.R_PATH_POINT + 3],
+            path_reference_m=result[ck.R_REFERENCE : ck.R_REFERENCE + 3],
+            path_error_m=float(result[ck.R_PATH_ERROR]),
+            speed_m_s=float(result[ck.R_SPEED]),
+            heading_reference_rad=float(result[ck.R_HEADING_REF]),
+            climb_reference_rad=float(result[ck.R_CLIMB_REF]),
+            formation_error_m=result[ck.R_VECTORS : ck.R_VECTORS + n],
+            altitude_error_m=result[ck.R_VECTORS + n : ck.R_VECTORS + 2 * n],
+            heading_error_rad=result[ck.R_VECTORS + 2 * n : ck.R_VECTORS + 3 * n],
+            pair_distance_m=result[r_pairs : r_pairs + m],
+            distance_error_m=result[r_pairs + m : r_pairs + 2 * m],
+            active_pairs=self._pairs[active],
+            load_shares=rho,
+            filtered_force_n=result[ck.R_VECTORS + 3 * n : ck.R_VECTORS + 4 * n],
+            measured_shares=result[ck.R_VECTORS + 4 * n : ck.R_VECTORS + 5 * n],
+            path_offset_m=result[ck.R_OFFSET : ck.R_OFFSET + 3],
+            fictitious_force_world=force_world,
+            flexed=flexed,
+        )
+        return v_c, status
+
+    def _update_plain(
+        self,
+        t_s: float,
+        vehicle_pos: np.ndarray,
+        vehicle_vel: np.ndarray,
+        vehicle_yaw: np.ndarray,
+        payload_pos: np.ndarray,
+        payload_vel: np.ndarray,
+        cable_force_norm_n: np.ndarray,
+        scans: Sequence[Scan | None] | None,
+    ) -> tuple[np.ndarray, ControllerStatus]:
         p = self.params
         n = self.n_vehicles
         pos = np.asarray(vehicle_pos, dtype=float).reshape(n, 3)

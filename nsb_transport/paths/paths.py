@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -22,6 +23,28 @@ from scipy.interpolate import CubicSpline
 from nsb_transport.paths import arc_table_kernel
 
 ArrayOrFloat = float | np.ndarray
+
+# Array form of a path for numba kernels (``control.controller_kernel``): ``PathArrays.values``
+# holds [length [m], closed (0/1), then per kind: line start (3) [m], direction (3); helix centre
+# (3) [m], radius [m], start angle [rad], angle per arc length [rad/m], climb per arc length [-];
+# table grid step h [m] with the positions and unit tangents in ``grid_pos``, ``grid_tan``].
+PATH_LINE, PATH_HELIX, PATH_TABLE = 0, 1, 2
+PV_LENGTH, PV_CLOSED, PV_DATA = 0, 1, 2
+
+
+class PathArrays(NamedTuple):
+    """A path as arrays: ``kind`` (PATH_*), ``values`` (see above), ``grid_pos`` and
+    ``grid_tan`` (k, 3) (the arc table; (2, 3) zeros for the closed-form kinds)."""
+
+    kind: int
+    values: np.ndarray
+    grid_pos: np.ndarray
+    grid_tan: np.ndarray
+
+
+def _path_arrays(kind: int, length_m: float, closed: bool, *data: float) -> PathArrays:
+    values = np.array([length_m, 1.0 if closed else 0.0, *data])
+    return PathArrays(kind, values, np.zeros((2, 3)), np.zeros((2, 3)))
 
 
 class Path(ABC):
@@ -47,6 +70,10 @@ class Path(ABC):
     def position_and_tangent(self, s_m: ArrayOrFloat) -> tuple[np.ndarray, np.ndarray]:
         """``(position(s), tangent(s))`` [m], [-], in one call."""
         return self.position(s_m), self.tangent(s_m)
+
+    def arrays(self) -> PathArrays | None:
+        """The path as arrays for numba kernels, or None for a kind they do not know."""
+        return None
 
     def wrap_delta(self, delta_s_m: float) -> float:
         """An arc-length difference [m] mapped to [-L/2, L/2) on closed paths, unchanged on open."""
@@ -78,6 +105,9 @@ class LinePath(Path):
             raise ValueError("LinePath: start_m and end_m must differ")
         self.closed = False
         self._direction = (end - self.start_m) / self.length_m
+
+    def arrays(self) -> PathArrays:
+        return _path_arrays(PATH_LINE, self.length_m, self.closed, *self.start_m, *self._direction)
 
     def _position(self, s: np.ndarray) -> np.ndarray:
         return self.start_m + s[..., None] * self._direction
@@ -114,6 +144,18 @@ class HelixPath(Path):
         self._angle_per_m = 2.0 * math.pi / self._turn_length_m
         self.closed = turns is None
         self.length_m = self._turn_length_m * (1.0 if turns is None else float(turns))
+
+    def arrays(self) -> PathArrays:
+        return _path_arrays(
+            PATH_HELIX,
+            self.length_m,
+            self.closed,
+            *self.center_m,
+            self.radius_m,
+            self.start_angle_rad,
+            self._angle_per_m,
+            self._climb_per_m,
+        )
 
     def _position(self, s: np.ndarray) -> np.ndarray:
         a = self.start_angle_rad + self._angle_per_m * s
@@ -202,6 +244,10 @@ class ReparameterisedPath(Path):
         self._grid_h = self.length_m / intervals
         self._grid_pos = self._curve(t_grid)
         self._grid_tan = rate / np.linalg.norm(rate, axis=1, keepdims=True)
+
+    def arrays(self) -> PathArrays:
+        values = np.array([self.length_m, 1.0 if self.closed else 0.0, self._grid_h])
+        return PathArrays(PATH_TABLE, values, self._grid_pos, self._grid_tan)
 
     def _hermite_arc(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         flat = np.ascontiguousarray(np.atleast_1d(s), dtype=float).ravel()

@@ -1,0 +1,501 @@
+"""Numba kernel of one ``NsbController`` update (Sections IV-V, eqs. 7-15), ENU [m, m/s, rad].
+
+The plain form is the controller's ``kernel=False`` path built from ``tasks``, ``objectives``,
+``nullspace``, ``avoidance`` and ``paths``; test_controller_kernel checks both give the same
+numbers. Constants, controller memory and results are flat arrays with the index constants below.
+Paths come in the array form of ``paths.Path.arrays``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from nsb_transport.paths import arc_table_kernel
+from nsb_transport.paths.paths import PATH_HELIX, PATH_LINE, PV_CLOSED, PV_DATA, PV_LENGTH
+
+# Constants (CONSTANTS_SIZE floats), from ControllerParams and the tracker.
+K_SPEED_MAX, K_SPEED_GAIN_1, K_SPEED_GAIN_2 = 0, 1, 2
+K_PATH_GAIN, K_PATH_GAIN_2 = 3, 6  # 3 each
+K_SWING, K_END_SLOWDOWN, K_HEADING_STEP = 9, 10, 11
+K_FORMATION_GAIN, K_FORMATION_GAIN_2, K_ALTITUDE_GAIN, K_FORCE_GAIN_1 = 12, 13, 14, 15
+K_HEADING_GAIN, K_HEADING_GAIN_2 = 16, 17
+K_DISTANCE_MIN, K_DISTANCE_GAIN, K_SINGULAR_MIN, K_COINCIDENT = 18, 19, 20, 21
+K_RANGE_MIN, K_RANGE_MAX, K_GAIN_LON, K_GAIN_LAT, K_GAIN_VER = 22, 23, 24, 25, 26
+K_OFFSET_GAIN, K_OFFSET_FORCE_GAIN = 27, 30  # 3 each
+K_HOLD, K_FLEX, K_REDUCTION_MAX, K_REDUCTION_SCALE = 33, 34, 35, 36
+K_TRACKER_WINDOW, K_TRACKER_STEP, K_TRACKER_ITERATIONS, K_TRACKER_TOLERANCE = 37, 38, 39, 40
+CONSTANTS_SIZE = 41
+
+# Held fictitious forces per vehicle (HOLD_SIZE columns): varsigma_i (ENU, 3), varsigma_i without
+# F_lon (ENU, 3), F_lon.
+HOLD_SIZE = 7
+
+# Results (result_size(n) floats): scalars, then blocks of n or of 3.
+R_S, R_PATH_ERROR, R_SPEED, R_HEADING_REF, R_CLIMB_REF = 0, 1, 2, 3, 4
+R_PATH_POINT, R_REFERENCE, R_OFFSET = 5, 8, 11  # 3 each
+R_VECTORS = 14  # then per-vehicle blocks of n, in the order of the functions below
+
+
+@njit(cache=True)
+def r_formation_error(n: int) -> int:
+    return R_VECTORS
+
+
+@njit(cache=True)
+def r_altitude_error(n: int) -> int:
+    return R_VECTORS + n
+
+
+@njit(cache=True)
+def r_heading_error(n: int) -> int:
+    return R_VECTORS + 2 * n
+
+
+@njit(cache=True)
+def r_filtered_force(n: int) -> int:
+    return R_VECTORS + 3 * n
+
+
+@njit(cache=True)
+def r_measured_shares(n: int) -> int:
+    return R_VECTORS + 4 * n
+
+
+@njit(cache=True)
+def r_pair_distance(n: int) -> int:
+    return R_VECTORS + 5 * n
+
+
+@njit(cache=True)
+def r_distance_error(n: int) -> int:
+    return r_pair_distance(n) + n * (n - 1) // 2
+
+
+@njit(cache=True)
+def result_size(n: int) -> int:
+    return r_distance_error(n) + n * (n - 1) // 2
+
+
+# Tracker modes of ``update``.
+TRACK = 0  # windowed projection from the previous s, in the kernel (path in array form)
+GIVEN = 1  # s, points and tangents of [s, s - ds, s + ds] given by the caller
+
+
+@njit(cache=True)
+def _arc(values: np.ndarray, s: float) -> float:
+    """s wrapped onto [0, L) (closed) or clipped onto [0, L] (open), as ``Path._arc``."""
+    length = values[PV_LENGTH]
+    if values[PV_CLOSED] != 0.0:
+        return np.mod(s, length)
+    return min(max(s, 0.0), length)
+
+
+@njit(cache=True)
+def path_points(
+    kind: int,
+    values: np.ndarray,
+    grid_pos: np.ndarray,
+    grid_tan: np.ndarray,
+    s_m: np.ndarray,
+    pos_out: np.ndarray,
+    tan_out: np.ndarray,
+) -> None:
+    """xi*(s) (k, 3) [m] and unit tangents (k, 3) at arc lengths s (k,) [m] (``Path.position``,
+    ``Path.tangent``) of a path in array form."""
+    d = PV_DATA
+    if kind == PATH_LINE:
+        for j in range(s_m.shape[0]):
+            s = _arc(values, s_m[j])
+            for a in range(3):
+                pos_out[j, a] = values[d + a] + s * values[d + 3 + a]
+                tan_out[j, a] = values[d + 3 + a]
+    elif kind == PATH_HELIX:
+        radius, start, per_m, climb = values[d + 3], values[d + 4], values[d + 5], values[d + 6]
+        horizontal = radius * per_m
+        for j in range(s_m.shape[0]):
+            s = _arc(values, s_m[j])
+            a = start + per_m * s
+            pos_out[j, 0] = values[d] + radius * math.cos(a)
+            pos_out[j, 1] = values[d + 1] + radius * math.sin(a)
+            pos_out[j, 2] = values[d + 2] + climb * s
+            tan_out[j, 0] = -horizontal * math.sin(a)
+            tan_out[j, 1] = horizontal * math.cos(a)
+            tan_out[j, 2] = climb
+    else:  # PATH_TABLE
+        arcs = np.empty(s_m.shape[0])
+        for j in range(s_m.shape[0]):
+            arcs[j] = _arc(values, s_m[j])
+        arc_table_kernel.evaluate(grid_pos, grid_tan, values[d], arcs, pos_out, tan_out)
+
+
+@njit(cache=True)
+def _projected(kind, values, grid_pos, grid_tan, point, s, low, high, k, scratch_s, pos, tan):
+    """Projection iterations s <- s + t(s) . (p - xi*(s)) kept in [low, high]
+    (``ClosestPointTracker._projected``); (s, settled)."""
+    for _ in range(int(k[K_TRACKER_ITERATIONS])):
+        scratch_s[0] = s
+        path_points(kind, values, grid_pos, grid_tan, scratch_s, pos, tan)
+        step = tan[0, 0] * (point[0] - pos[0, 0])
+        step += tan[0, 1] * (point[1] - pos[0, 1])
+        step += tan[0, 2] * (point[2] - pos[0, 2])
+        s = min(high, max(low, s + step))
+        if abs(step) < k[K_TRACKER_TOLERANCE]:
+            return s, True
+    return s, False
+
+
+@njit(cache=True)
+def _sampled(kind, values, grid_pos, grid_tan, point, low, high, k):
+    """Closest of samples every tracker step in [low, high], refined on the parabola through it
+    and its neighbours (``ClosestPointTracker._sampled``)."""
+    count = max(3, int(math.ceil((high - low) / k[K_TRACKER_STEP])) + 1)
+    step = (high - low) / (count - 1)
+    samples = np.empty(count)
+    for j in range(count):
+        samples[j] = j * step + low
+    samples[count - 1] = high
+    pos = np.empty((count, 3))
+    tan = np.empty((count, 3))
+    path_points(kind, values, grid_pos, grid_tan, samples, pos, tan)
+    distance_sq = np.empty(count)
+    best = 0
+    for j in range(count):
+        dx, dy, dz = pos[j, 0] - point[0], pos[j, 1] - point[1], pos[j, 2] - point[2]
+        distance_sq[j] = dx * dx + dy * dy + dz * dz
+        if distance_sq[j] < distance_sq[best]:
+            best = j
+    s = samples[best]
+    if 0 < best < count - 1:
+        below, mid, above = distance_sq[best - 1], distance_sq[best], distance_sq[best + 1]
+        curvature = below - 2.0 * mid + above
+        if curvature > 0.0:
+            s += 0.5 * (samples[1] - samples[0]) * (below - above) / curvature
+    return s
+
+
+@njit(cache=True)
+def track(
+    kind: int,
+    values: np.ndarray,
+    grid_pos: np.ndarray,
+    grid_tan: np.ndarray,
+    point: np.ndarray,
+    s_prev: float,
+    k: np.ndarray,
+) -> float:
+    """Closest-point s [m] (IV-C) within the window around ``s_prev`` [m]
+    (``ClosestPointTracker.update`` after its first call)."""
+    low, high = s_prev - k[K_TRACKER_WINDOW], s_prev + k[K_TRACKER_WINDOW]
+    if values[PV_CLOSED] == 0.0:
+        low, high = max(low, 0.0), min(high, values[PV_LENGTH])
+    scratch_s = np.empty(1)
+    pos = np.empty((1, 3))
+    tan = np.empty((1, 3))
+    s, settled = _projected(
+        kind, values, grid_pos, grid_tan, point, s_prev, low, high, k, scratch_s, pos, tan
+    )
+    if not settled:
+        start = _sampled(kind, values, grid_pos, grid_tan, point, low, high, k)
+        s, _ = _projected(kind, values, grid_pos, grid_tan, point, start, low, high, k, scratch_s, pos, tan)
+    return s
+
+
+@njit(cache=True)
+def _held(t_s: float, hold_s: float, peak: float, stamp_s: float) -> float:
+    """One component of ``avoidance.ForceHold.value``."""
+    if hold_s == 0.0:
+        return peak
+    return peak * min(max(1.0 - (t_s - stamp_s) / hold_s, 0.0), 1.0)
+
+
+@njit(cache=True)
+def ingest_scan(
+    t_s: float,
+    vehicle: int,
+    yaw_rad: float,
+    range_m: np.ndarray,
+    azimuth_rad: np.ndarray,
+    elevation_rad: np.ndarray,
+    k: np.ndarray,
+    peak: np.ndarray,
+    stamp_s: np.ndarray,
+) -> None:
+    """Fictitious force (9) of one scan of ``vehicle`` (sensor frame, rotated by its heading
+    ``yaw_rad``), offered to the hold ``peak``, ``stamp_s`` (n, HOLD_SIZE) in place."""
+    range_min, range_max = k[K_RANGE_MIN], k[K_RANGE_MAX]
+    lon = 0.0
+    lat = 0.0
+    ver = 0.0
+    for b in range(range_m.shape[0]):
+        d = range_m[b]
+        if d >= range_min and d <= range_max:  # D_k of (9) is 0 outside [D_min, D_max]
+            weight = (range_max - d) / (range_max - range_min)
+            cos_elevation = math.cos(elevation_rad[b])
+            lon += weight * math.cos(azimuth_rad[b]) * cos_elevation
+            lat += weight * math.sin(azimuth_rad[b]) * cos_elevation
+            ver += weight * math.sin(elevation_rad[b])
+    f_lon, f_lat, f_ver = k[K_GAIN_LON] * lon, k[K_GAIN_LAT] * lat, k[K_GAIN_VER] * ver
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    force = np.empty(HOLD_SIZE)
+    force[0] = c * f_lon - s * f_lat  # varsigma_i = R(psi_i) FF_i
+    force[1] = s * f_lon + c * f_lat
+    force[2] = f_ver
+    force[3] = c * 0.0 - s * f_lat  # F_lon discarded before the rotation for (10)
+    force[4] = s * 0.0 + c * f_lat
+    force[5] = f_ver
+    force[6] = f_lon
+    hold_s = k[K_HOLD]
+    for a in range(HOLD_SIZE):
+        if hold_s == 0.0 or abs(force[a]) >= abs(_held(t_s, hold_s, peak[vehicle, a], stamp_s[vehicle, a])):
+            peak[vehicle, a] = force[a]
+            stamp_s[vehicle, a] = t_s
+
+
+@njit(cache=True)
+def _wrap(angle_rad: float) -> float:
+    """Angle wrapped to (-pi, pi] (``objectives.wrap_angles``)."""
+    return math.pi - np.mod(math.pi - angle_rad, 2.0 * math.pi)
+
+
+@njit(cache=True)
+def _pseudo_inverse(jacobian: np.ndarray, singular_value_min: float) -> np.ndarray:
+    """``nullspace.pseudo_inverse`` (12): SVD with singular values below the floor dropped."""
+    u, sigma, vt = np.linalg.svd(jacobian, full_matrices=False)
+    rows, cols = jacobian.shape
+    pinv = np.zeros((cols, rows))
+    for m in range(sigma.shape[0]):
+        if sigma[m] >= singular_value_min:
+            inverse = 1.0 / sigma[m]
+            for c in range(cols):
+                for r in range(rows):
+                    pinv[c, r] += vt[m, c] * inverse * u[r, m]
+    return pinv
+
+
+@njit(cache=True)
+def update(
+    t_s: float,
+    pos: np.ndarray,
+    vel: np.ndarray,
+    yaw: np.ndarray,
+    payload: np.ndarray,
+    payload_vel: np.ndarray,
+    cable_force_n: np.ndarray,
+    rho: np.ndarray,
+    offsets_m: np.ndarray,
+    offset_rates_m_s: np.ndarray,
+    mode: int,
+    s_m: float,
+    given_pos: np.ndarray,
+    given_tan: np.ndarray,
+    kind: int,
+    values: np.ndarray,
+    grid_pos: np.ndarray,
+    grid_tan: np.ndarray,
+    k: np.ndarray,
+    j2_pinv: np.ndarray,
+    pairs: np.ndarray,
+    filter_buffer: np.ndarray,
+    filter_sum: np.ndarray,
+    filter_counters: np.ndarray,
+    peak: np.ndarray,
+    stamp_s: np.ndarray,
+    v_c: np.ndarray,
+    result: np.ndarray,
+    force_world: np.ndarray,
+    flexed: np.ndarray,
+    active: np.ndarray,
+) -> None:
+    """One controller step (``NsbController.update`` after the scans are ingested).
+
+    Inputs as there ((n, 3) positions [m], velocities [m/s], (n,) headings [rad], payload (3,)
+    [m] and (3,) [m/s], cable force norms (n,) [N]), rho (n,), formation offsets and their rates
+    (n, 2) [m], [m/s] at t. ``mode`` TRACK: s from the tracker in the window around ``s_m``;
+    GIVEN: ``s_m`` and ``given_pos``, ``given_tan`` (3, 3) at [s, s - ds, s + ds]. Updates the
+    force filter (``filter_*``) in place; writes v_c (n, 4), ``result``, varsigma_i (n, 3) and
+    the flex / active-pair masks.
+    """
+    n = pos.shape[0]
+    n_pairs = pairs.shape[0]
+
+    # h = mean - payload (III-B); h-dot from the velocities.
+    mean = np.zeros(3)
+    mean_vel = np.zeros(3)
+    for i in range(n):
+        for a in range(3):
+            mean[a] += pos[i, a]
+            mean_vel[a] += vel[i, a]
+    relative = np.empty((n, 3))
+    h_rate = np.empty(3)
+    for a in range(3):
+        mean[a] /= n
+        h_rate[a] = mean_vel[a] / n - payload_vel[a]
+        for i in range(n):
+            relative[i, a] = pos[i, a] - mean[a]
+
+    # Moving average of the cable force norms (IV-A), as objectives.MovingAverage.
+    window = filter_buffer.shape[0]
+    index = filter_counters[1]
+    for i in range(n):
+        filter_sum[i] += cable_force_n[i] - filter_buffer[index, i]
+        filter_buffer[index, i] = cable_force_n[i]
+    index = (index + 1) % window
+    filter_counters[1] = index
+    filter_counters[0] = min(filter_counters[0] + 1, window)
+    if index == 0:
+        # Re-sum once per wrap so round-off of the running sum does not accumulate.
+        for i in range(n):
+            total = 0.0
+            for w in range(window):
+                total += filter_buffer[w, i]
+            filter_sum[i] = total
+    force = np.empty(n)
+    force_total = 0.0
+    for i in range(n):
+        force[i] = filter_sum[i] / filter_counters[0]
+        force_total += force[i]
+
+    # Held fictitious forces (9) at t.
+    hold_s = k[K_HOLD]
+    lateral_vertical = np.zeros(3)
+    frontal = 0.0
+    for i in range(n):
+        for a in range(3):
+            force_world[i, a] = _held(t_s, hold_s, peak[i, a], stamp_s[i, a])
+            lateral_vertical[a] += _held(t_s, hold_s, peak[i, 3 + a], stamp_s[i, 3 + a])
+        frontal += _held(t_s, hold_s, peak[i, 6], stamp_s[i, 6])
+
+    # Path following (IV-C, eq. 8) and headings (IV-D).
+    ds = k[K_HEADING_STEP]
+    if mode == TRACK:
+        s_m = track(kind, values, grid_pos, grid_tan, payload, s_m, k)
+        arcs = np.array([s_m, s_m - ds, s_m + ds])
+        points = np.empty((3, 3))
+        tangents = np.empty((3, 3))
+        path_points(kind, values, grid_pos, grid_tan, arcs, points, tangents)
+    else:
+        points, tangents = given_pos, given_tan
+    t0 = tangents[0]
+    heading_ref = math.atan2(t0[1], t0[0])
+    climb_ref = math.atan2(t0[2], math.hypot(t0[0], t0[1]))
+    heading_change = _wrap(
+        math.atan2(tangents[2, 1], tangents[2, 0]) - math.atan2(tangents[1, 1], tangents[1, 0])
+    )
+    heading_per_m = heading_change / (2.0 * ds)
+    e0, e1, e2 = payload[0] - points[0, 0], payload[1] - points[0, 1], payload[2] - points[0, 2]
+    path_error = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    speed = k[K_SPEED_MAX] / (1.0 + k[K_SPEED_GAIN_1] * math.tanh(k[K_SPEED_GAIN_2] * path_error))
+    speed *= 1.0 - k[K_REDUCTION_MAX] * math.tanh(k[K_REDUCTION_SCALE] * max(0.0, -(frontal / n)))
+    if values[PV_CLOSED] == 0.0:
+        speed *= min(1.0, max(0.0, (values[PV_LENGTH] - s_m) / k[K_END_SLOWDOWN]))
+    c_climb = math.cos(climb_ref)
+    direction = (c_climb * math.cos(heading_ref), c_climb * math.sin(heading_ref), math.sin(climb_ref))
+    demand = np.empty(4 * n + 3)
+    for a in range(3):
+        # (10): xi*_new = xi*(s) + K_xi,1 tanh(K_xi,2 varsigma-bar) (frontal part discarded).
+        offset = k[K_OFFSET_GAIN + a] * math.tanh(k[K_OFFSET_FORCE_GAIN + a] * (lateral_vertical[a] / n))
+        reference = points[0, a] + offset
+        result[R_PATH_POINT + a] = points[0, a]
+        result[R_OFFSET + a] = offset
+        result[R_REFERENCE + a] = reference
+        # Payload rows of (14): v* + K_l,1 tanh(K_l,2 (xi*_new - xi_l)) + swing term.
+        demand[3 * n + a] = (
+            speed * direction[a]
+            + k[K_PATH_GAIN + a] * math.tanh(k[K_PATH_GAIN_2 + a] * (reference - payload[a]))
+            + k[K_SWING] * h_rate[a]
+        )
+
+    # Formation (IV-B) with flex (11) and load distribution (7). The desired relative altitude
+    # of (7) moves with xi_r,z itself; its rate is taken as 0 (its error drives it).
+    r_form, r_alt, r_head = r_formation_error(n), r_altitude_error(n), r_heading_error(n)
+    gain, gain_2 = k[K_FORMATION_GAIN], k[K_FORMATION_GAIN_2]
+    for i in range(n):
+        fx, fy = force_world[i, 0], force_world[i, 1]
+        # Paper-notes (11): the condition is varsigma_i,xy^T xi_r,i,xy < 0.
+        flexed[i] = fx * relative[i, 0] + fy * relative[i, 1] < 0.0
+        inward = 1.0 if flexed[i] else 0.0
+        error_x = offsets_m[i, 0] + k[K_FLEX] * fx * inward - relative[i, 0]
+        error_y = offsets_m[i, 1] + k[K_FLEX] * fy * inward - relative[i, 1]
+        excess_n = force[i] / rho[i] - force_total
+        altitude = relative[i, 2] - k[K_ALTITUDE_GAIN] * math.tanh(k[K_FORCE_GAIN_1] * excess_n)
+        error_z = altitude - relative[i, 2]
+        demand[3 * i] = offset_rates_m_s[i, 0] + gain * math.tanh(gain_2 * error_x)
+        demand[3 * i + 1] = offset_rates_m_s[i, 1] + gain * math.tanh(gain_2 * error_y)
+        demand[3 * i + 2] = 0.0 + gain * math.tanh(gain_2 * error_z)
+        result[r_form + i] = math.sqrt(error_x * error_x + error_y * error_y)
+        result[r_alt + i] = error_z
+        heading_error = _wrap(heading_ref - yaw[i])
+        result[r_head + i] = heading_error
+        demand[3 * n + 3 + i] = heading_per_m * speed + k[K_HEADING_GAIN] * math.tanh(
+            k[K_HEADING_GAIN_2] * heading_error
+        )
+
+    # v_c^(2) = J_2^+ demand (14).
+    v_task2 = np.zeros(4 * n)
+    for r in range(4 * n):
+        total = 0.0
+        for c in range(4 * n + 3):
+            total += j2_pinv[r, c] * demand[c]
+        v_task2[r] = total
+
+    # Task 1 (15): only the pairs closer than d_min.
+    r_dist, r_derr = r_pair_distance(n), r_distance_error(n)
+    n_active = 0
+    for p in range(n_pairs):
+        i, j = pairs[p, 0], pairs[p, 1]
+        dx, dy = pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1]
+        distance = math.sqrt(dx * dx + dy * dy)
+        result[r_dist + p] = distance
+        active[p] = distance < k[K_DISTANCE_MIN]
+        result[r_derr + p] = distance - k[K_DISTANCE_MIN] if active[p] else 0.0
+        n_active += 1 if active[p] else 0
+    if n_active == 0:
+        for r in range(4 * n):  # J1 empty: its null space is everything (13)
+            v_c[r // 4, r % 4] = v_task2[r]
+    else:
+        # J_d of (4)-(5) for the active pairs; x direction where the pair coincides.
+        jacobian1 = np.zeros((n_active, 4 * n))
+        error1 = np.empty(n_active)
+        row = 0
+        for p in range(n_pairs):
+            if not active[p]:
+                continue
+            i, j = pairs[p, 0], pairs[p, 1]
+            dx, dy = pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1]
+            distance = result[r_dist + p]
+            if distance < k[K_COINCIDENT]:
+                ux, uy = 1.0, 0.0
+            else:
+                ux, uy = dx / distance, dy / distance
+            jacobian1[row, 4 * i] = ux
+            jacobian1[row, 4 * i + 1] = uy
+            jacobian1[row, 4 * j] = -ux
+            jacobian1[row, 4 * j + 1] = -uy
+            error1[row] = k[K_DISTANCE_GAIN] * result[r_derr + p]
+            row += 1
+        jacobian1_pinv = _pseudo_inverse(jacobian1, k[K_SINGULAR_MIN])
+        # v_c = J_1^+ K_d d~ + (I - J_1^+ J_1) v_c^(2) (13), (15).
+        task1_rate = np.zeros(n_active)
+        for r in range(n_active):
+            for c in range(4 * n):
+                task1_rate[r] += jacobian1[r, c] * v_task2[c]
+        for c in range(4 * n):
+            v1 = 0.0
+            correction = 0.0
+            for r in range(n_active):
+                v1 += jacobian1_pinv[c, r] * error1[r]
+                correction += jacobian1_pinv[c, r] * task1_rate[r]
+            v_c[c // 4, c % 4] = v1 + v_task2[c] - correction
+
+    r_force, r_shares = r_filtered_force(n), r_measured_shares(n)
+    for i in range(n):
+        result[r_force + i] = force[i]
+        result[r_shares + i] = force[i] / force_total if force_total > 0.0 else 0.0
+    result[R_S] = s_m
+    result[R_PATH_ERROR] = path_error
+    result[R_SPEED] = speed
+    result[R_HEADING_REF] = heading_ref
+    result[R_CLIMB_REF] = climb_ref
