@@ -16,6 +16,7 @@ Ctrl-C (or SIGTERM) ends the run early: the bag is closed readable and the summa
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import shutil
@@ -396,7 +397,10 @@ def warm_up(loop: ClosedLoop) -> float:
     memory = np.array([a.memory for a in loop.adapters])
     constants = np.array([a.constants for a in loop.adapters])
     tb.step_adapted(loop.v_c.copy(), memory, constants, 0, 1)
-    tb.scan()
+    scans = [(s.range_m, s.azimuth_rad, s.elevation_rad) for s in tb.scan()]
+    if loop.controller is not None:
+        # A throwaway copy: the run's controller keeps its state (filters, tracker, holds).
+        copy.deepcopy(loop.controller).update(*loop.controller_inputs(scans))
     return time.perf_counter() - t0
 
 

@@ -112,13 +112,21 @@ class ClosedLoop:
         if self.velocity_source is not None:
             self.v_c = np.asarray(self.velocity_source(tb.time_s, tb), dtype=float).reshape(tb.n_vehicles, 4)
             return None
+        self.v_c, self.status = self.controller.update(*self.controller_inputs(self._new_scans()))
+        return self.status
+
+    def controller_inputs(self, scans: list | None) -> tuple:
+        """The arguments of ``NsbController.update`` for the testbed's present state and the
+        ``scans`` given: (t [s], positions, velocities, yaws, payload position and velocity,
+        cable-force norms, scans), ENU."""
+        tb = self.testbed
         payload_pos = tb.payload_position_enu()
         payload_vel = tb.payload_velocity_enu()
         if payload_pos is None:
             # Without payload the formation centre stands in for it (h = 0).
             payload_pos = tb.position_enu().mean(axis=0)
             payload_vel = tb.velocity_enu().mean(axis=0)
-        self.v_c, self.status = self.controller.update(
+        return (
             tb.time_s,
             tb.position_enu(),
             tb.velocity_enu(),
@@ -126,9 +134,8 @@ class ClosedLoop:
             payload_pos,
             payload_vel,
             tb.cable_force_norm_n(),
-            self._new_scans(),
+            scans,
         )
-        return self.status
 
     def _controller_if_due(self) -> ControllerStatus | None:
         """Run the controller if its tick has come (see the module docstring); its status."""
