@@ -303,6 +303,25 @@ def _raise_keyboard_interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+class RunDirError(FileExistsError):
+    """The run directory cannot be used: it exists, is a file, or cannot be created."""
+
+
+def prepare_run_dir(run_dir: Path, overwrite: bool) -> None:
+    """Create the empty run directory ``run_dir``; an existing directory is replaced only with
+    ``overwrite``, an existing file never. RunDirError names the problem."""
+    if run_dir.exists() or run_dir.is_symlink():
+        if not run_dir.is_dir():
+            raise RunDirError(f"run directory {run_dir} exists and is not a directory (use another name)")
+        if not overwrite:
+            raise RunDirError(f"run directory {run_dir} exists (use another name or --overwrite)")
+        shutil.rmtree(run_dir)
+    try:
+        run_dir.mkdir(parents=True)
+    except OSError as exc:
+        raise RunDirError(f"cannot create run directory {run_dir}: {exc.strerror or exc}") from exc
+
+
 def run_scenario(
     scenario: Scenario,
     run_dir: Path,
@@ -313,11 +332,7 @@ def run_scenario(
 ) -> RunResult:
     """Run ``scenario`` and leave its run directory (see the module docstring)."""
     run_dir = Path(run_dir)
-    if run_dir.exists():
-        if not overwrite:
-            raise FileExistsError(f"run directory {run_dir} exists (use another name or --overwrite)")
-        shutil.rmtree(run_dir)
-    run_dir.mkdir(parents=True)
+    prepare_run_dir(run_dir, overwrite)
     Path(run_dir, "scenario.yaml").write_text(Path(scenario.source).read_text())
 
     t_setup = time.perf_counter()

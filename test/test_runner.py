@@ -139,6 +139,23 @@ def test_bad_scenario_exits_2_with_one_line_naming_the_key(tmp_path, capsys):
     assert not (tmp_path / "x").exists()
 
 
+def test_unusable_run_directory_exits_2_with_one_line_and_keeps_the_file(tmp_path, capsys):
+    scenario = str(_scenario(tmp_path, 1.0))
+    a_file = tmp_path / "notes.txt"
+    a_file.write_text("keep me")
+    existing = tmp_path / "earlier"
+    existing.mkdir()
+    for out, extra, words in (
+        (a_file, ["--overwrite"], "not a directory"),
+        (existing, [], "--overwrite"),
+        (a_file / "run", [], "cannot create"),
+    ):
+        assert main(["run", scenario, "--out", str(out), "--quiet", "--no-plot", *extra]) == EXIT_BAD_INPUT
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and words in err[0] and str(out) in err[0]
+    assert a_file.read_text() == "keep me" and existing.is_dir()
+
+
 def test_ctrl_c_leaves_a_readable_bag_and_an_incomplete_summary(tmp_path):
     run_dir = tmp_path / "interrupted"
     env = dict(os.environ)
