@@ -799,11 +799,19 @@ def test_message_appender_writes_the_file_rosbags_writes(tmp_path):
             writer.add_connection(f"/t{j}", "std_msgs/msg/String", typestore=store) for j in range(3)
         ]
         appender = MessageAppender(writer.storage)
-        for k, data in enumerate(payloads):
-            connection = connections[k % 3]
-            time_ns = 1_000_000 * (k + 10 if k % 7 else k)  # some out of order
-            (appender.write if fast else writer.storage.write)(connection, time_ns, data)
-            writer.counts[connection.id] += 1
+        for k in range(0, len(payloads), 3):  # batches of three at one time, some out of order
+            time_ns = 1_000_000 * (k + 10 if k % 7 else k)
+            batch = payloads[k : k + 3]
+            if not fast:
+                for connection, data in zip(connections, batch):
+                    writer.storage.write(connection, time_ns, data)
+            elif k % 2:
+                appender.write_many(connections[: len(batch)], time_ns, batch)
+            else:
+                for connection, data in zip(connections, batch):
+                    appender.write(connection, time_ns, data)
+            for connection in connections[: len(batch)]:
+                writer.counts[connection.id] += 1
         writer.close()
         files.append((bag / "bag" / "bag.mcap").read_bytes())
     assert len(files[0]) > 2 * 2**20  # chunks were closed on the way

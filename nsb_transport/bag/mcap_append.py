@@ -12,6 +12,7 @@ version, or another storage plugin, it hands every message to the storage's own 
 from __future__ import annotations
 
 import struct
+from collections.abc import Sequence
 from importlib.metadata import version
 
 from rosbags.rosbag2.storage_mcap import McapWriter
@@ -41,29 +42,41 @@ class MessageAppender:
 
     def write(self, connection: object, timestamp_ns: int, data: bytes | bytearray | memoryview) -> None:
         """Append one message of ``connection`` at log and publish time ``timestamp_ns`` [ns]."""
+        self.write_many((connection,), timestamp_ns, (data,))
+
+    def write_many(self, connections: Sequence, timestamp_ns: int, datas: Sequence) -> None:
+        """Append one message per connection, in order, all at ``timestamp_ns`` [ns]; the same
+        file as one ``write`` each (a chunk still closes after the message that overfills it)."""
         storage = self.storage
         if not self._fast:
-            storage.write(connection, timestamp_ns, data)
+            for connection, data in zip(connections, datas, strict=True):
+                storage.write(connection, timestamp_ns, data)
             return
-        cid = connection.id
         if timestamp_ns < storage.message_start_time:
             storage.message_start_time = timestamp_ns
         if timestamp_ns > storage.message_end_time:
             storage.message_end_time = timestamp_ns
-        storage.channel_stats[cid] += 1
-        chunk = storage.chunk
-        if timestamp_ns < chunk.message_start_time:
-            chunk.message_start_time = timestamp_ns
-        if timestamp_ns > chunk.message_end_time:
-            chunk.message_end_time = timestamp_ns
-        bio = chunk.bio
-        offset = bio.tell()
-        chunk.msgs[cid].append((timestamp_ns, offset))
-        bio.write(
-            _MESSAGE_HEAD.pack(
-                MESSAGE_OPCODE, _MESSAGE_FIELDS_BYTES + len(data), cid, 0, timestamp_ns, timestamp_ns
-            )
-        )
-        bio.write(data)
-        if bio.tell() > CHUNK_SIZE_BYTES:
-            storage.close_chunk()
+        stats = storage.channel_stats
+        chunk = None
+        parts: list = []
+        for connection, data in zip(connections, datas, strict=True):
+            if chunk is None:
+                chunk = storage.chunk
+                if timestamp_ns < chunk.message_start_time:
+                    chunk.message_start_time = timestamp_ns
+                if timestamp_ns > chunk.message_end_time:
+                    chunk.message_end_time = timestamp_ns
+                offset = chunk.bio.tell()
+            cid = connection.id
+            stats[cid] += 1
+            chunk.msgs[cid].append((timestamp_ns, offset))
+            size = _MESSAGE_FIELDS_BYTES + len(data)
+            parts += (_MESSAGE_HEAD.pack(MESSAGE_OPCODE, size, cid, 0, timestamp_ns, timestamp_ns), data)
+            offset += 9 + size
+            if offset > CHUNK_SIZE_BYTES:
+                chunk.bio.write(b"".join(parts))
+                parts.clear()
+                storage.close_chunk()
+                chunk = None
+        if parts:
+            chunk.bio.write(b"".join(parts))

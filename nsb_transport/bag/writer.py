@@ -31,6 +31,7 @@ when the ``with`` block exits on an exception or Ctrl-C; metadata ``custom_data`
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
 
@@ -299,6 +300,20 @@ class RunBagWriter:
             bag.counts[channel.connection.id] += 1
         channel.written += 1
 
+    def _emit_many(self, channels: Sequence[_Channel], time_ns: int, datas: Sequence) -> None:
+        """``_emit`` of each (channel, data) in order, the messages appended in one call once
+        every channel has had its first, checked write."""
+        if any(c.written < _CHECKED_WRITES for c in channels):
+            for channel, data in zip(channels, datas, strict=True):
+                self._emit(channel, time_ns, data)
+            return
+        counts = self._open_bag().counts
+        connections = [c.connection for c in channels]
+        self._appender.write_many(connections, time_ns, datas)
+        for channel, connection in zip(channels, connections, strict=True):
+            counts[connection.id] += 1
+            channel.written += 1
+
     def _vehicle(self, channels: list[_Channel], i: int) -> _Channel:
         if not 1 <= i <= self.n_vehicles:
             raise ValueError(f"vehicle index i must be in 1..{self.n_vehicles}, got {i}")
@@ -351,10 +366,12 @@ class RunBagWriter:
             ("vel_enu", vel, 3),
             ("rates_flu", rates, 3),
         )
+        datas = []
         for channel, r in zip(channels, rows, strict=True):
             q = r[3:7]
             values = (*stamp, *r[:3], q[1], q[2], q[3], q[0], *_rotate_inverse(q, r[7:10]), *r[10:])
-            self._emit(channel, ns, channel.layout.pack(values))
+            datas.append(channel.layout.pack(values))
+        self._emit_many(channels, ns, datas)
 
     def write_helicopter_state(
         self,
@@ -423,9 +440,11 @@ class RunBagWriter:
             ("flap_b1_rad", flap_b1, 1),
             ("euler_rad", euler, 3),
         )
-        for channel, r in zip(channels, rows, strict=True):
-            values = (*stamp, *r[:6], r[7], r[8], r[9], r[6], *r[10:])
-            self._emit(channel, ns, channel.layout.pack(values))
+        datas = [
+            channel.layout.pack((*stamp, *r[:6], r[7], r[8], r[9], r[6], *r[10:]))
+            for channel, r in zip(channels, rows, strict=True)
+        ]
+        self._emit_many(channels, ns, datas)
 
     def write_payload_state(self, t_s: float, pos: np.ndarray, vel: np.ndarray) -> None:
         """/payload/state (Odometry, frame world, child payload): payload position [m, ENU] and
@@ -471,11 +490,15 @@ class RunBagWriter:
         stamp = divmod(ns, _NS_PER_S)
         readings = self._reading[vehicles]
         rows = _table(len(readings), ("force_enu", force, 3), ("norm", norm, 1), ("filtered", filtered, 1))
-        for reading, r in zip(readings, rows, strict=True):
-            self._emit(reading, ns, reading.layout.pack((*stamp, *r)))
+        self._emit_many(
+            readings, ns, [c.layout.pack((*stamp, *r)) for c, r in zip(readings, rows, strict=True)]
+        )
         if wrench:
-            for channel, r in zip(self._wrench[vehicles], rows, strict=True):
-                self._emit(channel, ns, channel.layout.pack((*stamp, *r[:3], 0.0, 0.0, 0.0)))
+            wrenches = self._wrench[vehicles]
+            datas = [
+                c.layout.pack((*stamp, *r[:3], 0.0, 0.0, 0.0)) for c, r in zip(wrenches, rows, strict=True)
+            ]
+            self._emit_many(wrenches, ns, datas)
 
     def write_cmd_vel(self, t_s: float, i: int, vc4: np.ndarray) -> None:
         """/uav{i}/cmd_vel (TwistStamped, frame world): v_c = [vx, vy, vz [m/s, ENU], yaw rate
@@ -489,8 +512,12 @@ class RunBagWriter:
     def _cmd_vels(self, channels: list[_Channel], t_s: float, v_c: object) -> None:
         ns = stamp_ns(t_s)
         stamp = divmod(ns, _NS_PER_S)
-        for channel, r in zip(channels, _table(len(channels), ("vc4", v_c, 4)), strict=True):
-            self._emit(channel, ns, channel.layout.pack((*stamp, r[0], r[1], r[2], 0.0, 0.0, r[3])))
+        rows = _table(len(channels), ("vc4", v_c, 4))
+        datas = [
+            c.layout.pack((*stamp, r[0], r[1], r[2], 0.0, 0.0, r[3]))
+            for c, r in zip(channels, rows, strict=True)
+        ]
+        self._emit_many(channels, ns, datas)
 
     def write_servo_cmd(self, t_s: float, i: int, cmd5: np.ndarray, mode: int) -> None:
         """/uav{i}/servo_cmd (ServoCommand): [collective, lon cyclic, lat cyclic, tail pitch
@@ -507,8 +534,9 @@ class RunBagWriter:
             raise ValueError(f"servo mode must be MODE_THROTTLE (0) or MODE_ROTOR_SPEED (1), got {mode!r}")
         ns = stamp_ns(t_s)
         stamp = divmod(ns, _NS_PER_S)
-        for channel, r in zip(channels, _table(len(channels), ("cmd5", cmd5, 5)), strict=True):
-            self._emit(channel, ns, channel.layout.pack((*stamp, *r, int(mode))))
+        rows = _table(len(channels), ("cmd5", cmd5, 5))
+        datas = [c.layout.pack((*stamp, *r, int(mode))) for c, r in zip(channels, rows, strict=True)]
+        self._emit_many(channels, ns, datas)
 
     # -- variable-size topics -----------------------------------------------------------------
 
