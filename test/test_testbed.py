@@ -130,3 +130,25 @@ def test_bad_testbed_parameters_are_rejected():
         TestbedParams(physics_step_s=0.0)
     with pytest.raises(ValueError, match="vehicle_pos_enu"):
         Testbed.hovering(np.zeros((2, 2)))
+
+
+def test_cable_health_names_the_cause_and_the_cable():
+    from nsb_transport.sim import testbed_kernel as tk
+
+    anchors = np.array([[0.0, 0.0, 10.0], [2.0, 0.0, 10.0], [4.0, 0.0, 10.0]])
+    masses = np.array([[[a[0], 0.0, 10.0 - 0.15 * (m + 1)] for m in range(4)] for a in anchors])
+    payload = np.array([2.0, 0.0, 9.0])
+
+    def health(mass_pos=masses, payload_pos=payload):
+        # links of 0.15 m, up to 10 x their rest length (the payload link is long but allowed)
+        return tk.cable_health(anchors, mass_pos, payload_pos, 0.15, 20.0)
+
+    assert health() == (tk.HEALTH_OK, -1)
+    stretched = masses.copy()
+    stretched[2, 1, 2] -= 4.0
+    assert health(stretched) == (tk.HEALTH_CABLE_STRETCH, 2)
+    for bad in (math.nan, math.inf):
+        broken = masses.copy()
+        broken[1, 3, 0] = bad
+        assert health(broken) == (tk.HEALTH_CABLE_NOT_FINITE, 1)
+        assert health(masses, np.array([2.0, bad, 9.0])) == (tk.HEALTH_PAYLOAD_NOT_FINITE, -1)

@@ -148,7 +148,7 @@ def _table(n: int, *columns: tuple[str, object, int]) -> list[list[float]]:
             shape = f"({width},)" if n == 1 else f"({n}, {width})"
             raise ValueError(f"{name} must hold {shape} numbers, got shape {array.shape}")
         parts.append(array.reshape(n, width))
-    return np.hstack(parts).tolist()
+    return np.concatenate(parts, axis=1).tolist()
 
 
 class RunBagWriter:

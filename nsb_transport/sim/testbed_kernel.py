@@ -61,10 +61,36 @@ def cable_health(
     max_stretch_ratio: float,
 ) -> tuple[int, int]:
     """(health code, cable index) of the cable/payload state."""
+    max_len2 = (max_stretch_ratio * rest_length_m) ** 2
+    n_cables, n_masses = mass_pos.shape[0], mass_pos.shape[1]
+    # Fast pass: `not d2 <= max` is also true for NaN and inf, so one comparison per link finds
+    # every unhealthy cable; only then is the cause sorted out.
+    healthy = True
+    for c in range(n_cables):
+        ax, ay, az = anchor_pos[c, 0], anchor_pos[c, 1], anchor_pos[c, 2]
+        for m in range(n_masses + 1):
+            if m < n_masses:
+                bx, by, bz = mass_pos[c, m, 0], mass_pos[c, m, 1], mass_pos[c, m, 2]
+            else:
+                bx, by, bz = payload_pos[0], payload_pos[1], payload_pos[2]
+            d2 = (bx - ax) ** 2 + (by - ay) ** 2 + (bz - az) ** 2
+            if not d2 <= max_len2:
+                healthy = False
+            ax, ay, az = bx, by, bz
+    if healthy:
+        return HEALTH_OK, -1
+    return _cable_health_cause(anchor_pos, mass_pos, payload_pos, max_len2)
+
+
+@njit(cache=True)
+def _cable_health_cause(
+    anchor_pos: np.ndarray, mass_pos: np.ndarray, payload_pos: np.ndarray, max_len2: float
+) -> tuple[int, int]:
+    """The first cause, in order payload, then each cable's links: a non-finite value or a link
+    longer than sqrt(max_len2) [m]."""
     for a in range(3):
         if not math.isfinite(payload_pos[a]):
             return HEALTH_PAYLOAD_NOT_FINITE, -1
-    max_len = max_stretch_ratio * rest_length_m
     n_cables, n_masses = mass_pos.shape[0], mass_pos.shape[1]
     for c in range(n_cables):
         prev = anchor_pos[c]
@@ -75,7 +101,7 @@ def cable_health(
                 if not math.isfinite(nxt[a]):
                     return HEALTH_CABLE_NOT_FINITE, c
                 d2 += (nxt[a] - prev[a]) ** 2
-            if d2 > max_len * max_len:
+            if d2 > max_len2:
                 return HEALTH_CABLE_STRETCH, c
             prev = nxt
     return HEALTH_OK, -1
