@@ -328,7 +328,7 @@ class Testbed:
     def _observation(self) -> np.ndarray:
         """(n, OBS_SIZE) world-frame view of the helicopter states, computed once per step."""
         if self._obs_step != self._step_count:
-            tk.observe(self.heli_states, self._obs)
+            tk.observe(self.heli_states, self._obs, self._heli_p.joint_offset_m)
             self._obs_step = self._step_count
         return self._obs
 
@@ -342,9 +342,7 @@ class Testbed:
 
     def attitude_enu(self) -> np.ndarray:
         """Attitudes (n, 4) as scalar-first quaternions FLU body -> ENU."""
-        return np.array(
-            [frames.quat_ned_frd_to_enu_flu(s[xk.I_QUAT : xk.I_QUAT + 4]) for s in self.heli_states]
-        )
+        return self._observation()[:, tk.OBS_QUAT_ENU : tk.OBS_QUAT_ENU + 4].copy()
 
     def euler_ned(self) -> np.ndarray:
         """Roll, pitch, yaw (n, 3) [rad] in the model's NED/FRD convention."""
@@ -364,7 +362,7 @@ class Testbed:
 
     def joint_position_enu(self) -> np.ndarray:
         """Positions (n, 3) [m, ENU] of the spherical joints the cables hang from."""
-        return np.array([frames.ned_to_enu(xk.joint_position_ned(s, self._heli_p)) for s in self.heli_states])
+        return self._observation()[:, tk.OBS_JOINT_ENU : tk.OBS_JOINT_ENU + 3].copy()
 
     def payload_position_enu(self) -> np.ndarray | None:
         """Payload position (3,) [m, ENU], or None without payload."""
@@ -376,7 +374,8 @@ class Testbed:
 
     def cable_force_norm_n(self) -> np.ndarray:
         """Norms f_i (n,) [N] of the cable-force readings F_i."""
-        return np.linalg.norm(self.cable_force_enu, axis=1)
+        force = self.cable_force_enu
+        return np.sqrt((force * force).sum(axis=1))  # np.linalg.norm's arithmetic, less overhead
 
     def wind_enu(self) -> np.ndarray:
         """Air velocity (3,) [m/s, ENU] at the current time."""

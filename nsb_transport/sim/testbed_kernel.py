@@ -16,7 +16,14 @@ from numba import njit
 
 from nsb_transport.cables import cable_kernel as ck
 from nsb_transport.control import xcell_adaptation_kernel as ak
-from nsb_transport.frames import enu_to_ned, ned_to_enu, quat_to_euler, quat_to_rotmat, yaw_ned_to_enu
+from nsb_transport.frames import (
+    enu_to_ned,
+    ned_to_enu,
+    quat_ned_frd_to_enu_flu,
+    quat_to_euler,
+    quat_to_rotmat,
+    yaw_ned_to_enu,
+)
 from nsb_transport.vehicles import xcell60_kernel as xk
 
 # Health codes returned by ``advance`` (0 = healthy); the vehicle index is returned beside them.
@@ -175,12 +182,15 @@ OBS_EULER_NED = 6  # roll, pitch, yaw (3) [rad] of the FRD body in NED
 OBS_YAW_ENU = 9  # heading from +x, counter-clockwise [rad]
 OBS_RATES_FLU = 10  # body rates (3) [rad/s] in FLU axes
 OBS_ROTOR = 13  # main-rotor speed [rad/s]
-OBS_SIZE = 14
+OBS_QUAT_ENU = 14  # attitude (4), scalar-first quaternion FLU body -> ENU
+OBS_JOINT_ENU = 18  # position (3) [m, ENU] of the cable joint under the c.g.
+OBS_SIZE = 21
 
 
 @njit(cache=True)
 def observe_one(state: np.ndarray, out: np.ndarray) -> None:
-    """World-frame observation (OBS_SIZE,) of one helicopter state."""
+    """World-frame observation of one helicopter state: the columns before OBS_QUAT_ENU (what
+    the adaptation stage reads)."""
     q = state[xk.I_QUAT : xk.I_QUAT + 4]
     out[OBS_POS : OBS_POS + 3] = ned_to_enu(state[xk.I_POS : xk.I_POS + 3])
     out[OBS_VEL : OBS_VEL + 3] = ned_to_enu(quat_to_rotmat(q) @ state[xk.I_VEL : xk.I_VEL + 3])
@@ -194,10 +204,17 @@ def observe_one(state: np.ndarray, out: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def observe(heli_states: np.ndarray, out: np.ndarray) -> None:
-    """World-frame observations (n, OBS_SIZE) of the helicopter states, in one pass."""
+def observe(heli_states: np.ndarray, out: np.ndarray, joint_offset_m: float) -> None:
+    """World-frame observations (n, OBS_SIZE) of the helicopter states, in one pass; the cable
+    joints sit ``joint_offset_m`` [m] below the c.g. on the body z axis (``XCellKernel``'s; the
+    parameter set itself is not passed: unboxing its 71 fields costs ~10 us a call)."""
     for i in range(heli_states.shape[0]):
-        observe_one(heli_states[i], out[i])
+        state = heli_states[i]
+        observe_one(state, out[i])
+        out[i, OBS_QUAT_ENU : OBS_QUAT_ENU + 4] = quat_ned_frd_to_enu_flu(state[xk.I_QUAT : xk.I_QUAT + 4])
+        out[i, OBS_JOINT_ENU : OBS_JOINT_ENU + 3] = ned_to_enu(
+            xk.joint_position_at_ned(state, joint_offset_m)
+        )
 
 
 @njit(cache=True)

@@ -590,10 +590,16 @@ def rk4_step(
 @njit(cache=True)
 def joint_position_ned(state: np.ndarray, p: XCellKernel) -> np.ndarray:
     """Position (3,) of the spherical cable joint, l_l below the c.g. on the body z axis, NED [m]."""
+    return joint_position_at_ned(state, p.joint_offset_m)
+
+
+@njit(cache=True)
+def joint_position_at_ned(state: np.ndarray, joint_offset_m: float) -> np.ndarray:
+    """Position (3,) [m, NED] of a point ``joint_offset_m`` [m] below the c.g. on the body z axis."""
     R = quat_to_rotmat(state[I_QUAT : I_QUAT + 4])
     out = np.empty(3)
     for k in range(3):
-        out[k] = state[I_POS + k] + R[k, 2] * p.joint_offset_m
+        out[k] = state[I_POS + k] + R[k, 2] * joint_offset_m
     return out
 
 
