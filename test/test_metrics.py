@@ -328,3 +328,37 @@ def test_bad_parameters_raise_one_clear_error():
         m.on_controller(1.0, status())
     with pytest.raises(ValueError, match="formation_error_m"):
         m.on_controller(2.0, dataclasses.replace(status(), formation_error_m=np.zeros(N - 1)))
+
+
+def test_physics_sample_kernel_equals_the_world_queries():
+    from nsb_transport.analysis import metrics_kernel as mk
+
+    world = World((Box((10.0, 0.0, 5.0), (2.0, 30.0, 10.0)), Cylinder((-5.0, 3.0), 1.5, height_m=20.0)))
+    rng = np.random.default_rng(4)
+    vehicles = rng.uniform(-12.0, 12.0, size=(5, 3))
+    cables = rng.uniform(-12.0, 12.0, size=(5 * 7, 3))
+    payload = rng.uniform(-12.0, 12.0, size=3)
+    out = np.empty((2, 3))
+    xy, pair, d3 = mk.physics_sample(vehicles, cables, payload, 0.8, 0.2, world.boxes, world.cylinders, out)
+    per_obstacle = world.clearance_per_obstacle  # (k, obstacle) in the world's order
+    expected = np.column_stack(
+        (
+            per_obstacle(vehicles).min(axis=0) - 0.8,
+            per_obstacle(cables).min(axis=0),
+            per_obstacle(payload[None]).min(axis=0) - 0.2,
+        )
+    )
+    np.testing.assert_array_equal(out[world.obstacle_columns], expected)
+    i, j = np.triu_indices(5, 1)
+    delta = vehicles[i] - vehicles[j]
+    squared_xy = delta[:, 0] ** 2 + delta[:, 1] ** 2
+    assert (xy, pair) == (squared_xy.min(), int(squared_xy.argmin()))
+    assert d3 == (squared_xy + delta[:, 2] ** 2).min()
+    # Absent classes stay at inf; one vehicle has no pair.
+    mk.physics_sample(
+        vehicles[:1], np.empty((0, 3)), np.empty(0), 0.8, 0.2, world.boxes, world.cylinders, out
+    )
+    assert np.all(np.isinf(out[:, 1:])) and np.all(np.isfinite(out[:, 0]))
+    assert (
+        mk.physics_sample(vehicles[:1], cables, payload, 0.8, 0.2, world.boxes, world.cylinders, out)[1] == -1
+    )

@@ -146,20 +146,3 @@ def test_kernel_python_form_matches_jitted():
 def test_bad_parameters_raise(make, message):
     with pytest.raises(ValueError, match=message):
         make()
-
-
-def test_clearance_per_group_is_the_smallest_of_each_group():
-    world = World((CYLINDER, BOX))
-    rng = np.random.default_rng(2)
-    points = rng.uniform(-10.0, 10.0, size=(23, 3))
-    sizes = (4, 0, 18, 1)
-    grouped = world.clearance_per_group(points, sizes)
-    each = world.clearance_per_obstacle(points)
-    assert grouped.shape == (2, 4)
-    start = 0
-    for g, size in enumerate(sizes):
-        expected = each[start : start + size].min(axis=0) if size else np.full(2, np.inf)
-        np.testing.assert_array_equal(grouped[:, g], expected)
-        start += size
-    with pytest.raises(ValueError, match="sum to 23"):
-        world.clearance_per_group(points, (4, 4))

@@ -42,6 +42,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from nsb_transport.analysis import metrics_kernel
 from nsb_transport.world import Box, World
 
 BODY_CLASSES = ("vehicles", "cables", "payload")
@@ -285,7 +286,9 @@ class RunMetrics:
         self._min_xy = math.inf
         self._min_xy_t = math.nan
         self._min_3d = math.inf
-        self._pairs = np.array(np.triu_indices(self.n_vehicles, k=1))
+        self._sample_clearance = np.empty((n_obstacles, len(BODY_CLASSES)))
+        self._no_points = np.empty((0, 3))
+        self._no_payload = np.empty(0)
 
     # -- feeding ----------------------------------------------------------------------------------
 
@@ -338,42 +341,31 @@ class RunMetrics:
             )
         self._physics_t_last = float(t_s)
         self._physics_samples += 1
-        vehicles = np.asarray(vehicle_pos, dtype=float).reshape(self.n_vehicles, 3)
-        delta = vehicles[self._pairs[0]] - vehicles[self._pairs[1]]
-        if delta.size:
-            squared_xy = delta[:, 0] ** 2 + delta[:, 1] ** 2
-            k = int(squared_xy.argmin())
-            if squared_xy[k] < self._min_xy**2:
-                self._min_xy, self._min_xy_t = math.sqrt(squared_xy[k]), float(t_s)
-            self._min_3d = min(self._min_3d, math.sqrt(float((squared_xy + delta[:, 2] ** 2).min())))
-
+        vehicles = np.ascontiguousarray(vehicle_pos, dtype=float).reshape(self.n_vehicles, 3)
+        cables = (
+            self._no_points if cable_mass_pos is None else np.ascontiguousarray(cable_mass_pos, dtype=float)
+        )
+        payload = self._no_payload if payload_pos is None else np.ascontiguousarray(payload_pos, dtype=float)
         half_edge = 0.5 * self.payload_edge_m
-        parts, columns, radii = [vehicles], [0], [self.vehicle_radius_m]
-        if cable_mass_pos is not None:
-            cables = np.asarray(cable_mass_pos, dtype=float).reshape(-1, 3)
-            if len(cables):
-                parts.append(cables)
-                columns.append(1)
-                radii.append(0.0)
         if payload_pos is not None:
-            payload = np.asarray(payload_pos, dtype=float).reshape(1, 3)
-            on_ground = float(payload[0, 2]) - self.world.ground_height_m <= half_edge
+            on_ground = float(payload[2]) - self.world.ground_height_m <= half_edge
             if self._payload_on_ground is None:
                 self._payload_on_ground_at_start = on_ground
             elif on_ground and not self._payload_on_ground:
                 self._payload_ground_contacts += 1
             self._payload_on_ground = on_ground
-            parts.append(payload)
-            columns.append(2)
-            radii.append(half_edge)
+        squared_xy, _, squared_3d = metrics_kernel.physics_sample(
+            vehicles, cables.reshape(-1, 3), payload.reshape(-1), self.vehicle_radius_m, half_edge,
+            self.world.boxes, self.world.cylinders, self._sample_clearance,
+        )  # fmt: skip
+        if squared_xy < self._min_xy**2:
+            self._min_xy, self._min_xy_t = math.sqrt(squared_xy), float(t_s)
+        self._min_3d = min(self._min_3d, math.sqrt(squared_3d))
         if not self.world.obstacles:
             return
-
-        # One clearance query for every body, rows [vehicles | cable masses | payload], the
-        # smallest per class and obstacle.
-        now = np.full(self._clearance.shape, math.inf)
-        per_class = self.world.clearance_per_group(np.concatenate(parts), tuple(len(p) for p in parts))
-        now[:, columns] = per_class - np.array(radii)
+        # Per obstacle (in the world's order) and body class: the smallest clearance and the
+        # contacts begun.
+        now = self._sample_clearance[self.world.obstacle_columns]
         self._clearance = np.minimum(self._clearance, now)
         contact = now <= 0.0
         self._contacts += contact & ~self._in_contact

@@ -158,21 +158,6 @@ class World:
         world_kernel.clearance_per_obstacle(points, self.boxes, self.cylinders, out)
         return out[:, self.obstacle_columns]
 
-    def clearance_per_group(self, points_enu: np.ndarray, group_sizes: tuple[int, ...]) -> np.ndarray:
-        """Smallest signed distance (n_obstacles, n_groups) [m] of each group of consecutive
-        points (rows of ``points_enu`` (k, 3) [m, ENU], ``group_sizes`` rows each, summing to k)
-        to each obstacle, rows in the order of ``obstacles``; inf for an empty group."""
-        points = self._points(points_enu)
-        sizes = np.asarray(group_sizes, dtype=np.int64)
-        if np.any(sizes < 0) or sizes.sum() != points.shape[0]:
-            raise ValueError(
-                f"group_sizes {tuple(group_sizes)} must be >= 0 and sum to {points.shape[0]} points"
-            )
-        starts = np.concatenate(([0], np.cumsum(sizes)[:-1])).astype(np.int64)
-        out = np.empty((len(sizes), len(self.obstacles)))
-        world_kernel.group_clearance(points, starts, self.boxes, self.cylinders, out)
-        return out[:, self.obstacle_columns].T
-
     def height_above_ground(self, points_enu: np.ndarray) -> np.ndarray:
         """Height (k,) [m] of each point (k, 3) [m, ENU] above the ground plane."""
         return self._points(points_enu)[:, 2] - self.ground_height_m

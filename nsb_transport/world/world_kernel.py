@@ -97,26 +97,3 @@ def collisions(
             hit = cylinder_signed_distance(px, py, pz, cylinders[j]) <= radius
             j += 1
         out[i] = hit
-
-
-@njit(cache=True)
-def group_clearance(
-    points: np.ndarray, group_starts: np.ndarray, boxes: np.ndarray, cylinders: np.ndarray, out: np.ndarray
-) -> None:
-    """Smallest signed distance [m] of each group of points to every obstacle into ``out``
-    (n_groups, nb + nc): group g is the rows ``group_starts[g]`` up to the next start (or the
-    end) of ``points`` (k, 3) [m]; columns as in ``clearance_per_obstacle``; inf for an empty
-    group."""
-    n_boxes = boxes.shape[0]
-    n_groups = group_starts.shape[0]
-    out[:] = np.inf
-    for g in range(n_groups):
-        stop = group_starts[g + 1] if g + 1 < n_groups else points.shape[0]
-        for i in range(group_starts[g], stop):
-            px, py, pz = points[i, 0], points[i, 1], points[i, 2]
-            for j in range(n_boxes):
-                out[g, j] = min(out[g, j], box_signed_distance(px, py, pz, boxes[j]))
-            for j in range(cylinders.shape[0]):
-                out[g, n_boxes + j] = min(
-                    out[g, n_boxes + j], cylinder_signed_distance(px, py, pz, cylinders[j])
-                )
