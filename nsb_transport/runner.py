@@ -340,7 +340,7 @@ def run_scenario(
     tb = loop.testbed
     metrics = run_metrics(scenario)
     setup_s = time.perf_counter() - t_setup
-    compile_s = warm_up(loop)
+    compile_s = warm_up(loop, metrics)
     progress = Progress(progress_stream or sys.stderr, None if progress_stream is None else True)
     path_length = scenario.path.length_m
     physics_sample_s = 1.0 / scenario.record.states_hz
@@ -404,10 +404,12 @@ def run_scenario(
     return RunResult(run_dir, summary, figures, complete, error)
 
 
-def warm_up(loop: ClosedLoop) -> float:
-    """Compile (or load from numba's cache) the kernels the loop will call, without advancing
-    it; returns the time it took [s]."""
+def warm_up(loop: ClosedLoop, metrics: RunMetrics | None = None) -> float:
+    """Compile (or load from numba's cache) the kernels the loop (and ``metrics``) will call,
+    without advancing or recording anything; returns the time it took [s]."""
     t0 = time.perf_counter()
+    if metrics is not None:
+        metrics.warm_up()
     tb = loop.testbed
     memory = np.array([a.memory for a in loop.adapters])
     constants = np.array([a.constants for a in loop.adapters])

@@ -323,6 +323,13 @@ class RunMetrics:
         self._obstacle_active.append(np.any(force != 0.0, axis=1))
         self._pair_distances(t_s, np.asarray(status.pair_distance_m, dtype=float).reshape(-1))
 
+    def warm_up(self) -> None:
+        """Compile (or load from numba's cache) the sample kernel without recording anything."""
+        metrics_kernel.physics_sample(
+            np.zeros((self.n_vehicles, 3)), self._no_points, np.zeros(3), 0.0, 0.0,
+            self.world.boxes, self.world.cylinders, self._sample_clearance,
+        )  # fmt: skip
+
     def on_physics(
         self,
         t_s: float,
