@@ -2,6 +2,12 @@
 payload on n cables of M masses, with the LiDAR at its default rate, on one core.
 
     nsb-transport-bench [--sim-seconds 20] [--quick]
+    nsb-transport-bench --runner [SCENARIO] [--cold]
+
+``--runner`` times the embedded runner instead: ``nsb-transport run SCENARIO`` (default the
+paper's, bag included, figures not drawn) in a child process on the same single core, with the
+numba cache as it is ("warm") and, with ``--cold``, first from an empty cache as on a fresh
+clone (a temporary NUMBA_CACHE_DIR).
 
 The paper's configuration is 4 vehicles x 39 masses; the scaling rows vary the vehicles
 (2, 4, 8) at 39 masses and the masses per cable (10, 39, 80) at 4 vehicles. The servo commands
@@ -13,11 +19,15 @@ vehicles are.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
+import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -27,6 +37,8 @@ from nsb_transport.sensors.lidar import LidarParams
 from nsb_transport.sim.testbed import Testbed
 
 FORMATION_ALTITUDE_M = 15.0
+PAPER_SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "paper.yaml"
+TARGET_RTF = 20.0  # issue target for the paper's configuration, testbed and embedded runner
 FORMATION_RADIUS_M = 2.0 * math.sqrt(2.0)
 
 
@@ -126,6 +138,66 @@ def _restore(testbed: Testbed, snap: tuple) -> None:
         target[...] = value
 
 
+@dataclass(frozen=True)
+class RunnerResult:
+    """One timed ``nsb-transport run``: its summary's timing and the whole command's wall time."""
+
+    cache: str  # "warm" or "cold"
+    sim_s: float
+    loop_rtf: float  # simulated time / loop wall time, compile excluded
+    rtf_with_compile: float  # simulated time / (loop + kernel warm-up)
+    command_wall_s: float  # the whole command: start-up, set-up, compile, run, bag, summary
+    passed: bool
+
+
+def run_runner(scenario: Path, cold: bool) -> RunnerResult:
+    """Run the embedded runner on ``scenario`` in a child process (inheriting this process's
+    CPU affinity); ``cold`` gives it an empty numba cache."""
+    with tempfile.TemporaryDirectory(prefix="nsb-bench-run-") as tmp:
+        env = dict(os.environ)
+        if cold:
+            env["NUMBA_CACHE_DIR"] = str(Path(tmp, "numba-cache"))
+        out = Path(tmp, "run")
+        command = [sys.executable, "-m", "nsb_transport.cli", "run", str(scenario), "--out", str(out)]
+        t0 = time.perf_counter()
+        done = subprocess.run([*command, "--quiet", "--no-plot"], env=env, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        summary_path = out / "summary.json"
+        if not summary_path.exists():
+            raise RuntimeError(f"nsb-transport run failed (exit {done.returncode}): {done.stderr.strip()}")
+        summary = json.loads(summary_path.read_text())
+    return RunnerResult(
+        "cold" if cold else "warm",
+        summary["sim_time_s"],
+        summary["real_time_factor_excluding_compile"],
+        summary["real_time_factor"],
+        wall,
+        bool(summary.get("passed")),
+    )
+
+
+def _runner_bench(scenario: Path, cold: bool, cpu: int) -> int:
+    print(
+        f"nsb_transport embedded-runner benchmark: {scenario}, bag written, no figures, one core (cpu {cpu})"
+    )
+    columns = ("cache", "sim [s]", "loop RTF", "RTF+compile", "command [s]", "checks")
+    print(" ".join(f"{c:>11}" for c in columns))
+    results = []
+    for cache_cold in (True, False) if cold else (False,):
+        r = run_runner(scenario, cache_cold)
+        results.append(r)
+        print(
+            f"{r.cache:>11} {r.sim_s:>11.1f} {r.loop_rtf:>10.1f}x {r.rtf_with_compile:>10.1f}x "
+            f"{r.command_wall_s:>11.1f} {'passed' if r.passed else 'missed':>11}",
+            flush=True,
+        )
+    warm = results[-1]
+    if warm.loop_rtf < TARGET_RTF:
+        print(f"embedded runner below the {TARGET_RTF:g}x target: {warm.loop_rtf:.1f}x", file=sys.stderr)
+        return 1
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark and print its table; exit status 0, or 1 if the paper's configuration
     misses the 20x real-time target."""
@@ -141,12 +213,27 @@ def main(argv: list[str] | None = None) -> int:
         "larger as the embedded runner's fused segments do",
     )
     parser.add_argument("--cpu", type=int, default=None, help="pin to this core (default: the first allowed)")
+    parser.add_argument(
+        "--runner",
+        nargs="?",
+        const=PAPER_SCENARIO,
+        type=Path,
+        metavar="SCENARIO",
+        help="time the embedded runner on SCENARIO (default: scenarios/paper.yaml) instead",
+    )
+    parser.add_argument(
+        "--cold", action="store_true", help="with --runner: also a run from an empty numba cache"
+    )
     args = parser.parse_args(argv)
     if args.sim_seconds <= 0 or args.segment_seconds <= 0:
         parser.error("--sim-seconds and --segment-seconds must be > 0")
     allowed = sorted(os.sched_getaffinity(0))
     cpu = allowed[0] if args.cpu is None else args.cpu
     os.sched_setaffinity(0, {cpu})
+    if args.runner is not None:
+        if not args.runner.is_file():
+            parser.error(f"--runner: no scenario file {args.runner}")
+        return _runner_bench(args.runner, args.cold, cpu)
     if args.chunk_steps < 1:
         parser.error("--chunk-steps must be >= 1")
     configs = [(4, 39)] if args.quick else [(4, 39), (2, 39), (8, 39), (4, 10), (4, 80)]
@@ -167,8 +254,11 @@ def main(argv: list[str] | None = None) -> int:
         )
     paper = results[0]
     print(f"set-up incl. trim, equilibrium and compile/cache load: {paper.setup_s:.2f} s")
-    if paper.real_time_factor < 20.0:
-        print(f"paper configuration below the 20x target: {paper.real_time_factor:.1f}x", file=sys.stderr)
+    if paper.real_time_factor < TARGET_RTF:
+        print(
+            f"paper configuration below the {TARGET_RTF:g}x target: {paper.real_time_factor:.1f}x",
+            file=sys.stderr,
+        )
         return 1
     return 0
 

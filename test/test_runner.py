@@ -176,3 +176,13 @@ def test_ctrl_c_leaves_a_readable_bag_and_an_incomplete_summary(tmp_path):
     assert 0.0 < summary["sim_time_s"] < 120.0
     messages = _mcap_messages(run_dir)
     assert len([m for m in messages if m[0] == "/payload/state"]) > 10
+
+
+def test_runner_benchmark_reports_the_run_it_timed(tmp_path):
+    from nsb_transport.bench import run_runner
+
+    result = run_runner(_scenario(tmp_path, 2.0), cold=False)
+    assert result.cache == "warm" and result.sim_s == pytest.approx(2.0, abs=0.002)
+    # The loop alone is faster than loop + warm-up, and the command takes longer than either.
+    assert result.loop_rtf >= result.rtf_with_compile > 0.0
+    assert result.command_wall_s > result.sim_s / result.rtf_with_compile
