@@ -1,4 +1,5 @@
-"""Appending message records to the open chunk of rosbags' MCAP storage writer, cheaply.
+"""Appending message records to the open chunk of rosbags' MCAP storage writer, cheaply, and
+its chunk compression level.
 
 rosbags' ``McapWriter.write`` builds every message record in a fresh ``BytesIO`` with seven
 small writes (~5-10 us a message); a run writes ~1200 messages per simulated second, so that is
@@ -11,10 +12,12 @@ version, or another storage plugin, it hands every message to the storage's own 
 
 from __future__ import annotations
 
+import functools
 import struct
 from collections.abc import Sequence
 from importlib.metadata import version
 
+from backports import zstd
 from rosbags.rosbag2.storage_mcap import McapWriter
 
 SUPPORTED_ROSBAGS = ("0.11.9",)
@@ -28,6 +31,14 @@ _MESSAGE_FIELDS_BYTES = _MESSAGE_HEAD.size - 9  # the record length excludes opc
 def appender_supported(storage: object) -> bool:
     """Whether ``storage`` is the MCAP writer of a rosbags version whose internals we mirror."""
     return isinstance(storage, McapWriter) and version("rosbags") in SUPPORTED_ROSBAGS
+
+
+def set_zstd_level(storage: object, level: int) -> None:
+    """Compress ``storage``'s chunks at zstd ``level`` (rosbags uses the library default, 3).
+    Level 1 is ~2.4x faster on our messages for a 1 % larger file; any reader decodes either.
+    Ignored where ``appender_supported`` is false or the storage does not compress."""
+    if appender_supported(storage) and storage.compression == "zstd":
+        storage.compressor = functools.partial(zstd.compress, level=level)
 
 
 class MessageAppender:
