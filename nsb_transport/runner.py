@@ -191,6 +191,10 @@ class Recorder:
     def record(self, tick: LoopTick, loop: ClosedLoop) -> None:
         """Record what is due after this tick: its commands (stamped with the tick's time) and the
         state the tick's physics step reached (stamped with the testbed's time)."""
+        with self.writer.batch():
+            self._record(tick, loop)
+
+    def _record(self, tick: LoopTick, loop: ClosedLoop) -> None:
         t = tick.time_s
         w = self.writer
         tb = self.testbed

@@ -53,31 +53,30 @@ class MessageAppender:
 
     def write(self, connection: object, timestamp_ns: int, data: bytes | bytearray | memoryview) -> None:
         """Append one message of ``connection`` at log and publish time ``timestamp_ns`` [ns]."""
-        self.write_many((connection,), timestamp_ns, (data,))
+        self.write_many((connection,), (timestamp_ns,), (data,))
 
-    def write_many(self, connections: Sequence, timestamp_ns: int, datas: Sequence) -> None:
-        """Append one message per connection, in order, all at ``timestamp_ns`` [ns]; the same
-        file as one ``write`` each (a chunk still closes after the message that overfills it)."""
+    def write_many(self, connections: Sequence, timestamps_ns: Sequence[int], datas: Sequence) -> None:
+        """Append one message per connection, in order, at its log and publish time [ns]; the
+        same file as one ``write`` each (a chunk still closes after the message that overfills
+        it)."""
         storage = self.storage
         if not self._fast:
-            for connection, data in zip(connections, datas, strict=True):
+            for connection, timestamp_ns, data in zip(connections, timestamps_ns, datas, strict=True):
                 storage.write(connection, timestamp_ns, data)
             return
-        if timestamp_ns < storage.message_start_time:
-            storage.message_start_time = timestamp_ns
-        if timestamp_ns > storage.message_end_time:
-            storage.message_end_time = timestamp_ns
+        storage.message_start_time = min(storage.message_start_time, *timestamps_ns)
+        storage.message_end_time = max(storage.message_end_time, *timestamps_ns)
         stats = storage.channel_stats
         chunk = None
         parts: list = []
-        for connection, data in zip(connections, datas, strict=True):
+        for connection, timestamp_ns, data in zip(connections, timestamps_ns, datas, strict=True):
             if chunk is None:
                 chunk = storage.chunk
-                if timestamp_ns < chunk.message_start_time:
-                    chunk.message_start_time = timestamp_ns
-                if timestamp_ns > chunk.message_end_time:
-                    chunk.message_end_time = timestamp_ns
                 offset = chunk.bio.tell()
+            if timestamp_ns < chunk.message_start_time:
+                chunk.message_start_time = timestamp_ns
+            if timestamp_ns > chunk.message_end_time:
+                chunk.message_end_time = timestamp_ns
             cid = connection.id
             stats[cid] += 1
             chunk.msgs[cid].append((timestamp_ns, offset))

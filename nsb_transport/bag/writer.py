@@ -30,8 +30,9 @@ when the ``with`` block exits on an exception or Ctrl-C; metadata ``custom_data`
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from types import TracebackType
 
@@ -178,6 +179,7 @@ class RunBagWriter:
         self.store = typestore or default_typestore()
         self._bag: Writer | None = None
         self._appender: MessageAppender | None = None
+        self._pending: list | None = None  # (channel, time [ns], data) held back by ``batch``
         self._topics: dict[str, _Channel] = {}
         self._marker_layouts: dict[tuple, FixedLayout] = {}
         self._status_layouts: dict[tuple[int, int], FixedLayout] = {}
@@ -252,6 +254,7 @@ class RunBagWriter:
         """Finish the bag: chunk indexes, summary and metadata.yaml (``complete`` recorded in
         custom_data). If finishing fails, the MCAP file is left aborted and the error raised."""
         bag = self._open_bag()
+        self.flush()
         self._bag = None
         bag.set_custom_data(COMPLETE_KEY, "true" if complete else "false")
         try:
@@ -286,35 +289,64 @@ class RunBagWriter:
         return self._bag
 
     def _emit(self, channel: _Channel, time_ns: int, data: bytes | bytearray | memoryview) -> None:
-        bag = self._bag
-        if bag is None:
-            raise BagError(f"bag {self.bag_dir} is not open")
-        if channel.connection is None:
-            channel.connection = bag.add_connection(channel.topic, channel.typename, typestore=self.store)
-        if channel.written < _CHECKED_WRITES:
-            bag.write(channel.connection, time_ns, data)
-        else:
-            # The connection is known to be registered: skip rosbags' per-message linear
-            # `connection in self.connections` check (dataclass equality against every
-            # connection, ~30 here). Same storage bytes and count as Writer.write of the pinned
-            # rosbags 0.11.9 (no per-message compression used), by the appender's short path.
-            self._appender.write(channel.connection, time_ns, data)
-            bag.counts[channel.connection.id] += 1
-        channel.written += 1
+        self._emit_many((channel,), time_ns, (data,))
 
     def _emit_many(self, channels: Sequence[_Channel], time_ns: int, datas: Sequence) -> None:
-        """``_emit`` of each (channel, data) in order, the messages appended in one call once
-        every channel has had its first, checked write."""
+        """Write one message per (channel, data), in order, at ``time_ns`` [ns]: held back until
+        the end of a ``batch`` if one is open, else appended at once."""
+        bag = self._open_bag()
         if any(c.written < _CHECKED_WRITES for c in channels):
+            self.flush()  # keeps the file order the order of the calls
             for channel, data in zip(channels, datas, strict=True):
-                self._emit(channel, time_ns, data)
+                if channel.connection is None:
+                    channel.connection = bag.add_connection(
+                        channel.topic, channel.typename, typestore=self.store
+                    )
+                if channel.written < _CHECKED_WRITES:
+                    bag.write(channel.connection, time_ns, data)
+                    channel.written += 1
+                else:
+                    self._append((channel,), (time_ns,), (data,))
             return
-        counts = self._open_bag().counts
+        if self._pending is None:
+            self._append(channels, [time_ns] * len(channels), datas)
+            return
+        for channel, data in zip(channels, datas, strict=True):
+            self._pending.append((channel, time_ns, data))
+
+    def _append(self, channels: Sequence[_Channel], times_ns: Sequence[int], datas: Sequence) -> None:
+        # The connections are known to be registered: skip rosbags' per-message linear
+        # `connection in self.connections` check (dataclass equality against every
+        # connection, ~30 here). Same storage bytes and counts as Writer.write of the pinned
+        # rosbags 0.11.9 (no per-message compression used), by the appender's short path.
         connections = [c.connection for c in channels]
-        self._appender.write_many(connections, time_ns, datas)
+        self._appender.write_many(connections, times_ns, datas)
+        counts = self._bag.counts
         for channel, connection in zip(channels, connections, strict=True):
             counts[connection.id] += 1
             channel.written += 1
+
+    @contextlib.contextmanager
+    def batch(self) -> Iterator[None]:
+        """Hold back the messages written inside the ``with`` block and append them in one go
+        at its end (same file as writing them one by one, cheaper for the dozens of messages
+        of one recording sample)."""
+        if self._pending is not None:
+            raise BagError("RunBagWriter.batch cannot be nested")
+        self._pending = []
+        try:
+            yield
+        finally:
+            self.flush()
+            self._pending = None
+
+    def flush(self) -> None:
+        """Append the messages held back by an open ``batch`` now."""
+        pending = self._pending
+        if not pending:
+            return
+        self._pending = []
+        self._append([c for c, _, _ in pending], [t for _, t, _ in pending], [d for _, _, d in pending])
 
     def _vehicle(self, channels: list[_Channel], i: int) -> _Channel:
         if not 1 <= i <= self.n_vehicles:
