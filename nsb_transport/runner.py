@@ -33,8 +33,10 @@ from nsb_transport import frames
 from nsb_transport.analysis.metrics import RunMetrics
 from nsb_transport.bag.writer import MODE_ROTOR_SPEED, RunBagWriter
 from nsb_transport.control import NsbController
+from nsb_transport.control.controller import ControllerStatus
 from nsb_transport.control.xcell_adaptation import XCellAdaptation
 from nsb_transport.scenario import Scenario
+from nsb_transport.sensors.lidar import LidarScan
 from nsb_transport.sim.closed_loop import ClosedLoop, LoopTick
 from nsb_transport.sim.testbed import SimulationDivergedError, Testbed
 from nsb_transport.vehicles import xcell60_kernel as xk
@@ -45,6 +47,8 @@ PATH_SUMMARY_POINTS = 2000  # samples of the desired path kept in summary.json f
 # The run has reached the end of an open path when s(t) is this close to its length [m]; the
 # controller slows nu* to zero over its last metres, so s approaches the end asymptotically.
 END_OF_PATH_TOLERANCE_M = 0.5
+# The recorder writes its samples in blocks of this much sim time [s] (``Recorder``).
+RECORD_BLOCK_S = 0.5
 
 
 @dataclass
@@ -168,9 +172,18 @@ def scenario_adapter(scenario: Scenario, i: int, cable_force_enu: np.ndarray) ->
 
 
 class Recorder:
-    """Writes the run into the bag at the scenario's recording rates."""
+    """Writes the run into the bag at the scenario's recording rates.
 
-    def __init__(self, writer: RunBagWriter, scenario: Scenario, testbed: Testbed) -> None:
+    Each sample is taken when the run reaches it (copies of the arrays) and written with the
+    others of its block of ``block_s`` [s] of sim time: the writing code then runs over hundreds
+    of messages in a row instead of a few between physics calls, ~3x cheaper per message. Within
+    a block the messages of each topic are in time order. ``flush`` writes what is held; the
+    runner calls it at the end of the run, also after an error or Ctrl-C.
+    """
+
+    def __init__(
+        self, writer: RunBagWriter, scenario: Scenario, testbed: Testbed, block_s: float = RECORD_BLOCK_S
+    ) -> None:
         self.writer = writer
         self.testbed = testbed
         rec = scenario.record
@@ -187,20 +200,89 @@ class Recorder:
         self._cylinders = scenario.world.cylinders
         self._payload_edge_m = scenario.cables.payload.edge_m
         self._static_written = False
+        self.block_s = block_s
+        self._next_flush_s = block_s
+        self._ticks: list[tuple[float, np.ndarray, ControllerStatus]] = []
+        self._samples: list[tuple] = []
+        self._scans: list[tuple[int, LidarScan]] = []
+        self._markers: list[tuple] = []
 
     def record(self, tick: LoopTick, loop: ClosedLoop) -> None:
-        """Record what is due after this tick: its commands (stamped with the tick's time) and the
-        state the tick's physics step reached (stamped with the testbed's time)."""
-        with self.writer.batch():
-            self._record(tick, loop)
-
-    def _record(self, tick: LoopTick, loop: ClosedLoop) -> None:
-        t = tick.time_s
-        w = self.writer
+        """Take what is due after this tick: its commands (stamped with the tick's time) and the
+        state the tick's physics step reached (stamped with the testbed's time); write the
+        block once it is complete."""
         tb = self.testbed
         if tick.status is not None:
-            st = tick.status
-            w.write_cmd_vels(t, tick.v_c)
+            self._ticks.append((tick.time_s, tick.v_c, tick.status))
+        t = tb.time_s
+        if self._state_due.due(t):
+            euler = tb.euler_ned()  # roll, pitch, yaw of the model (NED/FRD)
+            norm = tb.cable_force_norm_n()
+            self._samples.append(
+                (
+                    t,
+                    self._viewer_due.due(t),
+                    tb.position_enu(),
+                    tb.velocity_enu(),
+                    tb.attitude_enu(),
+                    tb.body_rates_flu(),
+                    tb.rotor_speed_rad_s(),
+                    tb.heli_states[:, (xk.I_A1, xk.I_B1)],
+                    # As VehicleState: FLU pitch (the FRD one, sign turned), ENU yaw.
+                    np.column_stack((euler[:, 0], -euler[:, 1], tb.yaw_enu())),
+                    tb.cable_force_enu.copy(),
+                    norm,
+                    loop.status.filtered_force_n.copy() if loop.status is not None else norm,
+                    # The servo commands in force are those of the last adaptation tick.
+                    t - loop.adaptation_period_s,
+                    tb.servo_cmd.copy(),
+                    tb.payload_position_enu(),
+                    tb.payload_velocity_enu(),
+                )
+            )
+        scans = tb.latest_scans
+        if scans and scans[0].stamp_s > self._scan_stamp_s and t + 1e-9 >= self._next_scan_s:
+            self._scan_stamp_s = scans[0].stamp_s
+            self._next_scan_s = t + self.scan_period_s
+            self._scans += enumerate(scans, start=1)
+        if tb.cables is not None and self._marker_due.due(t):
+            self._markers.append((t, self._cable_chains(), tb.payload_position_enu()))
+        if t + 1e-9 >= self._next_flush_s:
+            self._next_flush_s += self.block_s
+            self.flush()
+
+    def flush(self) -> None:
+        """Write every sample held."""
+        w = self.writer
+        with w.batch():
+            self._write_ticks(w)
+            self._write_samples(w)
+            for i, scan in self._scans:
+                w.write_scan(
+                    scan.stamp_s, i, scan.points_sensor, scan.range_m, scan.azimuth_rad, scan.elevation_rad
+                )
+            for t, chains, payload in self._markers:
+                static = not self._static_written
+                w.write_markers(
+                    t,
+                    chains,
+                    payload,
+                    self._payload_edge_m,
+                    self._path_points if static else None,
+                    self._boxes if static else None,
+                    self._cylinders if static else None,
+                )
+                self._static_written = True
+        self._ticks.clear()
+        self._samples.clear()
+        self._scans.clear()
+        self._markers.clear()
+
+    def _write_ticks(self, w: RunBagWriter) -> None:
+        if not self._ticks:
+            return
+        w.write_cmd_vels(np.array([t for t, _, _ in self._ticks]), np.array([v for _, v, _ in self._ticks]))
+        for t, _, st in self._ticks:
             w.write_status(
                 t,
                 st.path_error_m,
@@ -213,53 +295,23 @@ class Recorder:
                 float(st.pair_distance_m.min()) if st.pair_distance_m.size else math.inf,
                 obstacle_active_vehicles=np.flatnonzero(np.any(st.fictitious_force_world != 0.0, axis=1)) + 1,
             )
-        t = tb.time_s
-        if self._state_due.due(t):
-            viewer = self._viewer_due.due(t)
-            w.write_clock(t)
-            pos, vel, quat = tb.position_enu(), tb.velocity_enu(), tb.attitude_enu()
-            rates = tb.body_rates_flu()
-            euler = tb.euler_ned()  # roll, pitch, yaw of the model (NED/FRD)
-            # As VehicleState: FLU pitch (the FRD one, sign turned), ENU yaw.
-            euler_vehicle = np.column_stack((euler[:, 0], -euler[:, 1], tb.yaw_enu()))
-            w.write_helicopter_states(
-                t, pos, vel, quat, rates, tb.rotor_speed_rad_s(),
-                tb.heli_states[:, xk.I_A1], tb.heli_states[:, xk.I_B1], euler_vehicle,
-            )  # fmt: skip
-            norm = tb.cable_force_norm_n()
-            filtered = loop.status.filtered_force_n if loop.status is not None else norm
-            w.write_cable_forces(t, tb.cable_force_enu, norm, filtered, wrench=viewer)
-            # The servo commands in force are those of the last adaptation tick.
-            w.write_servo_cmds(t - loop.adaptation_period_s, tb.servo_cmd, MODE_ROTOR_SPEED)
-            if viewer:
-                w.write_vehicle_states(t, pos, quat, vel, rates)
-            if tb.cables is not None:
-                w.write_payload_state(t, tb.payload_position_enu(), tb.payload_velocity_enu())
-        scans = tb.latest_scans
-        if scans and scans[0].stamp_s > self._scan_stamp_s and t + 1e-9 >= self._next_scan_s:
-            self._scan_stamp_s = scans[0].stamp_s
-            self._next_scan_s = t + self.scan_period_s
-            for i, scan in enumerate(scans):
-                w.write_scan(
-                    scan.stamp_s,
-                    i + 1,
-                    scan.points_sensor,
-                    scan.range_m,
-                    scan.azimuth_rad,
-                    scan.elevation_rad,
-                )
-        if tb.cables is not None and self._marker_due.due(t):
-            static = not self._static_written
-            w.write_markers(
-                t,
-                self._cable_chains(),
-                tb.payload_position_enu(),
-                self._payload_edge_m,
-                self._path_points if static else None,
-                self._boxes if static else None,
-                self._cylinders if static else None,
-            )
-            self._static_written = True
+
+    def _write_samples(self, w: RunBagWriter) -> None:
+        if not self._samples:
+            return
+        columns = (np.array(column) for column in zip(*self._samples, strict=True))
+        t, viewer, pos, vel, quat, rates, rotor, flaps, euler, force, norm, filtered, *rest = columns
+        servo_t, servo, payload_pos, payload_vel = rest
+        for time_s in t.tolist():
+            w.write_clock(time_s)
+        w.write_helicopter_states(t, pos, vel, quat, rates, rotor, flaps[..., 0], flaps[..., 1], euler)
+        w.write_cable_forces(t, force, norm, filtered, wrench=False)
+        w.write_servo_cmds(servo_t, servo, MODE_ROTOR_SPEED)
+        if viewer.any():
+            w.write_cable_forces(t[viewer], force[viewer], norm[viewer], filtered[viewer], reading=False)
+            w.write_vehicle_states(t[viewer], pos[viewer], quat[viewer], vel[viewer], rates[viewer])
+        if self.testbed.cables is not None:
+            w.write_payload_state(t, payload_pos, payload_vel)
 
     def _cable_chains(self) -> np.ndarray:
         tb = self.testbed
@@ -380,6 +432,7 @@ def run_scenario(
                 )
                 complete = state["done"] or not scenario.ends_at_path_end
             finally:
+                recorder.flush()  # what the run reached, also after an error or Ctrl-C
                 counts = dict(writer.message_counts)
                 writer.set_custom_data("nsb_transport.scenario", scenario.name)
                 writer.close(complete=complete)

@@ -289,15 +289,15 @@ class RunBagWriter:
         return self._bag
 
     def _emit(self, channel: _Channel, time_ns: int, data: bytes | bytearray | memoryview) -> None:
-        self._emit_many((channel,), time_ns, (data,))
+        self._emit_many((channel,), (time_ns,), (data,))
 
-    def _emit_many(self, channels: Sequence[_Channel], time_ns: int, datas: Sequence) -> None:
-        """Write one message per (channel, data), in order, at ``time_ns`` [ns]: held back until
-        the end of a ``batch`` if one is open, else appended at once."""
+    def _emit_many(self, channels: Sequence[_Channel], times_ns: Sequence[int], datas: Sequence) -> None:
+        """Write one message per (channel, time [ns], data), in order: held back until the end
+        of a ``batch`` if one is open, else appended at once."""
         bag = self._open_bag()
         if any(c.written < _CHECKED_WRITES for c in channels):
             self.flush()  # keeps the file order the order of the calls
-            for channel, data in zip(channels, datas, strict=True):
+            for channel, time_ns, data in zip(channels, times_ns, datas, strict=True):
                 if channel.connection is None:
                     channel.connection = bag.add_connection(
                         channel.topic, channel.typename, typestore=self.store
@@ -309,10 +309,9 @@ class RunBagWriter:
                     self._append((channel,), (time_ns,), (data,))
             return
         if self._pending is None:
-            self._append(channels, [time_ns] * len(channels), datas)
+            self._append(channels, times_ns, datas)
             return
-        for channel, data in zip(channels, datas, strict=True):
-            self._pending.append((channel, time_ns, data))
+        self._pending += zip(channels, times_ns, datas, strict=True)
 
     def _append(self, channels: Sequence[_Channel], times_ns: Sequence[int], datas: Sequence) -> None:
         # The connections are known to be registered: skip rosbags' per-message linear
@@ -353,6 +352,21 @@ class RunBagWriter:
             raise ValueError(f"vehicle index i must be in 1..{self.n_vehicles}, got {i}")
         return channels[i - 1]
 
+    @staticmethod
+    def _rows(
+        channels: list[_Channel], t_s: float | np.ndarray, *columns: tuple[str, object, int]
+    ) -> tuple[list[_Channel], list[int], list[tuple[int, int]], list[list[float]]]:
+        """One message per channel at the time t_s [s], or per channel and time for k times
+        t_s (k,) (``columns`` then hold (k, n, width) numbers): the channels, log times [ns],
+        (sec, nanosec) stamps and rows of numbers of the messages, time-major."""
+        if np.ndim(t_s) > 1:
+            raise ValueError(f"t_s must be a time or a 1-D array of times [s], got shape {np.shape(t_s)}")
+        times = [stamp_ns(t) for t in np.atleast_1d(np.asarray(t_s, dtype=float)).tolist()]
+        n = len(channels)
+        rows = _table(len(times) * n, *columns)
+        row_times = [ns for ns in times for _ in range(n)]
+        return channels * len(times), row_times, [divmod(ns, _NS_PER_S) for ns in row_times], rows
+
     # -- fixed-size topics --------------------------------------------------------------------
 
     def write_clock(self, t_s: float) -> None:
@@ -385,27 +399,26 @@ class RunBagWriter:
         vel_enu: np.ndarray,
         rates_flu: np.ndarray,
     ) -> None:
-        """``write_vehicle_state`` for every vehicle at once: arrays (n, 3), (n, 4), (n, 3), (n, 3)."""
+        """``write_vehicle_state`` for every vehicle at once: arrays (n, 3), (n, 4), (n, 3), (n, 3);
+        or for k samples at once: t_s (k,) and arrays (k, n, .)."""
         self._vehicle_states(self._state, t_s, pos_enu, quat_wxyz_enu_flu, vel_enu, rates_flu)
 
     def _vehicle_states(
         self, channels: list[_Channel], t_s: float, pos: object, quat: object, vel: object, rates: object
     ) -> None:
-        ns = stamp_ns(t_s)
-        stamp = divmod(ns, _NS_PER_S)
-        rows = _table(
-            len(channels),
+        columns = (
             ("pos_enu", pos, 3),
             ("quat_wxyz_enu_flu", quat, 4),
             ("vel_enu", vel, 3),
             ("rates_flu", rates, 3),
         )
+        channels, times, stamps, rows = self._rows(channels, t_s, *columns)
         datas = []
-        for channel, r in zip(channels, rows, strict=True):
+        for channel, stamp, r in zip(channels, stamps, rows, strict=True):
             q = r[3:7]
             values = (*stamp, *r[:3], q[1], q[2], q[3], q[0], *_rotate_inverse(q, r[7:10]), *r[10:])
             datas.append(channel.layout.pack(values))
-        self._emit_many(channels, ns, datas)
+        self._emit_many(channels, times, datas)
 
     def write_helicopter_state(
         self,
@@ -442,7 +455,7 @@ class RunBagWriter:
         euler_rad: np.ndarray,
     ) -> None:
         """``write_helicopter_state`` for every vehicle at once: arrays (n, 3), (n, 3), (n, 4),
-        (n, 3), (n,), (n,), (n,), (n, 3)."""
+        (n, 3), (n,), (n,), (n,), (n, 3); or for k samples at once: t_s (k,), arrays (k, n, .)."""
         self._helicopter_states(
             self._compact, t_s, pos_enu, vel_enu, quat_wxyz_enu_flu, rates_flu,
             rotor_speed_rad_s, flap_a1_rad, flap_b1_rad, euler_rad,
@@ -461,10 +474,9 @@ class RunBagWriter:
         flap_b1: object,
         euler: object,
     ) -> None:
-        ns = stamp_ns(t_s)
-        stamp = divmod(ns, _NS_PER_S)
-        rows = _table(
-            len(channels),
+        channels, times, stamps, rows = self._rows(
+            channels,
+            t_s,
             ("pos_enu", pos, 3),
             ("vel_enu", vel, 3),
             ("quat_wxyz_enu_flu", quat, 4),
@@ -476,18 +488,20 @@ class RunBagWriter:
         )
         datas = [
             channel.layout.pack((*stamp, *r[:6], r[7], r[8], r[9], r[6], *r[10:]))
-            for channel, r in zip(channels, rows, strict=True)
+            for channel, stamp, r in zip(channels, stamps, rows, strict=True)
         ]
-        self._emit_many(channels, ns, datas)
+        self._emit_many(channels, times, datas)
 
     def write_payload_state(self, t_s: float, pos: np.ndarray, vel: np.ndarray) -> None:
         """/payload/state (Odometry, frame world, child payload): payload position [m, ENU] and
         velocity [m/s, ENU]; the point-mass payload keeps the identity attitude, so its child
         frame is parallel to world and the twist is the world velocity."""
-        ns = stamp_ns(t_s)
-        (r,) = _table(1, ("pos", pos, 3), ("vel", vel, 3))
-        values = (*divmod(ns, _NS_PER_S), *r[:3], 0.0, 0.0, 0.0, 1.0, *r[3:], 0.0, 0.0, 0.0)
-        self._emit(self._payload, ns, self._payload.layout.pack(values))
+        channels, times, stamps, rows = self._rows([self._payload], t_s, ("pos", pos, 3), ("vel", vel, 3))
+        datas = [
+            c.layout.pack((*stamp, *r[:3], 0.0, 0.0, 0.0, 1.0, *r[3:], 0.0, 0.0, 0.0))
+            for c, stamp, r in zip(channels, stamps, rows, strict=True)
+        ]
+        self._emit_many(channels, times, datas)
 
     def write_cable_force(
         self,
@@ -513,26 +527,35 @@ class RunBagWriter:
         filtered: np.ndarray,
         *,
         wrench: bool = True,
+        reading: bool = True,
     ) -> None:
-        """``write_cable_force`` for every vehicle at once: arrays (n, 3), (n,), (n,) [N]."""
-        self._cable_forces(slice(0, self.n_vehicles), t_s, force_enu, norm, filtered, wrench)
+        """``write_cable_force`` for every vehicle at once: arrays (n, 3), (n,), (n,) [N]; or for
+        k samples at once: t_s (k,), arrays (k, n, .). ``reading`` False leaves out the
+        CableForce messages (only the viewer copies, with ``wrench``)."""
+        self._cable_forces(slice(0, self.n_vehicles), t_s, force_enu, norm, filtered, wrench, reading)
 
     def _cable_forces(
-        self, vehicles: slice, t_s: float, force: object, norm: object, filtered: object, wrench: bool
+        self,
+        vehicles: slice,
+        t_s: float,
+        force: object,
+        norm: object,
+        filtered: object,
+        wrench: bool,
+        reading: bool = True,
     ) -> None:
-        ns = stamp_ns(t_s)
-        stamp = divmod(ns, _NS_PER_S)
-        readings = self._reading[vehicles]
-        rows = _table(len(readings), ("force_enu", force, 3), ("norm", norm, 1), ("filtered", filtered, 1))
-        self._emit_many(
-            readings, ns, [c.layout.pack((*stamp, *r)) for c, r in zip(readings, rows, strict=True)]
-        )
+        columns = (("force_enu", force, 3), ("norm", norm, 1), ("filtered", filtered, 1))
+        readings, times, stamps, rows = self._rows(self._reading[vehicles], t_s, *columns)
+        if reading:
+            datas = [c.layout.pack((*st, *r)) for c, st, r in zip(readings, stamps, rows, strict=True)]
+            self._emit_many(readings, times, datas)
         if wrench:
-            wrenches = self._wrench[vehicles]
+            wrenches = self._wrench[vehicles] * (len(readings) // len(self._reading[vehicles]))
             datas = [
-                c.layout.pack((*stamp, *r[:3], 0.0, 0.0, 0.0)) for c, r in zip(wrenches, rows, strict=True)
+                c.layout.pack((*st, *r[:3], 0.0, 0.0, 0.0))
+                for c, st, r in zip(wrenches, stamps, rows, strict=True)
             ]
-            self._emit_many(wrenches, ns, datas)
+            self._emit_many(wrenches, times, datas)
 
     def write_cmd_vel(self, t_s: float, i: int, vc4: np.ndarray) -> None:
         """/uav{i}/cmd_vel (TwistStamped, frame world): v_c = [vx, vy, vz [m/s, ENU], yaw rate
@@ -540,18 +563,17 @@ class RunBagWriter:
         self._cmd_vels([self._vehicle(self._cmd_vel, i)], t_s, vc4)
 
     def write_cmd_vels(self, t_s: float, v_c: np.ndarray) -> None:
-        """``write_cmd_vel`` for every vehicle at once: v_c (n, 4)."""
+        """``write_cmd_vel`` for every vehicle at once: v_c (n, 4); or for k samples at once: t_s
+        (k,), v_c (k, n, 4)."""
         self._cmd_vels(self._cmd_vel, t_s, v_c)
 
     def _cmd_vels(self, channels: list[_Channel], t_s: float, v_c: object) -> None:
-        ns = stamp_ns(t_s)
-        stamp = divmod(ns, _NS_PER_S)
-        rows = _table(len(channels), ("vc4", v_c, 4))
+        channels, times, stamps, rows = self._rows(channels, t_s, ("vc4", v_c, 4))
         datas = [
-            c.layout.pack((*stamp, r[0], r[1], r[2], 0.0, 0.0, r[3]))
-            for c, r in zip(channels, rows, strict=True)
+            c.layout.pack((*st, r[0], r[1], r[2], 0.0, 0.0, r[3]))
+            for c, st, r in zip(channels, stamps, rows, strict=True)
         ]
-        self._emit_many(channels, ns, datas)
+        self._emit_many(channels, times, datas)
 
     def write_servo_cmd(self, t_s: float, i: int, cmd5: np.ndarray, mode: int) -> None:
         """/uav{i}/servo_cmd (ServoCommand): [collective, lon cyclic, lat cyclic, tail pitch
@@ -560,17 +582,16 @@ class RunBagWriter:
         self._servo_cmds([self._vehicle(self._servo, i)], t_s, cmd5, mode)
 
     def write_servo_cmds(self, t_s: float, cmd5: np.ndarray, mode: int) -> None:
-        """``write_servo_cmd`` for every vehicle at once: cmd5 (n, 5), one ``mode`` for all."""
+        """``write_servo_cmd`` for every vehicle at once: cmd5 (n, 5), one ``mode`` for all; or for
+        k samples at once: t_s (k,), cmd5 (k, n, 5)."""
         self._servo_cmds(self._servo, t_s, cmd5, mode)
 
     def _servo_cmds(self, channels: list[_Channel], t_s: float, cmd5: object, mode: int) -> None:
         if mode not in (MODE_THROTTLE, MODE_ROTOR_SPEED):
             raise ValueError(f"servo mode must be MODE_THROTTLE (0) or MODE_ROTOR_SPEED (1), got {mode!r}")
-        ns = stamp_ns(t_s)
-        stamp = divmod(ns, _NS_PER_S)
-        rows = _table(len(channels), ("cmd5", cmd5, 5))
-        datas = [c.layout.pack((*stamp, *r, int(mode))) for c, r in zip(channels, rows, strict=True)]
-        self._emit_many(channels, ns, datas)
+        channels, times, stamps, rows = self._rows(channels, t_s, ("cmd5", cmd5, 5))
+        datas = [c.layout.pack((*st, *r, int(mode))) for c, st, r in zip(channels, stamps, rows, strict=True)]
+        self._emit_many(channels, times, datas)
 
     # -- variable-size topics -----------------------------------------------------------------
 
