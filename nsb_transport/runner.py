@@ -16,6 +16,7 @@ Ctrl-C (or SIGTERM) ends the run early: the bag is closed readable and the summa
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
 import math
@@ -23,6 +24,7 @@ import shutil
 import signal
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
@@ -49,6 +51,7 @@ PATH_SUMMARY_POINTS = 2000  # samples of the desired path kept in summary.json f
 END_OF_PATH_TOLERANCE_M = 0.5
 # The recorder writes its samples in blocks of this much sim time [s] (``Recorder``).
 RECORD_BLOCK_S = 0.5
+INTERRUPTS = (signal.SIGINT, signal.SIGTERM)  # end a run early, its bag readable
 
 
 @dataclass
@@ -252,9 +255,10 @@ class Recorder:
             self.flush()
 
     def flush(self) -> None:
-        """Write every sample held."""
+        """Write every sample held; Ctrl-C or SIGTERM meanwhile takes effect once it is done, so
+        a block is never written twice or in part."""
         w = self.writer
-        with w.batch():
+        with _interrupts_deferred(), w.batch():
             self._write_ticks(w)
             self._write_samples(w)
             for i, scan in self._scans:
@@ -357,6 +361,20 @@ class Progress:
 
 def _raise_keyboard_interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def _interrupts_deferred() -> Iterator[None]:
+    """SIGINT and SIGTERM inside the block are held and raised (KeyboardInterrupt) at its end."""
+    caught: list[int] = []
+    previous = {sig: signal.signal(sig, lambda signum, frame: caught.append(signum)) for sig in INTERRUPTS}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if caught:
+        raise KeyboardInterrupt
 
 
 class RunDirError(FileExistsError):

@@ -176,6 +176,13 @@ def test_ctrl_c_leaves_a_readable_bag_and_an_incomplete_summary(tmp_path):
     assert 0.0 < summary["sim_time_s"] < 120.0
     messages = _mcap_messages(run_dir)
     assert len([m for m in messages if m[0] == "/payload/state"]) > 10
+    # Every sample up to the end is there once: states at 50 Hz, stamps increasing per topic.
+    stamps: dict = {}
+    for topic, _, message, _ in messages:
+        stamps.setdefault(topic, []).append(message.log_time)
+    for topic, values in stamps.items():
+        assert np.all(np.diff(values) > 0), topic
+    assert len(stamps["/payload/state"]) == pytest.approx(50.0 * summary["sim_time_s"], abs=2.0)
 
 
 def test_runner_benchmark_reports_the_run_it_timed(tmp_path):
