@@ -259,28 +259,35 @@ class Recorder:
         a block is never written twice or in part."""
         w = self.writer
         with _interrupts_deferred(), w.batch():
-            self._write_ticks(w)
-            self._write_samples(w)
-            for i, scan in self._scans:
-                w.write_scan(
-                    scan.stamp_s, i, scan.points_sensor, scan.range_m, scan.azimuth_rad, scan.elevation_rad
-                )
-            for t, chains, payload in self._markers:
-                static = not self._static_written
-                w.write_markers(
-                    t,
-                    chains,
-                    payload,
-                    self._payload_edge_m,
-                    self._path_points if static else None,
-                    self._boxes if static else None,
-                    self._cylinders if static else None,
-                )
-                self._static_written = True
-        self._ticks.clear()
-        self._samples.clear()
-        self._scans.clear()
-        self._markers.clear()
+            try:
+                self._write_ticks(w)
+                self._write_samples(w)
+                for i, scan in self._scans:
+                    w.write_scan(
+                        scan.stamp_s,
+                        i,
+                        scan.points_sensor,
+                        scan.range_m,
+                        scan.azimuth_rad,
+                        scan.elevation_rad,
+                    )
+                for t, chains, payload in self._markers:
+                    static = not self._static_written
+                    w.write_markers(
+                        t,
+                        chains,
+                        payload,
+                        self._payload_edge_m,
+                        self._path_points if static else None,
+                        self._boxes if static else None,
+                        self._cylinders if static else None,
+                    )
+                    self._static_written = True
+            finally:  # held samples are written once, whatever happens
+                self._ticks.clear()
+                self._samples.clear()
+                self._scans.clear()
+                self._markers.clear()
 
     def _write_ticks(self, w: RunBagWriter) -> None:
         if not self._ticks:
