@@ -2,15 +2,20 @@
 directory of the embedded runner.
 
 Processes: ``sim_node``, ``controller_node``, one ``adaptation_node`` per vehicle (namespace
-/uav{i}; or all of them in one process with ``--compose-adaptation``) and ``recorder_node``
-(bag ``RUN_DIR/bag``). The simulator waits until every other node has subscribed what it needs
-(and the recorder every topic), runs the scenario, writes ``RUN_DIR/summary.json`` and exits;
-then the others get SIGINT (the recorder finalises the bag) and the figures are drawn. Ctrl-C
-stops the simulator first the same way (summary with ``complete: false``), then the rest.
+/uav{i}; or all of them in one process with ``--compose-adaptation``); the recorder node (bag
+``RUN_DIR/bag``) runs in the simulator's process, or with ``--separate-recorder`` as its own
+``recorder_node`` process. In the simulator's process it costs ~0.3 ms of CPU per 2 ms period
+instead of ~0.8 ms (paper scenario, measured): the simulator's messages reach it without crossing
+processes, each command crosses once for the simulator and the recorder, and it takes its
+messages while the simulator waits for the answers. The simulator waits until every other node
+has subscribed what it needs (and the recorder every topic), runs the scenario, writes
+``RUN_DIR/summary.json`` (and closes the bag) and exits; then the others get SIGINT (a separate
+recorder finalises the bag) and the figures are drawn. Ctrl-C stops the simulator first the same
+way (summary with ``complete: false``), then the rest.
 
-The recorder runs at niceness ``--recorder-nice`` (10): it is on no critical path and catches up
-from its subscriptions' queues, so on a small machine the cores go first to the lockstep chain
-simulator -> adaptation -> simulator. ``--benchmark`` runs the graph several times instead of
+A separate recorder runs at niceness ``--recorder-nice`` (10): it is on no critical path and
+catches up from its subscriptions' queues, so on a small machine the cores go first to the
+lockstep chain simulator -> adaptation -> simulator. ``--benchmark`` runs the graph several times instead of
 once and prints the lockstep real-time factor (separate and composed adaptation nodes) and the
 real-time mode's state -> servo latency and missed deadlines (``benchmark``).
 
@@ -57,6 +62,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     parser.add_argument("--no-record", action="store_true", help="no recorder node (no bag, no figures)")
+    parser.add_argument(
+        "--separate-recorder",
+        action="store_true",
+        help="the recorder in its own process (default: in the simulator's, which costs less CPU)",
+    )
     parser.add_argument("--no-plot", action="store_true", help="skip the figures")
     parser.add_argument("--log-dir", type=Path, help="node logs (default RUN_DIR/logs)")
     parser.add_argument(
@@ -71,7 +81,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--recorder-nice",
         type=int,
         default=RECORDER_NICE,
-        help=f"scheduling niceness of the recorder (default {RECORDER_NICE}: it buffers and catches up, "
+        help=f"niceness of a separate recorder (default {RECORDER_NICE}: it buffers and catches up, "
         "the lockstep chain simulator -> adaptation -> simulator gets the cores first)",
     )
 
@@ -159,9 +169,11 @@ def start_graph(
     log_dir: Path | None = None,
     sim_params: dict | None = None,
     recorder_nice: int = RECORDER_NICE,
+    separate_recorder: bool = False,
 ) -> Graph:
     """Start every process of the graph for ``scenario_path``; the simulator writes
-    ``run_dir/summary.json`` when it ends."""
+    ``run_dir/summary.json`` when it ends. The recorder (``record``) runs in the simulator's
+    process unless ``separate_recorder``."""
     scenario = load_scenario(scenario_path)
     n = len(scenario.vehicle_pos_enu)
     env = graph_environment(domain_id, discovery_range)
@@ -172,6 +184,7 @@ def start_graph(
     waited = ["/controller"] + [f"/uav{i}/adaptation" for i in range(1, n + 1)]
     if record:
         waited.append("/recorder")
+    if record and separate_recorder:
         graph.start(
             "/recorder",
             node_command(
@@ -206,7 +219,10 @@ def start_graph(
         "wait_for_nodes": waited,
         "duration_s": float(duration_s or 0.0),
     }
-    graph.start("/sim", node_command("sim_node.sim_node", _params(**sim, **(sim_params or {}))), env, log_dir)
+    if record and not separate_recorder:
+        sim["record_bag_dir"] = str(run_dir / "bag")
+    sim |= sim_params or {}
+    graph.start("/sim", node_command("sim_node.sim_node", _params(**sim)), env, log_dir)
     return graph
 
 
@@ -280,6 +296,7 @@ def run(args: argparse.Namespace) -> int:
             record=record,
             log_dir=args.log_dir,
             recorder_nice=args.recorder_nice,
+            separate_recorder=args.separate_recorder,
         )
     except ValueError as exc:
         print(f"nsb-transport launch: {exc}", file=sys.stderr)
@@ -326,6 +343,7 @@ def benchmark(args: argparse.Namespace) -> int:
                 compose_adaptation=composed,
                 duration_s=duration_s,
                 recorder_nice=args.recorder_nice,
+                separate_recorder=args.separate_recorder,
             )
             status = supervise(graph)
             graph.stop()

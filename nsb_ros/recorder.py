@@ -129,7 +129,7 @@ def _stamped(store: Typestore, typename: str) -> bool:
 
 class RecorderNode(Node):
     """The recorder; keyword arguments set its parameters (they win over ``--ros-args``), e.g.
-    ``RecorderNode(bag_dir='/tmp/run/bag', n_vehicles=4)``. Spin it (EventsExecutor), then call
+    ``RecorderNode(bag_dir='/tmp/run/bag', n_vehicles=4)``. Spin it (any executor), then call
     ``close()``: it finishes the bag and writes the counts file."""
 
     def __init__(
@@ -291,6 +291,9 @@ def main(args: list[str] | None = None) -> int:
         print(f"recorder_node: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    # The EventsExecutor, not the nodes' WaitSetExecutor: an rcl wait costs ~2 us per entity, and
+    # the recorder waits on ~45 subscriptions (measured: ~0.8 ms of CPU per 2 ms period under the
+    # WaitSetExecutor, ~0.6 ms under this one).
     executor = EventsExecutor()
     executor.add_node(node)
     complete = False

@@ -58,6 +58,12 @@ class Codec:
         self.paths = fixed_paths(typename)
         self.layout = FixedLayout(store, typename, template, self.paths)
         self.size = self.layout.size
+        # Fast DDS pads a serialised message to a multiple of 4 bytes (ServoCommand: 77 -> 80):
+        # such a message has the template's layout when its strings have the template's lengths.
+        self._padded_size = -(-self.size // 4) * 4
+        self._string_words = tuple(
+            (offset, length.to_bytes(4, "little")) for offset, length in self.layout.string_words
+        )
         # One struct for every path, padding between them: the fields' offsets grow with the paths.
         fmt, pos = "<", 0
         for offset, code in self.layout.fields:  # (offset in the message, struct code) per path
@@ -74,7 +80,17 @@ class Codec:
 
     def unpack(self, data: bytes) -> tuple:
         """The path values of a serialised message of this type."""
-        if len(data) == self.size and data[1] == 1:  # little-endian CDR of the template's layout
+        size = len(data)
+        if (
+            data[1] == 1
+            and (  # little-endian CDR of the template's layout
+                size == self.size
+                or (
+                    size == self._padded_size
+                    and all(data[i : i + 4] == word for i, word in self._string_words)
+                )
+            )
+        ):
             return self._reader.unpack_from(data)
         msg = deserialize_message(data, self.msg_class)
         return tuple(get(msg) for get in self._getters)

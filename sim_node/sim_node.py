@@ -19,7 +19,12 @@ times; published before the markers of the same period),
 ``command_timeout_s`` (real time: a vehicle whose newest servo command answers a state older
 than this [s] of sim time falls back, 0.1), ``fallback_hold_s`` (sim time [s] the fallback
 holds the last v_c before hovering, 1.0), ``resync_s`` (real time: a simulator behind the wall
-clock by more than this [s] drops the lag instead of racing to catch up, 0.05).
+clock by more than this [s] drops the lag instead of racing to catch up, 0.05),
+``record_bag_dir`` ('' for none: a recorder node in this process, ``nsb_ros.recorder``, that
+records every topic into this bag; the simulator's messages then reach it without crossing
+processes and the adaptation nodes' commands cross once for both; it takes its messages at most
+every ``RECORDER_POLL_S`` of wall time, before the simulator waits, and is closed after a drain
+of ``RECORDER_DRAIN_S`` at the end of the run).
 
 summary.json gets, besides the embedded runner's keys, ``graph``: ``mode``, ``real_time_factor``,
 ``fallback_events``, ``sim_ms_per_period`` (wall time [ms] per period the simulator spends
@@ -69,6 +74,11 @@ from nsb_transport.sim.testbed import SimulationDivergedError
 from nsb_transport.vehicles import xcell60_kernel as xk
 
 STARTUP_GRACE_S = 1.0  # real time: extra sim time [s] a node may take for its first command
+# In-process recorder: wall time [s] it takes the run's last messages (final tick, last status),
+# and the wall time [s] between its takes. Each rcl wait costs ~2 us per entity waited on: the
+# recorder's ~45 subscriptions are not in every wait of the simulator (several per period).
+RECORDER_DRAIN_S = 0.5
+RECORDER_POLL_S = 0.002
 
 
 class SimNode(Node):
@@ -87,6 +97,7 @@ class SimNode(Node):
         self.declare_parameter("fallback_hold_s", 1.0)
         self.declare_parameter("clock_hz", 50.0)
         self.declare_parameter("resync_s", 0.05)
+        self.declare_parameter("record_bag_dir", "")
         p = self.get_parameter
         path = p("scenario").value
         if not path:
@@ -100,6 +111,7 @@ class SimNode(Node):
             raise ValueError(f"sim_node: parameter duration_s must be >= 0 s, got {duration}")
         self.duration_s = duration or self.scenario.duration_s
         self.run_dir = p("run_dir").value
+        self.record_bag_dir = p("record_bag_dir").value
         self.wait_for_nodes = list(
             self.get_parameter_or("wait_for_nodes", Parameter("wait_for_nodes", value=[])).value or []
         )
@@ -529,11 +541,69 @@ def mk_type() -> type:
     return MarkerArray
 
 
+class PollingExecutor:
+    """``executor`` whose ``spin_once`` first takes the messages of ``polled`` (its own wait
+    set, timeout 0) when ``poll_s`` [s] of wall time have passed since the last take."""
+
+    def __init__(self, executor, polled: Node, poll_s: float) -> None:
+        from nsb_ros.wait_set_executor import WaitSetExecutor
+
+        self._executor = executor
+        self._polled = WaitSetExecutor()
+        self._polled.add_node(polled)
+        self._poll_s = poll_s
+        self._next_s = 0.0
+
+    def spin_once(self, timeout_sec: float | None = None) -> None:
+        """``spin_once`` of the executor, after a take of the polled node's messages if due."""
+        now = time.monotonic()
+        if now >= self._next_s:
+            self._next_s = now + self._poll_s
+            self._polled.spin_once(timeout_sec=0.0)
+        self._executor.spin_once(timeout_sec)
+
+
 def main(args: list[str] | None = None) -> int:
-    """Console script ``sim_node``: run the scenario (``--ros-args -p scenario:=FILE ...``)."""
-    return run_nodes(
-        "sim_node", args, lambda: [SimNode()], lambda executor, nodes: nodes[0].run(executor), 130
-    )
+    """Console script ``sim_node``: run the scenario (``--ros-args -p scenario:=FILE ...``), with
+    the recorder in this process when ``record_bag_dir`` is set."""
+
+    def make_nodes() -> list[Node]:
+        from nsb_ros.recorder import RecorderNode
+        from nsb_transport.bag.types import BagError
+
+        sim = SimNode()
+        if not sim.record_bag_dir:
+            return [sim]
+        try:
+            recorder = RecorderNode(bag_dir=sim.record_bag_dir, n_vehicles=sim.n, use_sim_time=True)
+        except (BagError, FileExistsError) as exc:
+            sim.destroy_node()
+            raise ValueError(f"record_bag_dir: {exc}") from exc
+        return [sim, recorder]
+
+    def spin(executor, nodes: list[Node]) -> int:
+        sim, recorder = nodes[0], (nodes[1] if len(nodes) > 1 else None)
+        if recorder is not None:
+            executor.remove_node(recorder)
+            executor = PollingExecutor(executor, recorder, RECORDER_POLL_S)
+        complete = False
+        try:
+            status = sim.run(executor)
+            if recorder is not None:
+                end = time.monotonic() + RECORDER_DRAIN_S
+                while time.monotonic() < end:
+                    executor.spin_once(timeout_sec=0.05)
+            complete = True
+            return status
+        except KeyboardInterrupt:
+            complete = True  # a signal is how a recording ends
+            raise
+        finally:
+            if recorder is not None:
+                counts = recorder.close(complete=complete)
+                sim.get_logger().info(f"recorded {counts['messages']} messages into {recorder.bag_dir}")
+
+    return run_nodes("sim_node", args, make_nodes, spin, 130)
 
 
 if __name__ == "__main__":

@@ -87,6 +87,7 @@ def test_killed_adaptation_node_in_real_time_falls_back_and_the_run_ends_cleanly
         "realtime",
         4.0,
         sim_params={"fallback_hold_s": 0.5, "command_timeout_s": timeout_s},
+        separate_recorder=True,  # the lockstep test has it in the simulator's process
     )
     try:
         deadline = time.monotonic() + 60.0

@@ -182,6 +182,19 @@ def test_messages_carry_the_library_numbers_exactly():
     servo_msg = deserialize_message(cv.servo_bytes(0, 2, servo, 1), cv.ServoCommand)
     assert servo_msg.header.frame_id == "uav2/base_link" and servo_msg.mode == 1
     assert np.array_equal(cv.servo_array(wire.servo_command(2).unpack(serialize_message(servo_msg))), servo)
+    # As Fast DDS delivers it, padded to 80 bytes: read by the template, no rclpy fallback; a
+    # padded message whose frame id has another length is deserialised instead.
+    padded = cv.servo_bytes(0, 2, servo, 1) + bytes(3)
+    servo_msg.header.frame_id = "uav2/base_link_x"
+    longer = serialize_message(servo_msg) + bytes(3)
+    assert len(padded) == len(longer) == 80
+    codec = wire.servo_command(2)
+    assert np.array_equal(cv.servo_array(codec.unpack(longer)), servo)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(wire, "deserialize_message", None)
+        assert np.array_equal(cv.servo_array(codec.unpack(padded)), servo)
+        with pytest.raises(TypeError):
+            codec.unpack(longer)
     v_c = [1.0 / 3.0, -2.0 / 7.0, 0.5, math.pi / 100.0]
     twist = deserialize_message(cv.cmd_vel_bytes(0, v_c), cv.TwistStamped)
     assert twist.twist.angular.z == v_c[3] and twist.twist.angular.x == 0.0
@@ -202,3 +215,73 @@ def test_messages_carry_the_library_numbers_exactly():
     due = [k * 0.002 for k in range(100) if schedule.due(k * 0.002)]
     # The first 2 ms tick at or after j/60 s, as the embedded loop runs it.
     assert np.allclose(due, [math.ceil(j / 60.0 / 0.002 - 1e-6) * 0.002 for j in range(12)], atol=1e-12)
+
+
+_PARAMETER_NODE = """
+import sys
+import rclpy
+from std_msgs.msg import Float64
+from nsb_ros.wait_set_executor import WaitSetExecutor
+
+rclpy.init()
+node = rclpy.create_node("tuned")
+node.declare_parameter("gain", 1.0)
+pong = node.create_publisher(Float64, "/pong", 10)
+node.create_subscription(
+    Float64, "/ping", lambda m: pong.publish(Float64(data=m.data * node.get_parameter("gain").value)), 10
+)
+executor = WaitSetExecutor()
+executor.add_node(node)
+try:
+    while rclpy.ok():
+        executor.spin_once(timeout_sec=0.1)
+except KeyboardInterrupt:
+    pass
+"""
+
+
+def test_wait_set_executor_serves_set_parameters_from_another_process(context):
+    """``set_parameters`` on /tuned/set_parameters (a client here, the node in a child process on a
+    WaitSetExecutor) is answered and changes what the node computes."""
+    import subprocess
+    import sys
+    import time
+
+    from rcl_interfaces.srv import SetParameters
+    from std_msgs.msg import Float64
+
+    domain = str(context.get_domain_id())
+    env = dict(os.environ, ROS_DOMAIN_ID=domain, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    child = subprocess.Popen([sys.executable, "-c", _PARAMETER_NODE], env=env, cwd=ROOT)
+    node = rclpy.create_node("tuner", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    got: list[float] = []
+    node.create_subscription(Float64, "/pong", lambda m: got.append(m.data), 10)
+    ping = node.create_publisher(Float64, "/ping", 10)
+    client = node.create_client(SetParameters, "/tuned/set_parameters")
+
+    def answer(value: float, stale: tuple[float, ...] = ()) -> float:
+        """Ping ``value`` until a pong arrives that is not a late answer (``stale``) to earlier
+        pings; its value."""
+        deadline = time.monotonic() + 30.0
+        while not (fresh := [v for v in got if v not in stale]):
+            assert time.monotonic() < deadline and child.poll() is None
+            if ping.get_subscription_count() and node.count_publishers("/pong"):
+                ping.publish(Float64(data=value))
+            executor.spin_once(timeout_sec=0.1)
+        return fresh[0]
+
+    try:
+        assert answer(2.0) == 2.0
+        assert client.wait_for_service(timeout_sec=30.0)
+        future = client.call_async(
+            SetParameters.Request(parameters=[Parameter("gain", value=3.5).to_parameter_msg()])
+        )
+        executor.spin_until_future_complete(future, timeout_sec=30.0)
+        assert future.done() and [r.successful for r in future.result().results] == [True]
+        assert answer(5.0, stale=(2.0,)) == 17.5  # 5.0 if the request had not been served
+    finally:
+        child.terminate()
+        child.wait(timeout=20)
+        node.destroy_node()
