@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from nsb_transport.cli import EXIT_BAD_INPUT, EXIT_CHECKS_FAILED, EXIT_DIVERGED, EXIT_INTERRUPTED, EXIT_OK
+from nsb_transport.runner import RunDirError, prepare_run_dir
 from nsb_transport.scenario import load_scenario
 
 STOP_TIMEOUT_S = 20.0  # SIGINT -> exit of a node, before SIGTERM and SIGKILL
@@ -52,7 +53,11 @@ DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "SYSTEM_DEFAULT", "OFF")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``nsb-transport launch``."""
     parser.add_argument("scenario", type=Path, help="scenario file (YAML)")
-    parser.add_argument("--out", type=Path, help="run directory (default runs/<scenario>-<date>)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        help="run directory (default bags/<scenario>-graph-<date>, as the embedded runner's)",
+    )
     parser.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
     parser.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     parser.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the graph (0..232)")
@@ -275,13 +280,12 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
     if args.benchmark:
         return benchmark(args)
-    run_dir = args.out or Path("runs") / f"{scenario.name}-graph-{datetime.now():%Y%m%d-%H%M%S}"
-    if run_dir.exists():
-        if not args.overwrite:
-            print(f"nsb-transport launch: run directory {run_dir} exists (use --overwrite)", file=sys.stderr)
-            return EXIT_BAD_INPUT
-        shutil.rmtree(run_dir)
-    run_dir.mkdir(parents=True)
+    run_dir = args.out or Path("bags") / f"{scenario.name}-graph-{datetime.now():%Y%m%d-%H%M%S}"
+    try:
+        prepare_run_dir(run_dir, args.overwrite)
+    except RunDirError as exc:
+        print(f"nsb-transport launch: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     Path(run_dir, "scenario.yaml").write_text(Path(args.scenario).read_text())
     record = not args.no_record
     try:

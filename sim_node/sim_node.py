@@ -132,6 +132,7 @@ class SimNode(Node):
         self.loop = build_loop(self.scenario)  # the embedded runner's testbed and adapters
         self.tb = self.loop.testbed
         self.setup_s = time.perf_counter() - t0
+        self.metrics = run_metrics(self.scenario)
         self.compile_s = self._warm_up()
         self.n = self.tb.n_vehicles
         self.steps = self.loop.rates.physics_steps_per_adaptation(self.tb.params.physics_step_s)
@@ -144,7 +145,6 @@ class SimNode(Node):
         self.marker_due = RatedSample(1.0 / rec.markers_hz)
         self.physics_due = RatedSample(1.0 / rec.states_hz)
         self.clock_due = RatedSample(1.0 / clock_hz)
-        self.metrics = run_metrics(self.scenario)
 
         qos = ls.graph_qos()
         pub = self.create_publisher
@@ -199,7 +199,7 @@ class SimNode(Node):
         scans), plus the plain physics step the graph uses."""
         from nsb_transport.runner import warm_up
 
-        return warm_up(self.loop)
+        return warm_up(self.loop, self.metrics)
 
     # -- subscriptions -----------------------------------------------------------------------
 
