@@ -428,13 +428,15 @@ def run_scenario(
     physics_due = RatedSample(physics_sample_s)
     state = {"s_m": 0.0, "done": False}
 
+    def at_path_end(status: ControllerStatus) -> bool:
+        return scenario.ends_at_path_end and path_length - status.s_m < END_OF_PATH_TOLERANCE_M
+
     def observe(tick: LoopTick) -> None:
         recorder.record(tick, loop)
         if tick.status is not None:
             metrics.on_controller(tick.time_s, tick.status)
             state["s_m"] = tick.status.s_m
-            if scenario.ends_at_path_end and path_length - tick.status.s_m < END_OF_PATH_TOLERANCE_M:
-                state["done"] = True
+            state["done"] = state["done"] or at_path_end(tick.status)
         if physics_due.due(tb.time_s):
             cable = tb.cables.mass_pos_enu if tb.cables is not None else None
             metrics.on_physics(tb.time_s, tb.position_enu(), cable, tb.payload_position_enu())
@@ -452,7 +454,7 @@ def run_scenario(
                 loop.run(
                     scenario.duration_s,
                     observer=observe,
-                    stop=lambda _tick: state["done"],
+                    end_when=at_path_end if scenario.ends_at_path_end else None,
                     sample_period_s=physics_sample_s,
                 )
                 complete = state["done"] or not scenario.ends_at_path_end

@@ -106,7 +106,11 @@ def test_fused_adaptation_kernel_equals_the_per_vehicle_adapters():
         ]
         if wrap:
             adapters = [_PlainAdapter(a) for a in adapters]
-        ClosedLoop(testbed, adapters, controller=controller).run(1.5, sample_period_s=0.01)
+        # Ended by a controller status (as at the end of a path): one adaptation period after
+        # the update at t = 1 s (a controller tick: 60/60 s), in both forms.
+        loop = ClosedLoop(testbed, adapters, controller=controller)
+        loop.run(1.5, sample_period_s=0.01, end_when=lambda status: status.t_s >= 1.0 - 1e-9)
+        assert testbed.time_s == pytest.approx(1.002, abs=1e-12)
         runs.append((testbed.heli_states.copy(), testbed.payload_position_enu()))
     assert np.abs(runs[0][0] - runs[1][0]).max() < 1e-9
     assert np.abs(runs[0][1] - runs[1][1]).max() < 1e-9

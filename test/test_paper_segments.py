@@ -54,7 +54,12 @@ def _fly(tmp_path, obstacle: str):
         log["payload"].append(tb.payload_position_enu())
         log["vehicles"].append(tb.position_enu())
 
-    loop.run(scenario.duration_s, observer=observe, stop=lambda _t: state["done"], sample_period_s=0.02)
+    loop.run(
+        scenario.duration_s,
+        observer=observe,
+        end_when=lambda status: scenario.path.length_m - status.s_m < 0.5,
+        sample_period_s=0.02,
+    )
     return state["done"], metrics, np.array(log["payload"]), np.array(log["vehicles"])
 
 

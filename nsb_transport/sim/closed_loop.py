@@ -160,11 +160,13 @@ class ClosedLoop:
         self,
         duration_s: float,
         observer: Callable[[LoopTick], None] | None = None,
-        stop: Callable[[LoopTick], bool] | None = None,
+        end_when: Callable[[ControllerStatus], bool] | None = None,
         sample_period_s: float | None = None,
     ) -> None:
         """Run for ``duration_s`` [s] of simulated time, calling ``observer`` after every
-        segment; ``stop`` returning True ends the run early.
+        segment. ``end_when`` returning True for the status of a controller update ends the run
+        one adaptation period later (the commands of that update act for one period), as the
+        node graph's simulator ends it.
 
         When every adapter is an ``XCellAdaptation`` the adaptation stage runs inside the
         physics kernel (``Testbed.step_adapted``), the same arithmetic in one call per segment;
@@ -180,10 +182,12 @@ class ClosedLoop:
             else:
                 if sample_period_s is not None and self.testbed.time_s >= next_sample_s - 1e-9:
                     next_sample_s += sample_period_s
-                tick = self._fused_segment(fused, min(end_s, next_sample_s if sample_period_s else end_s))
+                tick = self._fused_segment(
+                    fused, min(end_s, next_sample_s if sample_period_s else end_s), end_when
+                )
             if observer is not None:
                 observer(tick)
-            if stop is not None and stop(tick):
+            if end_when is not None and tick.status is not None and end_when(tick.status):
                 return
 
     def _fused_arrays(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -198,12 +202,20 @@ class ClosedLoop:
             adapter.constants = constants[i]
         return memory, constants
 
-    def _fused_segment(self, fused: tuple[np.ndarray, np.ndarray], until_s: float) -> LoopTick:
+    def _fused_segment(
+        self,
+        fused: tuple[np.ndarray, np.ndarray],
+        until_s: float,
+        end_when: Callable[[ControllerStatus], bool] | None = None,
+    ) -> LoopTick:
         tb = self.testbed
         t = tb.time_s
         status = self._controller_if_due()
-        segment_end = min(self._next_controller_s, tb.next_scan_s, until_s)
-        n_ticks = max(1, math.ceil((segment_end - t) / self._adapt_dt - 1e-9))
+        if status is not None and end_when is not None and end_when(status):
+            n_ticks = 1  # the last period of the run
+        else:
+            segment_end = min(self._next_controller_s, tb.next_scan_s, until_s)
+            n_ticks = max(1, math.ceil((segment_end - t) / self._adapt_dt - 1e-9))
         v_c = self.v_c.copy()
         tb.step_adapted(v_c, fused[0], fused[1], n_ticks, self._steps)
         return LoopTick(t, v_c, tb.servo_cmd.copy(), status)
