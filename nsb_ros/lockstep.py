@@ -51,6 +51,8 @@ from collections.abc import Callable, Iterable
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from nsb_transport.sim.closed_loop import TIME_TOLERANCE_S
+
 MODES = ("lockstep", "realtime")
 QOS_DEPTH = 1000  # messages kept per topic and endpoint: 2 s of a 500 Hz topic
 
@@ -134,7 +136,7 @@ class ControllerSchedule:
     def due(self, t_s: float) -> bool:
         """Whether the controller runs at period start ``t_s`` [s]; advances the schedule if so.
         Call once per period, in order."""
-        if t_s >= self._next_s - 1e-9:
+        if t_s >= self._next_s - TIME_TOLERANCE_S:
             self._next_s += self._period_s
             return True
         return False

@@ -114,3 +114,17 @@ def test_fused_adaptation_kernel_equals_the_per_vehicle_adapters():
         runs.append((testbed.heli_states.copy(), testbed.payload_position_enu()))
     assert np.abs(runs[0][0] - runs[1][0]).max() < 1e-9
     assert np.abs(runs[0][1] - runs[1][1]).max() < 1e-9
+
+
+def test_segments_end_at_the_controller_tick_despite_accumulated_rounding():
+    from nsb_transport.sim.closed_loop import ticks_until
+
+    # After ~8000 controller periods of 1/60 s the accumulated next tick is ~3e-10 s late.
+    next_tick = 0.0
+    for _ in range(8283):
+        next_tick += 1.0 / 60.0
+    assert 0.0 < next_tick - 138.05 < 1e-9
+    assert ticks_until(138.04, next_tick, 0.002) == 5  # to 138.05, not 138.052
+    assert ticks_until(138.04, 138.05, 0.002) == 5
+    assert ticks_until(138.04, 138.0509, 0.002) == 6
+    assert ticks_until(1.0, 1.0, 0.002) == 1

@@ -28,6 +28,17 @@ from nsb_transport.sim.testbed import Testbed
 VelocitySource = Callable[[float, Testbed], np.ndarray]
 
 
+# Times closer than this [s] are the same instant: a tick "at or after" an event time accepts
+# the float rounding of times accumulated over a run (~1e-10 s after 10^4 controller periods).
+TIME_TOLERANCE_S = 1e-9
+
+
+def ticks_until(t_s: float, event_s: float, tick_s: float) -> int:
+    """Ticks of ``tick_s`` [s] from ``t_s`` to the first tick at or after ``event_s`` [s] (within
+    TIME_TOLERANCE_S, the controller-due rule), at least 1."""
+    return max(1, math.ceil((event_s - t_s - TIME_TOLERANCE_S) / tick_s))
+
+
 @dataclass(frozen=True)
 class LoopRates:
     """Rates of the loop stages [Hz]; the physics rate is the testbed's.
@@ -139,7 +150,7 @@ class ClosedLoop:
 
     def _controller_if_due(self) -> ControllerStatus | None:
         """Run the controller if its tick has come (see the module docstring); its status."""
-        if self.testbed.time_s < self._next_controller_s - 1e-9:
+        if self.testbed.time_s < self._next_controller_s - TIME_TOLERANCE_S:
             return None
         self._next_controller_s += self._controller_period
         return self._run_controller()
@@ -180,7 +191,7 @@ class ClosedLoop:
             if fused is None:
                 tick = self.tick()
             else:
-                if sample_period_s is not None and self.testbed.time_s >= next_sample_s - 1e-9:
+                if sample_period_s is not None and self.testbed.time_s >= next_sample_s - TIME_TOLERANCE_S:
                     next_sample_s += sample_period_s
                 tick = self._fused_segment(
                     fused, min(end_s, next_sample_s if sample_period_s else end_s), end_when
@@ -215,7 +226,7 @@ class ClosedLoop:
             n_ticks = 1  # the last period of the run
         else:
             segment_end = min(self._next_controller_s, tb.next_scan_s, until_s)
-            n_ticks = max(1, math.ceil((segment_end - t) / self._adapt_dt - 1e-9))
+            n_ticks = ticks_until(t, segment_end, self._adapt_dt)
         v_c = self.v_c.copy()
         tb.step_adapted(v_c, fused[0], fused[1], n_ticks, self._steps)
         return LoopTick(t, v_c, tb.servo_cmd.copy(), status)
