@@ -203,8 +203,7 @@ class Recorder:
         self._cylinders = scenario.world.cylinders
         self._payload_edge_m = scenario.cables.payload.edge_m
         self._static_written = False
-        self.block_s = block_s
-        self._next_flush_s = block_s
+        self._flush_due = RatedSample(block_s, start_s=block_s)
         self._ticks: list[tuple[float, np.ndarray, ControllerStatus]] = []
         self._samples: list[tuple] = []
         self._scans: list[tuple[int, LidarScan]] = []
@@ -250,15 +249,14 @@ class Recorder:
             self._scans += enumerate(scans, start=1)
         if tb.cables is not None and self._marker_due.due(t):
             self._markers.append((t, self._cable_chains(), tb.payload_position_enu()))
-        if t + 1e-9 >= self._next_flush_s:
-            self._next_flush_s += self.block_s
+        if self._flush_due.due(t):
             self.flush()
 
     def flush(self) -> None:
         """Write every sample held; Ctrl-C or SIGTERM meanwhile takes effect once it is done, so
         a block is never written twice or in part."""
         w = self.writer
-        with _interrupts_deferred(), w.batch():
+        with _interrupts_deferred():
             try:
                 self._write_ticks(w)
                 self._write_samples(w)

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import math
 import os
 import shutil
@@ -26,7 +25,6 @@ from scipy.spatial.transform import Rotation
 from nsb_transport.bag import (
     MODE_ROTOR_SPEED,
     MODE_THROTTLE,
-    BagError,
     BagExistsError,
     BagNotFoundError,
     CorruptBagError,
@@ -818,28 +816,3 @@ def test_message_appender_writes_the_file_rosbags_writes(tmp_path):
         files.append((bag / "bag" / "bag.mcap").read_bytes())
     assert len(files[0]) > 2 * 2**20  # chunks were closed on the way
     assert files[0] == files[1]
-
-
-def test_batched_writes_leave_the_same_file(tmp_path):
-    """Messages held back by ``batch`` (first writes of topics among them) land in call order."""
-    rng = np.random.default_rng(8)
-    n = 2
-    steps = [(0.01 * k, rng.normal(size=(n, 3)), rng.normal(size=(n, 4))) for k in range(200)]
-    files = []
-    for name, batched in (("plain", False), ("batched", True)):
-        with RunBagWriter(tmp_path / name / "run", n) as writer:  # same name: metadata holds it
-            for k, (t, force, v_c) in enumerate(steps):
-                with writer.batch() if batched else contextlib.nullcontext():
-                    writer.write_clock(t)
-                    writer.write_cable_forces(
-                        t, force, np.linalg.norm(force, axis=1), np.ones(n), wrench=k % 3 == 0
-                    )
-                    if k % 5 == 0:
-                        writer.write_cmd_vels(t, v_c)
-                    writer.write_servo_cmds(t - 0.002 if t else t, np.zeros((n, 5)), MODE_THROTTLE)
-        files.append((tmp_path / name / "run" / "run.mcap").read_bytes())
-    assert files[0] == files[1]
-    writer = RunBagWriter(tmp_path / "nested", n).open()
-    with writer.batch(), pytest.raises(BagError, match="nested"), writer.batch():
-        pass
-    writer.close()

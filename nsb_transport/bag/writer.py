@@ -30,9 +30,8 @@ when the ``with`` block exits on an exception or Ctrl-C; metadata ``custom_data`
 
 from __future__ import annotations
 
-import contextlib
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
 
@@ -179,7 +178,6 @@ class RunBagWriter:
         self.store = typestore or default_typestore()
         self._bag: Writer | None = None
         self._appender: MessageAppender | None = None
-        self._pending: list | None = None  # (channel, time [ns], data) held back by ``batch``
         self._topics: dict[str, _Channel] = {}
         self._marker_layouts: dict[tuple, FixedLayout] = {}
         self._status_layouts: dict[tuple[int, int], FixedLayout] = {}
@@ -254,7 +252,6 @@ class RunBagWriter:
         """Finish the bag: chunk indexes, summary and metadata.yaml (``complete`` recorded in
         custom_data). If finishing fails, the MCAP file is left aborted and the error raised."""
         bag = self._open_bag()
-        self.flush()
         self._bag = None
         bag.set_custom_data(COMPLETE_KEY, "true" if complete else "false")
         try:
@@ -292,26 +289,20 @@ class RunBagWriter:
         self._emit_many((channel,), (time_ns,), (data,))
 
     def _emit_many(self, channels: Sequence[_Channel], times_ns: Sequence[int], datas: Sequence) -> None:
-        """Write one message per (channel, time [ns], data), in order: held back until the end
-        of a ``batch`` if one is open, else appended at once."""
+        """Write one message per (channel, time [ns], data), in order, in one append once every
+        channel has had its first, checked write."""
         bag = self._open_bag()
-        if any(c.written < _CHECKED_WRITES for c in channels):
-            self.flush()  # keeps the file order the order of the calls
-            for channel, time_ns, data in zip(channels, times_ns, datas, strict=True):
-                if channel.connection is None:
-                    channel.connection = bag.add_connection(
-                        channel.topic, channel.typename, typestore=self.store
-                    )
-                if channel.written < _CHECKED_WRITES:
-                    bag.write(channel.connection, time_ns, data)
-                    channel.written += 1
-                else:
-                    self._append((channel,), (time_ns,), (data,))
-            return
-        if self._pending is None:
+        if all(c.written >= _CHECKED_WRITES for c in channels):
             self._append(channels, times_ns, datas)
             return
-        self._pending += zip(channels, times_ns, datas, strict=True)
+        for channel, time_ns, data in zip(channels, times_ns, datas, strict=True):
+            if channel.connection is None:
+                channel.connection = bag.add_connection(channel.topic, channel.typename, typestore=self.store)
+            if channel.written < _CHECKED_WRITES:
+                bag.write(channel.connection, time_ns, data)
+                channel.written += 1
+            else:
+                self._append((channel,), (time_ns,), (data,))
 
     def _append(self, channels: Sequence[_Channel], times_ns: Sequence[int], datas: Sequence) -> None:
         # The connections are known to be registered: skip rosbags' per-message linear
@@ -324,28 +315,6 @@ class RunBagWriter:
         for channel, connection in zip(channels, connections, strict=True):
             counts[connection.id] += 1
             channel.written += 1
-
-    @contextlib.contextmanager
-    def batch(self) -> Iterator[None]:
-        """Hold back the messages written inside the ``with`` block and append them in one go
-        at its end (same file as writing them one by one, cheaper for the dozens of messages
-        of one recording sample)."""
-        if self._pending is not None:
-            raise BagError("RunBagWriter.batch cannot be nested")
-        self._pending = []
-        try:
-            yield
-        finally:
-            self.flush()
-            self._pending = None
-
-    def flush(self) -> None:
-        """Append the messages held back by an open ``batch`` now."""
-        pending = self._pending
-        if not pending:
-            return
-        self._pending = []
-        self._append([c for c, _, _ in pending], [t for _, t, _ in pending], [d for _, _, d in pending])
 
     def _vehicle(self, channels: list[_Channel], i: int) -> _Channel:
         if not 1 <= i <= self.n_vehicles:
