@@ -59,7 +59,6 @@ from nsb_transport.bag.types import (
     default_message,
     default_typestore,
     fixed_paths,
-    stamp_paths,
 )
 
 BAG_VERSION = 9
@@ -752,7 +751,7 @@ class RunBagWriter:
             "active_pairs": pair_numbers,
             "obstacle_active_vehicles": obstacle_vehicles,
         }
-        paths = list(stamp_paths(CONTROLLER_STATUS))
+        paths = list(STAMP_PATHS)
         for name in STATUS_FIELDS:
             if name in lengths:
                 setattr(template, name, np.zeros(lengths[name], dtype=getattr(template, name).dtype))
