@@ -4,6 +4,7 @@ always shut down cleanly."""
 
 from __future__ import annotations
 
+import signal
 import sys
 from collections.abc import Callable, Sequence
 
@@ -37,6 +38,9 @@ def run_nodes(
     except KeyboardInterrupt:
         return interrupted_status
     finally:
+        # The run is over: a Ctrl-C now (the launcher stopping a node that is ending by itself)
+        # must not kill the teardown with an uncaught KeyboardInterrupt (exit status -2).
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         executor.shutdown()
         for node in nodes:
             node.destroy_node()
