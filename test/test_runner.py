@@ -159,7 +159,10 @@ def test_unusable_run_directory_exits_2_with_one_line_and_keeps_the_file(tmp_pat
 def test_ctrl_c_leaves_a_readable_bag_and_an_incomplete_summary(tmp_path):
     run_dir = tmp_path / "interrupted"
     env = dict(os.environ)
-    scenario = str(_scenario(tmp_path, 120.0))
+    # Long enough that it cannot end within the few seconds before the Ctrl-C (the runner does
+    # ~25x real time here).
+    duration_s = 1200.0
+    scenario = str(_scenario(tmp_path, duration_s))
     command = [sys.executable, "-m", "nsb_transport.cli", "run", scenario, "--out", str(run_dir)]
     process = subprocess.Popen(
         [*command, "--quiet", "--no-plot"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE
@@ -173,7 +176,7 @@ def test_ctrl_c_leaves_a_readable_bag_and_an_incomplete_summary(tmp_path):
     assert process.returncode == EXIT_INTERRUPTED
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["complete"] is False and summary["error"] == "interrupted"
-    assert 0.0 < summary["sim_time_s"] < 120.0
+    assert 0.0 < summary["sim_time_s"] < duration_s
     messages = _mcap_messages(run_dir)
     assert len([m for m in messages if m[0] == "/payload/state"]) > 10
     # Every sample up to the end is there once: states at 50 Hz, stamps increasing per topic.
