@@ -1,4 +1,5 @@
-"""adaptation_node: one vehicle's X-Cell adaptation stage (paper VI-C) as a ROS 2 node, 500 Hz.
+"""adaptation_node: one vehicle's X-Cell adaptation stage (paper VI-C) as a ROS 2 node, at the
+scenario's ``adaptation.rate_hz`` (500 Hz by default).
 
 Subscribes (raw CDR bytes, ``nsb_ros.wire``) ``/uav{i}/state_compact``, ``/uav{i}/cmd_vel``,
 ``/uav{i}/cable_force_reading`` (the first reading sets the hover trim, as the embedded
@@ -39,7 +40,6 @@ from nsb_transport.control.adaptation import VehicleState
 from nsb_transport.control.xcell_adaptation import XCellAdaptation
 from nsb_transport.runner import scenario_adapter
 from nsb_transport.scenario import load_scenario
-from nsb_transport.sim.closed_loop import LoopRates
 from nsb_transport.vehicles.trim import hover_trim
 
 LINK_CHECK_S = 0.05  # wall-time period [s] of the check that the v_c link has matched
@@ -82,15 +82,16 @@ class AdaptationNode(Node):
             raise ValueError(f"adaptation_node: vehicle must be in 1..{n} for this scenario, got {i}")
         self.vehicle = i
         dt = self.scenario.testbed.physics_step_s
-        self.adapt_dt = LoopRates().physics_steps_per_adaptation(dt) * dt
+        rates = self.scenario.rates
+        self.steps = rates.physics_steps_per_adaptation(dt)
+        self.adapt_dt = self.steps * dt
         self.watchdog = CommandWatchdog(
             float(p("command_timeout_s").value), float(p("fallback_hold_s").value), start_s=0.0
         )
         self.adapter: XCellAdaptation | None = None
         self.physics_step_s = dt
-        self.steps = LoopRates().physics_steps_per_adaptation(dt)
         self.period_ns = round(self.adapt_dt * cv.NS_PER_S)
-        self.schedule = ls.ControllerSchedule(LoopRates().controller_hz)
+        self.schedule = ls.ControllerSchedule(rates.controller_hz)
         self.v_c = np.zeros(4)
         self.v_c_ns = -1
         self.state: VehicleState | None = None

@@ -3,7 +3,8 @@
 Subscribes every vehicle's ``state_telemetry`` (its HelicopterState at the controller's periods),
 ``cable_force_reading`` (raw CDR bytes,
 ``nsb_ros.wire``) and ``lidar/points``, /payload/state (raw) and /lockstep/tick; publishes
-``/uav{i}/cmd_vel`` (v_c, TwistStamped, as bytes) and /controller/status at 60 Hz: on every
+``/uav{i}/cmd_vel`` (v_c, TwistStamped, as bytes) and /controller/status at the scenario's
+``controller.rate_hz`` (60 Hz by default): on every
 tick, which the simulator publishes at the controller's periods after their sensor messages.
 Parameters: ``scenario`` (path, required), ``mode`` (lockstep: a tick is answered once its
 inputs of the same stamp are all here; realtime: at once, on the newest inputs, as a controller
@@ -25,7 +26,6 @@ from nsb_ros import wire
 from nsb_ros.node_main import run_nodes
 from nsb_transport.runner import scenario_controller
 from nsb_transport.scenario import load_scenario
-from nsb_transport.sim.closed_loop import LoopRates
 
 KEEP = 64  # messages kept per topic and vehicle while waiting for a lockstep period
 
@@ -54,8 +54,7 @@ class ControllerNode(Node):
         self.n = n = len(sc.vehicle_pos_enu)
         self.controller = scenario_controller(sc)
         self.physics_step_s = sc.testbed.physics_step_s
-        rates = LoopRates()
-        self.steps = rates.physics_steps_per_adaptation(self.physics_step_s)
+        self.steps = sc.rates.physics_steps_per_adaptation(self.physics_step_s)
         self.states = [dict() for _ in range(n)]
         self.forces = [dict() for _ in range(n)]
         self.clouds = [dict() for _ in range(n)]

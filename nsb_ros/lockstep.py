@@ -1,15 +1,16 @@
 """Topics, QoS, the controller schedule and the lockstep protocol of the node graph.
 
 Lockstep protocol (``mode:=lockstep``, the default). Time advances in adaptation periods of
-``steps_per_tick`` physics steps (2 ms); period k starts at t_k = (k * steps_per_tick) *
-physics_step_s, the testbed's own time arithmetic. Every node knows the controller schedule
-(``ControllerSchedule``: the first period at or after j/60 s, the embedded loop's rule). For
-each period the simulator
+``steps_per_tick`` physics steps (2 ms at the default ``adaptation.rate_hz``); period k starts at
+t_k = (k * steps_per_tick) * physics_step_s, the testbed's own time arithmetic. Every node knows
+the controller schedule (``ControllerSchedule``: the first period at or after
+j / ``controller.rate_hz``, the embedded loop's rule; every node reads the rates from the
+scenario file, ``Scenario.rates``). For each period the simulator
 
 1. publishes, stamped with the sim time they describe: the LiDAR clouds of every vehicle when a
    scan was taken since the previous period (stamp: the scan's time, <= t_k); every vehicle's
    ``state_compact`` (t_k); when the controller is due at t_k, the same states on
-   ``state_telemetry`` (the controller's 60 Hz link: it is not woken by the 500 Hz states);
+   ``state_telemetry`` (the controller's link: it is not woken by the adaptation-rate states);
    when the controller is due or a recording sample is due, every ``cable_force_reading`` and
    ``/payload/state`` (t_k); the viewer copies and markers at their
    rates; ``/clock`` at its own rate (``clock_hz``); and, only when the controller is due, last
@@ -124,7 +125,7 @@ def graph_topics(n_vehicles: int) -> list[str]:
 
 
 class ControllerSchedule:
-    """When the 60 Hz controller runs: at the first period start at or after its next tick, the
+    """When the controller runs: at the first period start at or after its next tick, the
     tick then advancing by one controller period (``ClosedLoop``'s rule, same arithmetic)."""
 
     def __init__(self, controller_hz: float, start_s: float = 0.0) -> None:

@@ -10,7 +10,7 @@ at every recorded controller tick t_k (the stamps of /uav1/cmd_vel) it gets
 * the cable-force norms f_i [N] from /uav{i}/cable_force_reading,
 
 each linearly interpolated to t_k in its stamps (exact when the bag holds a sample at t_k, i.e.
-``record.states_hz`` a multiple of the 500 Hz adaptation rate; before the first sample the
+its period 1 / ``record.states_hz`` a whole number of adaptation periods; before the first sample the
 first one is used: the embedded runner records no state at t = 0), and the scans of
 /uav{i}/lidar/points stamped in (t_{k-1}, t_k] (all of them only when ``record.scans_hz``
 equals ``lidar.rate_hz``; the clouds hold float32 ranges and angles).

@@ -149,7 +149,7 @@ def build_loop(scenario: Scenario) -> ClosedLoop:
         params=scenario.testbed,
     )
     adapters = [scenario_adapter(scenario, i, testbed.cable_force_enu[i]) for i in range(testbed.n_vehicles)]
-    return ClosedLoop(testbed, adapters, controller=scenario_controller(scenario))
+    return ClosedLoop(testbed, adapters, controller=scenario_controller(scenario), rates=scenario.rates)
 
 
 def scenario_controller(scenario: Scenario) -> NsbController:

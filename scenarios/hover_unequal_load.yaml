@@ -2,7 +2,6 @@
 # even to 0.4 / 0.2 / 0.2 / 0.2 at t = 30 s (a 5 s ramp): vehicle 0 should end up carrying
 # 40 % of the load, by flying lower than the others ((7) of the paper). Keys: scenarios/README.md.
 name: hover_unequal_load
-seed: 1
 duration: 90.0                 # s (a hover has no path end to run to)
 
 vehicles:

@@ -2,7 +2,6 @@
 # crosswind from the north blows from t = 20 s to 50 s with a gust on top of it, and the
 # triangle widens from 4 m to 5 m sides at t = 30 s. Keys: scenarios/README.md.
 name: line_with_wind
-seed: 2
 duration: end_of_path
 
 vehicles:

@@ -3,7 +3,6 @@
 # square with equal load shares, past two obstacles, with an 8.5 m/s wind toward -x and -y from
 # t = 150 s. Keys and units: scenarios/README.md.
 name: paper
-seed: 0
 duration: end_of_path          # ~569 m at nu_max 2.5 m/s; stops when the payload reaches the end
 
 vehicles:

@@ -19,7 +19,6 @@ from nsb_transport.cli import EXIT_BAD_INPUT, EXIT_INTERRUPTED, main
 
 SCENARIO = """
 name: short_line
-seed: 3
 duration: {duration}
 vehicles:
   count: 4

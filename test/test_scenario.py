@@ -16,6 +16,7 @@ from nsb_transport.cables.cable_params import AirGroundParams, CableParams, Cabl
 from nsb_transport.control.controller_params import ControllerParams
 from nsb_transport.control.xcell_adaptation import XCellAdaptationParams
 from nsb_transport.scenario import RecordRates, ScenarioError, load_scenario
+from nsb_transport.scenario.loader import THRUST_USABLE_FRACTION, main_rotor_thrust_max_n
 from nsb_transport.scenario.schema import (
     END_OF_PATH_MARGIN_S,
     END_OF_PATH_TIME_FACTOR,
@@ -23,6 +24,7 @@ from nsb_transport.scenario.schema import (
     TimedValue,
 )
 from nsb_transport.sensors.lidar import LidarParams
+from nsb_transport.sim.closed_loop import LoopRates
 from nsb_transport.sim.testbed import TestbedParams
 from nsb_transport.vehicles.xcell60_params import XCellParams
 from nsb_transport.wind.wind import NoWind
@@ -163,7 +165,8 @@ MINIMAL = {"vehicles": {"count": 4}, "path": {"type": "figure_eight"}}
 
 def test_defaults_are_the_library_defaults(tmp_path):
     scenario = load_scenario(write(tmp_path, MINIMAL, "minimal.yaml"))
-    assert scenario.name == "minimal" and scenario.seed == 0
+    assert scenario.name == "minimal"
+    assert scenario.rates == LoopRates(adaptation_hz=500.0, controller_hz=60.0)
     assert scenario.heli == XCellParams()
     assert scenario.cables == CableSystemParams(CableParams(), PayloadParams(), AirGroundParams())
     assert scenario.lidar == LidarParams()
@@ -415,6 +418,64 @@ CASES = {
     ),
     "scans faster than the lidar": (lambda d: set_in(d, ("record", "scans_hz"), 50), "record.scans_hz", None),
     "zero record rate": (lambda d: set_in(d, ("record", "markers_hz"), 0), "record.markers_hz", None),
+    # loop rates
+    "zero controller rate": (lambda d: d.update(controller={"rate_hz": 0}), "controller.rate_hz", None),
+    "negative adaptation rate": (
+        lambda d: d.update(adaptation={"rate_hz": -500}), "adaptation.rate_hz", None
+    ),
+    "adaptation rate not dividing the physics rate": (
+        lambda d: d.update(adaptation={"rate_hz": 300}),
+        "adaptation.rate_hz",
+        "divide the physics rate 1000 Hz",
+    ),
+    "adaptation faster than the physics": (
+        lambda d: d.update(adaptation={"rate_hz": 2000}),
+        "adaptation.rate_hz",
+        "divide the physics rate",
+    ),
+    "physics step not a whole number of adaptation periods": (
+        lambda d: d.update(testbed={"physics_step_s": 0.0015}),
+        "adaptation.rate_hz",
+        "1 / testbed.physics_step_s",
+    ),
+    "controller faster than the adaptation": (
+        lambda d: d.update(controller={"rate_hz": 600}),
+        "controller.rate_hz",
+        "adaptation.rate_hz (500 Hz)",
+    ),
+    "controller faster than a slower adaptation": (
+        lambda d: d.update(adaptation={"rate_hz": 50}),
+        "controller.rate_hz",
+        "adaptation.rate_hz (50 Hz)",
+    ),
+    "states faster than the adaptation": (
+        lambda d: set_in(d, ("record", "states_hz"), 1000),
+        "record.states_hz",
+        "adaptation.rate_hz",
+    ),
+    "lidar faster than the adaptation": (
+        lambda d: d.update(lidar={"rate_hz": 1000}), "lidar.rate_hz", "adaptation.rate_hz"
+    ),
+    # thrust
+    "payload beyond the fleet's thrust": (
+        lambda d: set_in(d, ("payload", "mass"), 40.0),
+        "payload.mass",
+        "beyond the fleet's thrust",
+    ),
+    "shares beyond the most loaded vehicle's thrust": (
+        lambda d: (set_in(d, ("payload", "mass"), 10.0), d.update(rho=[0.85, 0.05, 0.05, 0.05])),
+        "payload.mass",
+        "vehicle 0 carries up to 0.85",
+    ),
+    "a later share change beyond the thrust": (
+        lambda d: (
+            set_in(d, ("payload", "mass"), 10.0),
+            d.update(rho={"changes": [{"at": 10, "shares": [0.05, 0.05, 0.85, 0.05]}]}),
+        ),
+        "payload.mass",
+        "vehicle 2",
+    ),
+    "a key that does nothing": (lambda d: d.update(seed=3), "seed", "has no effect"),
 }
 
 
@@ -444,7 +505,7 @@ def test_yaml_syntax_error_gives_the_line(tmp_path):
 
 def test_duplicate_key_gives_the_line(tmp_path):
     file = tmp_path / "twice.yaml"
-    file.write_text("vehicles: {count: 4}\npath: {type: figure_eight}\nseed: 1\nseed: 2\n")
+    file.write_text("vehicles: {count: 4}\npath: {type: figure_eight}\nname: a\nname: b\n")
     with pytest.raises(ScenarioError) as info:
         load_scenario(file)
     assert info.value.line == 4
@@ -457,3 +518,40 @@ def test_missing_and_empty_files(tmp_path):
     (tmp_path / "empty.yaml").write_text("# nothing\n")
     with pytest.raises(ScenarioError):
         load_scenario(tmp_path / "empty.yaml")
+
+
+# ----------------------------------------------------------------------------- rates and thrust
+
+
+def test_rates_are_scenario_data(tmp_path):
+    data = copy.deepcopy(MINIMAL)
+    data["controller"] = {"rate_hz": 30}
+    data["adaptation"] = {"rate_hz": 250}
+    data["testbed"] = {"physics_step_s": 0.002}
+    scenario = load_scenario(write(tmp_path, data))
+    assert scenario.rates == LoopRates(adaptation_hz=250.0, controller_hz=30.0)
+    assert scenario.rates.physics_steps_per_adaptation(scenario.testbed.physics_step_s) == 2
+    # rate_hz is the loop's, not a field of the adaptation stage's parameters.
+    assert scenario.adaptation == XCellAdaptationParams()
+
+
+def test_thrust_limit_is_the_models_ct_clip_and_bounds_the_payload(tmp_path):
+    heli = XCellParams()
+    weight_n = heli.mass_kg * heli.gravity_m_s2
+    # [H] Eq. 15.7 with Table 15.1 at the paper's air: 2.5 m g (xcell60-model.md 1.2, 4.8).
+    assert main_rotor_thrust_max_n(heli) == pytest.approx(200.09, abs=0.01)
+    assert main_rotor_thrust_max_n(heli) / weight_n == pytest.approx(2.49, abs=0.01)
+    # Four vehicles at even shares: the heaviest payload the loader takes, found from the limit.
+    cables_kg = 4 * CableParams().mass_kg
+    limit_kg = (THRUST_USABLE_FRACTION * main_rotor_thrust_max_n(heli) - weight_n) / (
+        0.25 * AirGroundParams().gravity_m_s2
+    ) - cables_kg
+    data = copy.deepcopy(MINIMAL)
+    data["payload"] = {"mass": limit_kg - 0.01}
+    assert load_scenario(write(tmp_path, data)).cables.payload.mass_kg == pytest.approx(limit_kg - 0.01)
+    data["payload"] = {"mass": limit_kg + 0.01}
+    with pytest.raises(ScenarioError, match=r"payload\.mass: .* beyond the fleet's thrust"):
+        load_scenario(write(tmp_path, data))
+    # More vehicles carry it.
+    data["vehicles"] = {"count": 6}
+    assert load_scenario(write(tmp_path, data)).n_vehicles == 6

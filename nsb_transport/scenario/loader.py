@@ -36,6 +36,7 @@ from nsb_transport.scenario.schema import (
     TimedValue,
 )
 from nsb_transport.sensors.lidar import LidarParams
+from nsb_transport.sim.closed_loop import LoopRates
 from nsb_transport.sim.testbed import TestbedParams
 from nsb_transport.vehicles.xcell60_params import XCellParams
 from nsb_transport.wind.wind import ConstantWind, DiscreteGust, NoWind, WindSum
@@ -48,10 +49,18 @@ CABLE_CHECK_SAMPLES = 20
 TRANSITION_CHECK_SAMPLES = 50
 """Instants per formation blend at which the inter-vehicle distance is checked."""
 
+THRUST_USABLE_FRACTION = 0.65
+"""Share of the main rotor's thrust limit T_max a vehicle may need to hover with its load [-].
+T_max = C_T,max rho (Omega_nom R)^2 pi R^2 ([H] Eq. 15.7; xcell60-model.md 1.2: 2.5 m g; 200 N
+with Table 15.1 at the paper's air, ``main_rotor_thrust_max_n``). The model runs out earlier: in
+hover the collective (0.183 rad) saturates and the engine (2000 W) reaches full throttle at
+~165-170 N, 0.82-0.85 T_max (computed with ``vehicles.trim.hover_trim`` under a vertical load).
+0.65 (130 N: 50 N of load on an 8.2 kg X-Cell) keeps ~20 % of T_max and ~20 % of collective for
+climbs, turns, gusts and load-share transients."""
+
 TOP_LEVEL_KEYS = (
     "name",
     "duration",
-    "seed",
     "vehicles",
     "formation",
     "rho",
@@ -87,6 +96,22 @@ CABLE_FIELDS = {
     "spring_damping": "spring_damping_n_s_m",
     "damping_along_link": "damping_along_link",
 }
+REJECTED_KEYS = {
+    "seed": "has no effect (nothing in the simulation is random); remove it",
+}
+"""Keys a scenario file once took that do nothing, with the reason given when one is used."""
+VEHICLES_KEYS = ("count", "positions", "height_above_payload", "yaw")
+FORMATION_KEYS = ("side", "orientation", "offsets", "changes")
+FORMATION_CHANGE_KEYS = ("at", "ramp", "side", "orientation", "offsets")
+RHO_KEYS = ("shares", "changes")
+RHO_CHANGE_KEYS = ("at", "ramp", "shares")
+BOX_KEYS = ("center", "size", "name")
+CYLINDER_KEYS = ("center", "radius", "height", "z_min", "name")
+WIND_KEYS = ("velocity", "toward", "speed", "start", "end", "gusts")
+GUST_KEYS = ("peak", "start", "duration")
+ADAPTATION_LOOP_KEYS = ("rate_hz",)
+"""``adaptation`` keys that are not ``XCellAdaptationParams`` fields: the stage's rate is the
+loop's (``LoopRates.adaptation_hz``), the adapter only sees each period's dt."""
 RECORD_FIELDS = {
     "states_hz": "states_hz",
     "viewer_hz": "viewer_hz",
@@ -422,13 +447,13 @@ def _closest_pair(offsets: np.ndarray) -> tuple[float, int, int]:
 
 
 def _formation(value: Any, n: int, d_min_m: float) -> tuple[Formation, TimedValue]:
-    section = _mapping(value, "formation", ("side", "orientation", "offsets", "changes"))
+    section = _mapping(value, "formation", FORMATION_KEYS)
     polygon = {"side": 4.0, "orientation": 180.0 / max(n, 1)}
     initial = _polygon_or_offsets(section, "formation", n, polygon)
     keys = ["formation"]
     changes = []
     for entry, at_s, ramp_s in _timed_changes(
-        section.get("changes"), "formation.changes", ("side", "orientation", "offsets"), (), FORMATION_RAMP_S
+        section.get("changes"), "formation.changes", FORMATION_CHANGE_KEYS[2:], (), FORMATION_RAMP_S
     ):
         entry_key = _join("formation.changes", len(changes))
         changes.append(TimedChange(at_s, ramp_s, _polygon_or_offsets(entry, entry_key, n, polygon)))
@@ -473,12 +498,14 @@ def _load_shares(value: Any, n: int) -> tuple[LoadShares, TimedValue]:
     if value is None or isinstance(value, list | str):
         rho = _shares("even" if value is None else value, "rho", n)
         return LoadShares(rho, n, SHARE_SUM_TOLERANCE), TimedValue(rho)
-    section = _mapping(value, "rho", ("shares", "changes"))
+    section = _mapping(value, "rho", RHO_KEYS)
     initial = _shares(section.get("shares", "even"), "rho.shares", n)
     changes = tuple(
         TimedChange(at_s, ramp_s, _shares(entry["shares"], _join(_join("rho.changes", i), "shares"), n))
         for i, (entry, at_s, ramp_s) in enumerate(
-            _timed_changes(section.get("changes"), "rho.changes", ("shares",), ("shares",), RHO_RAMP_S)
+            _timed_changes(
+                section.get("changes"), "rho.changes", RHO_CHANGE_KEYS[2:], ("shares",), RHO_RAMP_S
+            )
         )
     )
     timed = TimedValue(initial, changes)
@@ -580,16 +607,14 @@ def _obstacles(value: Any, ground_m: float) -> tuple[list[Box | Cylinder], list[
         kind, spec = next(iter(entry.items()))
         key = _join(key, kind)
         if kind == "box":
-            spec = _mapping(spec, key, ("center", "size", "name"), required=("center", "size"))
+            spec = _mapping(spec, key, BOX_KEYS, required=("center", "size"))
             center = _vector(spec["center"], _join(key, "center"), 3)
             size = _vector(spec["size"], _join(key, "size"), 3)
             if np.any(size <= 0.0):
                 raise _InvalidError(_join(key, "size"), f"every edge must be > 0 [m], got {size.tolist()}")
             obstacles.append(Box(tuple(center), tuple(size)))
         else:
-            spec = _mapping(
-                spec, key, ("center", "radius", "height", "z_min", "name"), ("center", "radius", "height")
-            )
+            spec = _mapping(spec, key, CYLINDER_KEYS, ("center", "radius", "height"))
             obstacles.append(
                 Cylinder(
                     tuple(_vector(spec["center"], _join(key, "center"), 2)),
@@ -638,7 +663,7 @@ def _check_start(
 def _wind(value: Any) -> tuple[Any, tuple[float, ...]]:
     if value is None:
         return NoWind(), ()
-    section = _mapping(value, "wind", ("velocity", "toward", "speed", "start", "end", "gusts"))
+    section = _mapping(value, "wind", WIND_KEYS)
     parts = []
     onsets = []
     start_s = _number(section.get("start", 0.0), "wind.start", 0.0)
@@ -674,7 +699,7 @@ def _wind(value: Any) -> tuple[Any, tuple[float, ...]]:
             )
         for i, gust in enumerate(gusts):
             key = _join("wind.gusts", i)
-            gust = _mapping(gust, key, ("peak", "start", "duration"), ("peak", "start", "duration"))
+            gust = _mapping(gust, key, GUST_KEYS, GUST_KEYS)
             parts.append(
                 DiscreteGust(
                     tuple(_vector(gust["peak"], _join(key, "peak"), 3)),
@@ -704,6 +729,90 @@ def _duration(value: Any, path: Path, path_type: str, nu_max: float) -> tuple[fl
     return _number(value, "duration", 0.0, low_open=True), False
 
 
+def _loop_rates(adaptation_hz: float, controller_hz: float, physics_step_s: float) -> LoopRates:
+    """The loop's rates: adaptation periods of whole physics steps, the controller at most as
+    fast as the adaptation stage (it runs at the start of an adaptation period)."""
+    physics_hz = 1.0 / physics_step_s
+    steps = physics_hz / adaptation_hz
+    if steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-9 * steps:
+        raise _InvalidError(
+            "adaptation.rate_hz",
+            f"must divide the physics rate {physics_hz:g} Hz (1 / testbed.physics_step_s) into whole "
+            f"steps, got {adaptation_hz:g}",
+        )
+    if controller_hz > adaptation_hz:
+        raise _InvalidError(
+            "controller.rate_hz",
+            f"must not exceed adaptation.rate_hz ({adaptation_hz:g} Hz), got {controller_hz:g}",
+        )
+    return LoopRates(adaptation_hz=adaptation_hz, controller_hz=controller_hz)
+
+
+def _check_sample_rates(record: RecordRates, lidar: LidarParams, rates: LoopRates) -> None:
+    """Samples are taken at adaptation-period starts, so no rate may exceed the adaptation rate
+    (a faster one would silently run at it)."""
+    if lidar.rate_hz > rates.adaptation_hz:
+        raise _InvalidError(
+            "lidar.rate_hz",
+            f"must not exceed adaptation.rate_hz ({rates.adaptation_hz:g} Hz), got {lidar.rate_hz:g}",
+        )
+    if record.scans_hz > lidar.rate_hz:
+        raise _InvalidError(
+            "record.scans_hz",
+            f"must not exceed lidar.rate_hz ({lidar.rate_hz:g} Hz), got {record.scans_hz:g}",
+        )
+    if record.viewer_hz > record.states_hz:
+        raise _InvalidError(
+            "record.viewer_hz",
+            f"must not exceed record.states_hz ({record.states_hz:g} Hz), got {record.viewer_hz:g}",
+        )
+    if record.states_hz > rates.adaptation_hz:
+        raise _InvalidError(
+            "record.states_hz",
+            f"must not exceed adaptation.rate_hz ({rates.adaptation_hz:g} Hz), got {record.states_hz:g}",
+        )
+    if record.markers_hz > rates.adaptation_hz:
+        raise _InvalidError(
+            "record.markers_hz",
+            f"must not exceed adaptation.rate_hz ({rates.adaptation_hz:g} Hz), got {record.markers_hz:g}",
+        )
+
+
+def main_rotor_thrust_max_n(heli: XCellParams) -> float:
+    """T_max = C_T,max rho (Omega_nom R)^2 pi R^2 [N] ([H] Eq. 15.7: the kernel's C_T clip at the
+    nominal rotor speed; 200 N, 2.5 m g, with Table 15.1 at the paper's air)."""
+    tip_speed_m_s = heli.nominal_rotor_speed_rad_s * heli.main_rotor_radius_m
+    disc_area_m2 = math.pi * heli.main_rotor_radius_m**2
+    return heli.main_rotor_ct_max * heli.air_density_kg_m3 * tip_speed_m_s**2 * disc_area_m2
+
+
+def _check_thrust(
+    heli: XCellParams,
+    cable: CableParams,
+    payload: PayloadParams,
+    env: AirGroundParams,
+    rho_timed: TimedValue,
+    n: int,
+) -> None:
+    """The most loaded vehicle (its largest share of payload and cables over the run, plus its
+    own weight) must hover within THRUST_USABLE_FRACTION of T_max. Blends are linear, so the
+    largest share is one of the shares set."""
+    shares = np.vstack((rho_timed.initial, *(c.value for c in rho_timed.changes)))
+    share_max = float(shares.max())
+    load_n = (payload.mass_kg + n * cable.mass_kg) * env.gravity_m_s2
+    need_n = share_max * load_n + heli.mass_kg * heli.gravity_m_s2
+    usable_n = THRUST_USABLE_FRACTION * main_rotor_thrust_max_n(heli)
+    if need_n > usable_n:
+        vehicle = int(np.unravel_index(np.argmax(shares), shares.shape)[1])
+        raise _InvalidError(
+            "payload.mass",
+            f"{payload.mass_kg:g} kg is beyond the fleet's thrust: vehicle {vehicle} carries up to "
+            f"{share_max:.3g} of {load_n:.4g} N (payload and cables) and needs {need_n:.4g} N to hover, "
+            f"more than {THRUST_USABLE_FRACTION:g} x T_max = {usable_n:.4g} N (a lighter payload, "
+            "more vehicles or more even shares)",
+        )
+
+
 # --------------------------------------------------------------------------- entry point
 
 
@@ -724,9 +833,11 @@ def _load(file_path: FilePath) -> Scenario:
     raw = _read_yaml(file_path)
     if raw is None:
         raise _InvalidError("", "the file is empty; a scenario needs at least 'vehicles' and 'path'")
-    top = _mapping(raw, "", TOP_LEVEL_KEYS, required=("vehicles", "path"))
+    top = _mapping(raw, "", (*TOP_LEVEL_KEYS, *REJECTED_KEYS), required=("vehicles", "path"))
+    for key, reason in REJECTED_KEYS.items():
+        if key in top:
+            raise _InvalidError(key, reason)
     name = _string(top["name"], "name") if "name" in top else file_path.stem
-    seed = _integer(top.get("seed", 0), "seed", 0)
 
     env = _dataclass_section(AirGroundParams, top.get("environment"), "environment")
     # Air and gravity are one environment: the helicopter takes the environment's unless overridden.
@@ -743,9 +854,7 @@ def _load(file_path: FilePath) -> Scenario:
     if nu_max is not None:
         controller = dataclasses.replace(controller, speed_max_m_s=nu_max)
 
-    vehicles = _mapping(
-        top["vehicles"], "vehicles", ("count", "positions", "height_above_payload", "yaw"), ("count",)
-    )
+    vehicles = _mapping(top["vehicles"], "vehicles", VEHICLES_KEYS, ("count",))
     n = _integer(vehicles["count"], "vehicles.count", 1)
     formation, formation_timed = _formation(top.get("formation"), n, controller.distance_min_m)
     cable = _dataclass_section(CableParams, top.get("cable"), "cable", names=CABLE_FIELDS)
@@ -771,31 +880,24 @@ def _load(file_path: FilePath) -> Scenario:
 
     wind, wind_onsets = _wind(top.get("wind"))
     lidar = _dataclass_section(LidarParams, top.get("lidar"), "lidar")
-    adaptation = _dataclass_section(XCellAdaptationParams, top.get("adaptation"), "adaptation")
+    adaptation_fields = [f.name for f in dataclasses.fields(XCellAdaptationParams) if f.init]
+    adaptation_section = dict(
+        _mapping(top.get("adaptation"), "adaptation", adaptation_fields + list(ADAPTATION_LOOP_KEYS))
+    )
+    adaptation_hz = _number(
+        adaptation_section.pop("rate_hz", LoopRates.adaptation_hz), "adaptation.rate_hz", 0.0, low_open=True
+    )
+    adaptation = _dataclass_section(XCellAdaptationParams, adaptation_section, "adaptation")
     testbed = _dataclass_section(TestbedParams, top.get("testbed"), "testbed")
+    rates = _loop_rates(adaptation_hz, controller.rate_hz, testbed.physics_step_s)
     record = _dataclass_section(RecordRates, top.get("record"), "record", names=RECORD_FIELDS)
-    if record.scans_hz > lidar.rate_hz:
-        raise _InvalidError(
-            "record.scans_hz",
-            f"must not exceed lidar.rate_hz ({lidar.rate_hz:g} Hz), got {record.scans_hz:g}",
-        )
-    physics_hz = 1.0 / testbed.physics_step_s
-    if record.viewer_hz > record.states_hz:
-        raise _InvalidError(
-            "record.viewer_hz",
-            f"must not exceed record.states_hz ({record.states_hz:g} Hz), got {record.viewer_hz:g}",
-        )
-    if record.states_hz > physics_hz:
-        raise _InvalidError(
-            "record.states_hz",
-            f"must not exceed the physics rate ({physics_hz:g} Hz), got {record.states_hz:g}",
-        )
+    _check_sample_rates(record, lidar, rates)
+    _check_thrust(heli, cable, payload, env, rho_timed, n)
     duration_s, ends_at_path_end = _duration(top.get("duration"), path, path_type, controller.speed_max_m_s)
 
     return Scenario(
         name=name,
         source=str(file_path),
-        seed=seed,
         duration_s=duration_s,
         ends_at_path_end=ends_at_path_end,
         vehicle_pos_enu=vehicle_pos,
@@ -816,6 +918,7 @@ def _load(file_path: FilePath) -> Scenario:
         controller=controller,
         adaptation=adaptation,
         testbed=testbed,
+        rates=rates,
         record=record,
         raw=copy.deepcopy(raw),
     )

@@ -20,6 +20,7 @@ from nsb_transport.control.controller_params import ControllerParams
 from nsb_transport.control.objectives import Formation, LoadShares
 from nsb_transport.paths.paths import Path
 from nsb_transport.sensors.lidar import LidarParams
+from nsb_transport.sim.closed_loop import LoopRates
 from nsb_transport.sim.testbed import TestbedParams
 from nsb_transport.vehicles.xcell60_params import XCellParams
 from nsb_transport.wind.wind import WindModel
@@ -97,7 +98,7 @@ class RecordRates:
     cable-force readings and servo commands at ``states_hz``; the standard nav_msgs/Odometry and
     geometry_msgs/WrenchStamped copies for viewers (Foxglove, RViz) at ``viewer_hz``; LiDAR
     scans (at most the LiDAR rate); visualisation markers (cables, payload, path, obstacles).
-    v_c and the controller status are recorded at every controller update (60 Hz)."""
+    v_c and the controller status are recorded at every controller update (``controller.rate_hz``)."""
 
     states_hz: float = 50.0
     viewer_hz: float = 20.0
@@ -116,7 +117,7 @@ class Scenario:
     """A validated scenario, ready to run.
 
     name: scenario name (the file's ``name``, default its stem). source: the file it came from.
-    seed: random seed (int). duration_s: run length bound [s]; with ``ends_at_path_end`` the run
+    duration_s: run length bound [s]; with ``ends_at_path_end`` the run
         stops earlier, when the payload reaches the end of the (open) path.
     vehicle_pos_enu (n, 3) [m, ENU]: initial helicopter centres of gravity.
     vehicle_yaw_enu_rad (n,) [rad]: initial headings.
@@ -133,13 +134,14 @@ class Scenario:
         metrics can skip them when judging steady segments.
     controller: controller parameters, ``speed_max_m_s`` = the path's nu_max [m/s].
     adaptation: the helicopter adaptation-stage parameters (``XCellAdaptationParams``).
-    testbed: integration and safety settings. record: recording rates.
+    testbed: integration and safety settings (its ``physics_step_s`` is the physics rate).
+    rates: adaptation and controller rates [Hz] (``adaptation.rate_hz``, ``controller.rate_hz``).
+    record: recording rates.
     raw: the file's mapping as loaded (for summary.json).
     """
 
     name: str
     source: str
-    seed: int
     duration_s: float
     ends_at_path_end: bool
     vehicle_pos_enu: np.ndarray
@@ -160,6 +162,7 @@ class Scenario:
     controller: ControllerParams
     adaptation: Any
     testbed: TestbedParams
+    rates: LoopRates
     record: RecordRates
     raw: dict
 

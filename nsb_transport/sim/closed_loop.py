@@ -41,7 +41,8 @@ def ticks_until(t_s: float, event_s: float, tick_s: float) -> int:
 
 @dataclass(frozen=True)
 class LoopRates:
-    """Rates of the loop stages [Hz]; the physics rate is the testbed's.
+    """Rates of the loop stages [Hz]; the physics rate is the testbed's. A scenario's come from
+    ``adaptation.rate_hz`` and ``controller.rate_hz`` (``Scenario.rates``).
 
     adaptation_hz: adaptation stage rate (VI-C: 500 Hz); the physics rate must be a whole
         multiple of it.
@@ -50,6 +51,12 @@ class LoopRates:
 
     adaptation_hz: float = 500.0
     controller_hz: float = 60.0
+
+    def __post_init__(self) -> None:
+        for name in ("adaptation_hz", "controller_hz"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be a finite number > 0 [Hz], got {value!r}")
 
     def physics_steps_per_adaptation(self, physics_step_s: float) -> int:
         """Physics steps in one adaptation period; raises ValueError if not a whole number."""
