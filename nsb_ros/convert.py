@@ -307,7 +307,8 @@ def status_msg(ns: int, status: LibraryStatus) -> ControllerStatus:
 def status_metrics_view(m: ControllerStatus, n_vehicles: int) -> SimpleNamespace:
     """What ``RunMetrics.on_controller`` reads, from a status message: the smallest pair distance
     stands for all pairs and a unit fictitious force marks each vehicle with an active obstacle
-    task (the metrics use only the minimum and whether a force is non-zero)."""
+    task (the metrics use only the minimum and whether a force is non-zero); the path offset (10)
+    is zero, as it is non-zero only with some force."""
     force = np.zeros((n_vehicles, 3))
     for vehicle in m.obstacle_active_vehicles:
         force[int(vehicle) - 1, 0] = 1.0
@@ -317,5 +318,6 @@ def status_metrics_view(m: ControllerStatus, n_vehicles: int) -> SimpleNamespace
         measured_shares=np.asarray(m.load_share, dtype=float),
         load_shares=np.asarray(m.load_share_target, dtype=float),
         pair_distance_m=np.array([m.min_distance_m]) if math.isfinite(m.min_distance_m) else np.zeros(0),
+        path_offset_m=np.zeros(3),
         fictitious_force_world=force,
     )

@@ -7,9 +7,10 @@
     nsb-transport launch SCENARIO                run it as a ROS 2 node graph (nsb_ros)
     nsb-transport replay RUN_DIR                 publish a recorded run's topics (nsb_ros)
 
-Exit status: 0 done (and, for ``run``, every check of the paper's result passed); 1 a run that
-completed but missed a check; 2 bad input (scenario file, run directory, arguments); 3 the
-simulation diverged; 130 interrupted.
+Exit status: 0 done (and, for ``run``, every applicable check passed; a check the run gives
+nothing to judge is "not applicable" and counts for nothing); 1 a run that completed but failed a
+check; 2 bad input (scenario file, run directory, arguments); 3 the simulation diverged; 130
+interrupted.
 """
 
 from __future__ import annotations
@@ -66,8 +67,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if result.error is not None:
         print(f"nsb-transport: {result.error}", file=sys.stderr)
         return EXIT_DIVERGED
-    checks = result.summary.get("checks", {})
-    return EXIT_OK if all(c.get("passed", False) for c in checks.values()) else EXIT_CHECKS_FAILED
+    from nsb_transport.analysis.metrics import failed_checks
+
+    # Only the applicable checks count: a not-applicable one never fails a run.
+    return EXIT_CHECKS_FAILED if failed_checks(result.summary) else EXIT_OK
 
 
 class _Null:
@@ -97,9 +100,16 @@ def _print_summary(summary: dict, run_dir: Path) -> None:
     sim = summary.get("sim_time_s", 0.0)
     rtf = summary.get("real_time_factor", float("nan"))
     print(f"scenario {summary.get('scenario', '?')}: {status}, {sim:.1f} s simulated, {rtf:.1f}x real time")
+    marks = {"passed": "ok  ", "failed": "FAIL", "not_applicable": "n/a "}
     for name, check in summary.get("checks", {}).items():
-        mark = "ok  " if check.get("passed") else "FAIL"
-        print(f"  [{mark}] {name}: {check.get('value')} (threshold {check.get('threshold')})")
+        # A summary written before checks had a status has only "passed".
+        status = check.get("status") or ("passed" if check.get("passed") else "failed")
+        if status == "not_applicable":
+            print(f"  [{marks[status]}] {name}: {check.get('reason')}")
+        else:
+            note = f"; {check['reason']}" if check.get("reason") else ""
+            value, threshold = check.get("value"), check.get("threshold")
+            print(f"  [{marks[status]}] {name}: {value} (threshold {threshold}{note})")
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:

@@ -89,7 +89,9 @@ def run_metrics(scenario: Scenario) -> RunMetrics:
         world=scenario.world,
         vehicle_radius_m=scenario.lidar.vehicle_radius_m,
         payload_edge_m=scenario.cables.payload.edge_m,
-        wind_onset_s=scenario.wind_onsets_s[0] if scenario.wind_onsets_s else None,
+        wind_onset_s=scenario.wind_onsets_s,
+        path=scenario.path,
+        command_speed_limit_m_s=getattr(scenario.controller, "speed_limit_m_s", None),
         obstacle_names=scenario.obstacle_names,
     )
 
@@ -433,11 +435,14 @@ def run_scenario(
         recorder.record(tick, loop)
         if tick.status is not None:
             metrics.on_controller(tick.time_s, tick.status)
+            metrics.on_command(tick.time_s, tick.v_c)
             state["s_m"] = tick.status.s_m
             state["done"] = state["done"] or at_path_end(tick.status)
         if physics_due.due(tb.time_s):
             cable = tb.cables.mass_pos_enu if tb.cables is not None else None
-            metrics.on_physics(tb.time_s, tb.position_enu(), cable, tb.payload_position_enu())
+            metrics.on_physics(
+                tb.time_s, tb.position_enu(), cable, tb.payload_position_enu(), tb.cable_force_norm_n()
+            )
         progress.update(tick.time_s, state["s_m"] / path_length)
 
     error = None

@@ -182,10 +182,10 @@ class SimNode(Node):
             self.create_subscription(
                 cv.ServoCommand, vt(i, "servo_cmd"), self._on_servo(i - 1), qos, raw=True
             )
-            if self.mode == "realtime":  # v_c is only needed by the fallback
-                self.create_subscription(
-                    cv.TwistStamped, vt(i, "cmd_vel"), self._on_cmd_vel(i - 1), qos, raw=True
-                )
+            # v_c for the metrics' speed check, and in real time for the fallback.
+            self.create_subscription(
+                cv.TwistStamped, vt(i, "cmd_vel"), self._on_cmd_vel(i - 1), qos, raw=True
+            )
         self.create_subscription(cv.ControllerStatus, ls.STATUS_TOPIC, self._on_status, qos)
 
         self._store = default_typestore()
@@ -224,7 +224,9 @@ class SimNode(Node):
         unpack = wire.twist_stamped().unpack
 
         def callback(data: bytes) -> None:
-            self.v_c[index] = cv.cmd_vel_array(unpack(data))
+            values = unpack(data)
+            self.v_c[index] = cv.cmd_vel_array(values)
+            self.metrics.on_command(wire.stamp_of(values) / cv.NS_PER_S, self.v_c[index], vehicle=index)
 
         return callback
 
@@ -413,8 +415,9 @@ class SimNode(Node):
             tb.step(cmd, n_steps=self.steps)
             if self.physics_due.due(tb.time_s):
                 self.metrics.on_physics(
-                    tb.time_s, tb.position_enu(), tb.cables.mass_pos_enu, tb.payload_position_enu()
-                )
+                    tb.time_s, tb.position_enu(), tb.cables.mass_pos_enu, tb.payload_position_enu(),
+                    tb.cable_force_norm_n(),
+                )  # fmt: skip
             t3 = time.perf_counter()
             self.busy_s["publish"] += t1 - t0
             self.busy_s["wait"] += t2 - t1

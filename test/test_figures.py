@@ -50,7 +50,10 @@ def write_run(run_dir: Path, duration_s: float = 40.0, state_rate_hz: float = 20
     """A run directory with a bag of ``duration_s`` and its summary.json; topic ``omit`` is not
     written. Returns run_dir."""
     run_dir.mkdir()
-    metrics = RunMetrics(N, 2.5, WORLD, 0.9, 0.5, WIND_ONSET_S, wind_settle_s=10.0, obstacle_margin_s=2.0)
+    metrics = RunMetrics(
+        N, 2.5, WORLD, 0.9, 0.5, WIND_ONSET_S, wind_settle_s=10.0,
+        obstacle_margin_before_s=2.0, obstacle_margin_after_s=2.0,
+    )  # fmt: skip
     offsets = FORMATION_M * np.array([[math.cos(a), math.sin(a), 0.0] for a in 2 * np.pi * np.arange(N) / N])
     rng = np.random.default_rng(4)
     t_state = np.arange(0.0, duration_s, 1.0 / state_rate_hz)
@@ -111,6 +114,7 @@ def write_run(run_dir: Path, duration_s: float = 40.0, state_rate_hz: float = 20
                     measured_shares=shares,
                     load_shares=np.full(N, 1.0 / N),
                     pair_distance_m=np.full(3, FORMATION_M * math.sqrt(3.0)),
+                    path_offset_m=np.zeros(3),
                     fictitious_force_world=force,
                 ),
             )

@@ -1,8 +1,10 @@
-"""Numba kernel of the per-sample physics metrics: closest approach of the vehicles to each
-other and of each body class (vehicles, cable masses, payload) to each obstacle.
+"""Numba kernels of the run metrics: per physics sample, the closest approach of the vehicles to
+each other and of each body class (vehicles, cable masses, payload) to each obstacle; at summary
+time, the zero-phase band-pass of the cable-force norms.
 
-One call per recorded physics sample replaces some forty small numpy operations; the plain form
-is the same arithmetic on ``World.clearance_per_obstacle`` (tested equal).
+One ``physics_sample`` call per recorded sample replaces some forty small numpy operations; its
+plain form is the same arithmetic on ``World.clearance_per_obstacle`` (tested equal).
+``zero_phase_filter``'s plain form is its ``.py_func`` (one pass tested equal to scipy's sosfilt).
 """
 
 from __future__ import annotations
@@ -76,3 +78,44 @@ def physics_sample(
             best_3d = min(best_3d, xy + dz * dz)
             pair += 1
     return best_xy, best_pair, best_3d
+
+
+@njit(cache=True)
+def _sections_pass(x: np.ndarray, sections: np.ndarray, backward: bool) -> None:
+    """Run each column of x (m, c) through the biquad cascade in place (transposed direct form
+    II, zero initial state), forward or backward in time."""
+    m = x.shape[0]
+    for c in range(x.shape[1]):
+        for k in range(sections.shape[0]):
+            b0, b1, b2 = sections[k, 0], sections[k, 1], sections[k, 2]
+            a1, a2 = sections[k, 4], sections[k, 5]
+            z1, z2 = 0.0, 0.0
+            for step in range(m):
+                j = m - 1 - step if backward else step
+                value = x[j, c]
+                out = b0 * value + z1
+                z1 = b1 * value - a1 * out + z2
+                z2 = b2 * value - a2 * out
+                x[j, c] = out
+
+
+@njit(cache=True)
+def zero_phase_filter(signal: np.ndarray, sections: np.ndarray, pad: int) -> np.ndarray:
+    """Each column of ``signal`` (m, c) filtered forward and then backward through the biquad
+    cascade ``sections`` (k, 6) rows [b0, b1, b2, 1, a1, a2] (scipy's sos form, a0 = 1): zero
+    phase, the magnitude response squared. The columns are taken less their first value (a
+    high-pass then starts without a step) and odd-extended by ``pad`` samples at both ends (the
+    passes' start-up transients fall in the padding); returns (m, c)."""
+    m, n_columns = signal.shape
+    pad = min(pad, m - 1)
+    x = np.empty((m + 2 * pad, n_columns))
+    for c in range(n_columns):
+        first, last = signal[0, c], signal[m - 1, c]
+        for j in range(m):
+            x[pad + j, c] = signal[j, c] - first
+        for j in range(pad):
+            x[pad - 1 - j, c] = -(signal[j + 1, c] - first)  # 2 x0 - x[j + 1], x0 = 0
+            x[pad + m + j, c] = 2.0 * (last - first) - (signal[m - 2 - j, c] - first)
+    _sections_pass(x, sections, False)
+    _sections_pass(x, sections, True)
+    return x[pad : pad + m].copy()
