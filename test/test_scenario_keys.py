@@ -11,7 +11,9 @@ from __future__ import annotations
 import copy
 import dataclasses
 import io
+import json
 import math
+import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -19,6 +21,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
 
 from nsb_transport.cables.cable import CableState, CableSystem
 from nsb_transport.cables.cable_params import AirGroundParams
@@ -647,3 +651,88 @@ def test_keys_that_would_do_nothing_are_rejected_naming_the_key(key, load):
         load({key: 1})
     assert info.value.key == key and "no effect" in info.value.problem
     assert str(info.value).count("\n") == 0
+
+
+# ----------------------------------------------------------------------------- rates in the runs
+
+RATE_SCENARIO = {
+    "duration": 0.3,
+    "vehicles": {"count": 2},
+    "formation": {"side": 4.0},
+    "cable": {"masses": 5},
+    "path": {"type": "hover", "point": [0.0, 0.0, 10.0]},
+    "controller": {"rate_hz": 30},
+    "adaptation": {"rate_hz": 250},
+}
+
+
+def _stamps_s(run_dir: Path, topic: str) -> np.ndarray:
+    """Header stamps [s] of ``topic`` in the run's MCAP bag, read with the mcap library."""
+    (mcap_file,) = (run_dir / "bag").glob("*.mcap")
+    with mcap_file.open("rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        stamps = [
+            decoded.header.stamp.sec + 1e-9 * decoded.header.stamp.nanosec
+            for _, channel, _, decoded in reader.iter_decoded_messages(topics=[topic])
+        ]
+    return np.array(stamps)
+
+
+def _schedule_s(duration_s: float, controller_hz: float, adaptation_hz: float) -> np.ndarray:
+    """The controller's ticks: the first adaptation period at or after each k / controller_hz."""
+    period_s = 1.0 / adaptation_hz
+    ticks = [
+        math.ceil((k / controller_hz - 1e-9) / period_s) for k in range(math.ceil(duration_s * controller_hz))
+    ]
+    return np.array([t for t in ticks if t * period_s < duration_s - 1e-9]) * period_s
+
+
+@pytest.fixture(scope="module")
+def rate_file(tmp_path_factory) -> Path:
+    file = tmp_path_factory.mktemp("rates") / "rates.yaml"
+    file.write_text(yaml.safe_dump(RATE_SCENARIO))
+    return file
+
+
+@pytest.fixture(scope="module")
+def embedded_rate_run(rate_file, tmp_path_factory) -> Path:
+    run_dir = tmp_path_factory.mktemp("embedded") / "run"
+    run_scenario(load_scenario(rate_file), run_dir, plot=False, progress_stream=io.StringIO())
+    return run_dir
+
+
+def test_controller_rate_hz_30_runs_the_embedded_controller_at_30_hz(embedded_rate_run):
+    status = _stamps_s(embedded_rate_run, "/controller/status")
+    # 0.3 s at 30 Hz: 9 updates, each at the first 4 ms period (250 Hz) at or after k / 30 s.
+    assert len(status) == 9
+    np.testing.assert_allclose(status, _schedule_s(0.3, 30.0, 250.0), atol=1e-9)
+    np.testing.assert_allclose(_stamps_s(embedded_rate_run, "/uav1/cmd_vel"), status, atol=1e-9)
+    summary = json.loads((embedded_rate_run / "summary.json").read_text())
+    assert summary["rates_hz"]["controller"] == 30.0 and summary["rates_hz"]["adaptation"] == 250.0
+    # The servo commands recorded with the states are those of the 4 ms adaptation periods.
+    servo = _stamps_s(embedded_rate_run, "/uav1/servo_cmd")
+    assert np.allclose(np.round(servo / 0.004) * 0.004, servo, atol=1e-9)
+
+
+def test_the_node_graph_runs_at_the_scenarios_rates_in_lockstep(rate_file, embedded_rate_run, tmp_path):
+    pytest.importorskip("rclpy")
+    pytest.importorskip("nsb_transport_msgs.msg")
+    from nsb_ros import launch
+
+    run_dir = tmp_path / "graph"
+    run_dir.mkdir()
+    domain = 190 + os.getpid() % 30
+    graph = launch.start_graph(rate_file, run_dir, domain_id=domain, compose_adaptation=True, duration_s=0.3)
+    try:
+        assert launch.supervise(graph, drain_s=0.5) == 0
+    finally:
+        codes = graph.stop()
+    assert all(code == 0 for code in codes.values()), codes
+    status = _stamps_s(run_dir, "/controller/status")
+    assert len(status) == 9
+    np.testing.assert_allclose(status, _stamps_s(embedded_rate_run, "/controller/status"), atol=1e-9)
+    # The simulator and adaptation nodes step 4 ms periods: 75 states and answers in 0.3 s.
+    for topic in ("/uav1/state_compact", "/uav2/servo_cmd"):
+        stamps = _stamps_s(run_dir, topic)
+        assert len(stamps) == 75
+        np.testing.assert_allclose(np.diff(stamps), 0.004, atol=1e-9)
