@@ -6,6 +6,7 @@
     nsb-transport bench                          the physics-testbed benchmark
     nsb-transport launch SCENARIO                run it as a ROS 2 node graph (nsb_ros)
     nsb-transport replay RUN_DIR                 publish a recorded run's topics (nsb_ros)
+    nsb-transport sweep FAMILY                   Monte-Carlo runs of a scenario family
 
 Exit status: 0 done (and, for ``run``, every applicable check passed; a check the run gives
 nothing to judge is "not applicable" and counts for nothing); 1 a run that completed but failed a
@@ -189,6 +190,12 @@ def build_parser() -> argparse.ArgumentParser:
         command = sub.add_parser(name, help=help_text)
         module.add_arguments(command)
         command.set_defaults(func=module.run)
+
+    from nsb_transport.sweep import command as sweep_command  # light: heavy imports in run()
+
+    sweep = sub.add_parser("sweep", help="Monte-Carlo runs of a scenario family (scenarios/sweeps/)")
+    sweep_command.add_arguments(sweep)
+    sweep.set_defaults(func=sweep_command.run)
 
     bench = sub.add_parser("bench", help="benchmark of the physics testbed", add_help=False)
     bench.add_argument("bench_args", nargs=argparse.REMAINDER, help="arguments of nsb-transport-bench")

@@ -1,0 +1,385 @@
+"""Samples of a family: sample k's scenario, drawn from (family seed, k) and checked by the
+scenario loader.
+
+Attempt a of sample k draws everything from ``SeedSequence(seed, spawn_key=(k, a))``, so sample
+k is the same scenario whatever other samples were built, in what order or on which machine
+(numpy's generators are platform independent at the pinned version). A scenario the loader
+rejects is drawn again with the next attempt; after ``max_attempts`` rejections the sample is
+skipped (``Sample.scenario`` None). Sample numbers never shift.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from nsb_transport.control.controller_params import ControllerParams
+from nsb_transport.scenario import Scenario, ScenarioError, load_scenario
+from nsb_transport.sweep.distributions import Distribution
+from nsb_transport.sweep.family import Family, gain_default
+
+FIGURE_EIGHT_LENGTH_PER_R = float(
+    np.trapezoid(
+        np.sqrt(
+            np.sin(t := np.linspace(0.0, 2.0 * np.pi, 20001)) ** 2
+            + 4.0 * np.cos(2.0 * t) ** 2
+            + 1.0 / (4.0 * np.pi**2)
+        ),
+        t,
+    )
+)
+"""Arc length of the loader's figure-eight per metre of r [-] (~9.5: r = 60 m gives 569 m)."""
+CIRCLE_MARGIN_S = 20.0
+"""A generated circle (one lap of the drawn length) runs for its length / nu_max plus this [s]:
+a circle has no end, and the payload needs the time to speed up and to make up wind delays."""
+FLAT_TANGENT = 1e-6
+"""A path tangent with less horizontal part than this is vertical: obstacles go off along +x."""
+
+
+@dataclass(frozen=True)
+class Sample:
+    """Sample ``index`` of a family.
+
+    seed: the sample's seed (its identity in the table; the draws use (family seed, k, attempt));
+    attempt: the accepted attempt (None: skipped); scenario: the scenario mapping (None when
+    skipped); parameters: column name -> drawn value (scalars); rejections: the loader's message
+    for each rejected attempt.
+    """
+
+    index: int
+    seed: int
+    attempt: int | None
+    scenario: dict | None
+    parameters: dict[str, Any]
+    rejections: tuple[str, ...]
+
+
+def sample_name(index: int) -> str:
+    """File and scenario name of sample ``index``: ``sample-00042``."""
+    return f"sample-{index:05d}"
+
+
+def sample_seed(family: Family, index: int) -> int:
+    """The seed of sample ``index`` (uint32, from the family seed and the index)."""
+    return int(np.random.SeedSequence(family.seed, spawn_key=(index,)).generate_state(1)[0])
+
+
+def build_sample(family: Family, index: int) -> Sample:
+    """Sample ``index`` of ``family``: drawn until the loader accepts it (see the module)."""
+    seed = sample_seed(family, index)
+    rejections: list[str] = []
+    with tempfile.TemporaryDirectory(prefix="nsb-sweep-") as tmp:
+        file_path = Path(tmp) / f"{sample_name(index)}.yaml"
+        for attempt in range(family.max_attempts):
+            rng = np.random.default_rng(np.random.SeedSequence(family.seed, spawn_key=(index, attempt)))
+            scenario, parameters = _draw(family, index, rng, file_path)
+            if scenario is not None:
+                return Sample(index, seed, attempt, scenario, parameters, tuple(rejections))
+            rejections.append(parameters["rejected"])
+    return Sample(index, seed, None, None, {}, tuple(rejections))
+
+
+def scenario_yaml(scenario: dict, header: str = "") -> str:
+    """The scenario mapping as a YAML file's text, ``header`` as leading comment lines."""
+    comment = "".join(f"# {line}\n" for line in header.splitlines())
+    return comment + yaml.safe_dump(scenario, sort_keys=False, default_flow_style=None, width=100)
+
+
+def _load(scenario: dict, file_path: Path) -> Scenario:
+    file_path.write_text(scenario_yaml(scenario))
+    return load_scenario(file_path)
+
+
+def _draw(
+    family: Family, index: int, rng: np.random.Generator, file_path: Path
+) -> tuple[dict | None, dict[str, Any]]:
+    """One attempt: (scenario, parameters), or (None, {"rejected": message})."""
+    scenario = {"name": f"{family.name}-{sample_name(index)}"}
+    scenario.update((k, v) for k, v in copy.deepcopy(family.base).items() if k != "name")
+    params: dict[str, Any] = {}
+    gens = family.generators
+    jitter_xy = _fleet(gens["fleet"], scenario, rng, params) if "fleet" in gens else None
+    if "path" in gens:
+        _path(gens["path"], scenario, rng, params)
+    if "shares" in gens:
+        _shares(gens["shares"], scenario, rng, params)
+    if "wind" in gens:
+        _wind(gens["wind"], scenario, rng, params)
+    for dotted, dist in gens.get("gains", {}).items():
+        factor = float(dist.draw(rng))
+        current = _get_dotted(scenario, dotted)
+        value = gain_default(dotted) if current is None else current
+        scaled = (
+            [float(v) * factor for v in value]
+            if isinstance(value, list | tuple | np.ndarray)
+            else float(value) * factor
+        )
+        _set_dotted(scenario, dotted, scaled)
+        params[f"gains.{dotted}"] = factor
+    for dotted, dist in family.parameters:
+        value = dist.draw(rng)
+        _set_dotted(scenario, dotted, value)
+        params[dotted] = (
+            value if value is None or isinstance(value, bool | int | float | str) else json.dumps(value)
+        )
+    placements = _obstacle_draws(gens["obstacles"], rng, params) if "obstacles" in gens else []
+    try:
+        if jitter_xy is not None or placements:
+            loaded = _load(scenario, file_path)
+            if jitter_xy is not None:
+                positions = loaded.vehicle_pos_enu.copy()
+                positions[:, :2] += jitter_xy
+                scenario["vehicles"]["positions"] = positions.tolist()
+                scenario["vehicles"].pop("height_above_payload", None)
+            _place_obstacles(placements, loaded, scenario)
+        _load(scenario, file_path)
+    except ScenarioError as exc:
+        return None, {"rejected": str(exc)}
+    return scenario, params
+
+
+def _get_dotted(mapping: dict, dotted: str) -> Any:
+    node: Any = mapping
+    for part in dotted.split("."):
+        if isinstance(node, dict) and part in node:
+            node = node[part]
+        elif isinstance(node, list) and part.isdigit() and int(part) < len(node):
+            node = node[int(part)]
+        else:
+            return None
+    return node
+
+
+def _set_dotted(mapping: dict, dotted: str, value: Any) -> None:
+    """Set ``a.b.c`` (list items by index: ``path.points.1``), creating missing mappings."""
+    *parents, last = dotted.split(".")
+    node: Any = mapping
+    for part in parents:
+        if isinstance(node, list) and part.isdigit() and int(part) < len(node):
+            node = node[int(part)]
+            continue
+        if not isinstance(node.get(part), dict | list):
+            node[part] = {}
+        node = node[part]
+    if isinstance(node, list) and last.isdigit() and int(last) < len(node):
+        node[int(last)] = value
+    elif isinstance(node, dict):
+        node[last] = value
+
+
+def _draw_all(spec: dict[str, Distribution], rng: np.random.Generator) -> dict[str, Any]:
+    """Every field of a generator, drawn in field order (the same draws whatever is used)."""
+    return {name: dist.draw(rng) for name, dist in spec.items()}
+
+
+def _fleet(
+    spec: dict[str, Distribution], scenario: dict, rng: np.random.Generator, params: dict
+) -> np.ndarray | None:
+    """Fleet size and regular polygon; returns the x-y jitter (n, 2) [m] of the start positions
+    to apply to the loader's start formation, or None."""
+    v = _draw_all(spec, rng)
+    n = int(v["count"])
+    jitter_xy = rng.uniform(-1.0, 1.0, size=(n, 2)) * float(v["position_jitter"])
+    vehicles = scenario.get("vehicles") or {}
+    yaw = vehicles.get("yaw", "path")
+    scenario["vehicles"] = {"count": n, "yaw": yaw if isinstance(yaw, str | int | float) else "path"}
+    if v["height_above_payload"] is not None:
+        scenario["vehicles"]["height_above_payload"] = float(v["height_above_payload"])
+    scenario["formation"] = {"side": float(v["side"])}
+    if v["orientation"] is not None:
+        scenario["formation"]["orientation"] = float(v["orientation"])
+    rho = scenario.get("rho")
+    if isinstance(rho, list) and len(rho) != n or isinstance(rho, dict):
+        scenario["rho"] = "even"  # the base's shares were for another fleet
+    params.update({"fleet.count": n, "fleet.side": float(v["side"])})
+    for name in ("orientation", "height_above_payload", "position_jitter"):
+        if v[name] is not None:
+            params[f"fleet.{name}"] = float(v[name])
+    return jitter_xy if v["position_jitter"] > 0.0 else None
+
+
+def _nu_max(scenario: dict) -> float:
+    path = scenario.get("path")
+    if isinstance(path, dict) and "nu_max" in path:
+        return float(path["nu_max"])
+    return ControllerParams().speed_max_m_s
+
+
+def _path(spec: dict[str, Distribution], scenario: dict, rng: np.random.Generator, params: dict) -> None:
+    """Path of a drawn type and length [m]: every type the loader knows."""
+    v = _draw_all(spec, rng)
+    kind, length, height = v["type"], float(v["length"]), float(v["height"])
+    heading = math.radians(float(v["heading"]))
+    n_points = int(v["points"])
+    turns = rng.uniform(-1.0, 1.0, size=n_points - 1) * math.radians(float(v["turn"]))
+    rises = rng.uniform(-1.0, 1.0, size=n_points - 1) * float(v["rise"])
+    nu = float(v["nu_max"]) if v["nu_max"] is not None else _nu_max(scenario)
+    start = [0.0, 0.0, height]
+    params.update({"path.type": kind, "path.length": length, "path.height": height, "path.nu_max": nu})
+    duration: Any = "end_of_path"
+    if kind == "figure_eight":
+        path = {"type": kind, "r": length / FIGURE_EIGHT_LENGTH_PER_R, "base_height": height}
+    elif kind == "line":
+        end = [length * math.cos(heading), length * math.sin(heading), height + float(v["climb"])]
+        path = {"type": kind, "start": start, "end": end}
+        params.update({"path.heading": float(v["heading"]), "path.climb": float(v["climb"])})
+    elif kind == "circle":
+        radius = length / (2.0 * math.pi)  # one lap of the drawn length
+        path = {"type": kind, "center": start, "radius": radius, "start_angle": float(v["heading"])}
+        duration = length / nu + CIRCLE_MARGIN_S
+        params["path.radius"] = radius
+    elif kind == "helix":
+        radius, climb = float(v["radius"]), float(v["climb"])
+        per_turn = math.hypot(2.0 * math.pi * radius, climb)
+        path = {
+            "type": kind, "center": start, "radius": radius, "climb_per_turn": climb,
+            "turns": length / per_turn, "start_angle": float(v["heading"]),
+        }  # fmt: skip
+        params.update({"path.radius": radius, "path.climb": climb})
+    elif kind == "waypoints":
+        leg = length / (n_points - 1)
+        points = [start]
+        direction = heading
+        for turn, rise in zip(turns, rises, strict=True):
+            x, y, z = points[-1]
+            points.append([x + leg * math.cos(direction), y + leg * math.sin(direction), z + float(rise)])
+            direction += float(turn)
+        path = {"type": kind, "points": points}
+        params.update({"path.points": n_points, "path.turn": float(v["turn"])})
+    else:  # hover
+        path = {"type": kind, "point": start, "heading": float(v["heading"])}
+        duration = float(v["hover_duration"])
+        del params["path.length"]  # a hover has no length to travel
+        params["path.hover_duration"] = duration
+    path["nu_max"] = nu
+    scenario["path"] = path
+    scenario["duration"] = duration
+
+
+def _shares(spec: dict[str, Distribution], scenario: dict, rng: np.random.Generator, params: dict) -> None:
+    """n shares with max/min at most a drawn bound, optionally changing to new ones in flight."""
+    v = _draw_all(spec, rng)
+    n = int(scenario["vehicles"]["count"])
+    bound = max(1.0, float(v["ratio_max"]))
+    first = rng.uniform(1.0, bound, size=n)
+    second = rng.uniform(1.0, bound, size=n)
+    changes = bool(rng.uniform() < float(v["change_probability"]))
+    shares = (first / first.sum()).tolist()
+    params.update(
+        {
+            "shares.ratio_max": bound,
+            "shares.ratio": float(first.max() / first.min()),
+            "shares.changed": changes,
+        }
+    )
+    if not changes:
+        scenario["rho"] = shares
+        return
+    at, ramp = float(v["change_at"]), float(v["change_ramp"])
+    scenario["rho"] = {
+        "shares": shares,
+        "changes": [{"at": at, "ramp": ramp, "shares": (second / second.sum()).tolist()}],
+    }
+    params["shares.change_at"] = at
+
+
+def _direction(degrees: float) -> list[float]:
+    angle = math.radians(degrees)
+    return [math.cos(angle), math.sin(angle), 0.0]
+
+
+def _wind(spec: dict[str, Distribution], scenario: dict, rng: np.random.Generator, params: dict) -> None:
+    """Mean wind of a drawn speed, direction (toward, deg) and onset, plus 1 - cos gusts."""
+    v = _draw_all({k: d for k, d in spec.items() if k in ("speed", "direction", "onset", "gust_count")}, rng)
+    wind: dict[str, Any] = {
+        "toward": _direction(float(v["direction"])),
+        "speed": float(v["speed"]),
+        "start": float(v["onset"]),
+    }
+    gusts = []
+    for _ in range(int(v["gust_count"])):
+        g = _draw_all(
+            {k: spec[k] for k in ("gust_peak", "gust_direction", "gust_start", "gust_duration")}, rng
+        )
+        direction = float(v["direction"]) if g["gust_direction"] is None else float(g["gust_direction"])
+        peak = [float(g["gust_peak"]) * c for c in _direction(direction)]
+        gusts.append({"peak": peak, "start": float(g["gust_start"]), "duration": float(g["gust_duration"])})
+    if gusts:
+        wind["gusts"] = gusts
+    scenario["wind"] = wind
+    params.update(
+        {
+            "wind.speed": float(v["speed"]),
+            "wind.direction": float(v["direction"]),
+            "wind.onset": float(v["onset"]),
+            "wind.gusts": len(gusts),
+        }
+    )
+
+
+@dataclass(frozen=True)
+class _Placement:
+    kind: str
+    at_fraction: float
+    lateral_m: float
+    size_m: tuple[float, ...]  # box: length (x), width (y), height; cylinder: radius, height
+
+
+def _obstacle_draws(
+    spec: dict[str, Distribution], rng: np.random.Generator, params: dict
+) -> list[_Placement]:
+    count = int(spec["count"].draw(rng))
+    placements = []
+    for _ in range(count):
+        v = _draw_all({k: d for k, d in spec.items() if k != "count"}, rng)
+        if v["kind"] == "box":
+            size = (float(v["box_length"]), float(v["box_width"]), float(v["box_height"]))
+        else:
+            size = (float(v["cylinder_radius"]), float(v["cylinder_height"]))
+        placements.append(_Placement(v["kind"], float(v["at"]), float(v["lateral"]), size))
+    params["obstacles.count"] = count
+    params["obstacles.boxes"] = sum(p.kind == "box" for p in placements)
+    params["obstacles.nearest_lateral"] = min((abs(p.lateral_m) for p in placements), default=None)
+    return placements
+
+
+def _place_obstacles(placements: list[_Placement], loaded: Scenario, scenario: dict) -> None:
+    """Ground-standing obstacles at their arc-length fraction, offset sideways from the path."""
+    if not placements:
+        return
+    ground_m = loaded.world.ground_height_m
+    obstacles = list(scenario.get("obstacles") or [])
+    for i, p in enumerate(placements):
+        point, tangent = loaded.path.position_and_tangent(p.at_fraction * loaded.path.length_m)
+        flat = math.hypot(tangent[0], tangent[1])
+        side = np.array([-tangent[1], tangent[0]]) / flat if flat > FLAT_TANGENT else np.array([1.0, 0.0])
+        x, y = (point[:2] + p.lateral_m * side).tolist()
+        if p.kind == "box":
+            length, width, height = p.size_m
+            box = {
+                "name": f"sweep box {i}",
+                "center": [x, y, ground_m + height / 2.0],
+                "size": [length, width, height],
+            }
+            obstacles.append({"box": box})
+        else:
+            radius, height = p.size_m
+            obstacles.append(
+                {
+                    "cylinder": {
+                        "name": f"sweep cylinder {i}",
+                        "center": [x, y],
+                        "radius": radius,
+                        "height": height,
+                    }
+                }
+            )
+    scenario["obstacles"] = obstacles
