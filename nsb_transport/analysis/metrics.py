@@ -594,11 +594,7 @@ class RunMetrics:
         t = np.asarray(self._physics_t)
         rate_hz = 1.0 / float(np.median(np.diff(t))) if t.size > 1 else 0.0
         if high >= 0.5 * rate_hz:
-            return (
-                nan,
-                0,
-                (f"physics samples at {rate_hz:.3g} Hz cannot resolve the {low:g}-{high:g} Hz band"),
-            )
+            return nan, 0, f"physics samples at {rate_hz:.3g} Hz cannot resolve the {low:g}-{high:g} Hz band"
         long_enough = np.diff(steady_segments_s, axis=1).ravel() >= _BAND_PERIODS / low
         segments = steady_segments_s[long_enough]
         if not segments.size:
@@ -652,7 +648,8 @@ class RunMetrics:
                 }
             )
 
-        steady = outside & steady_mask(t, rho, self.steady_after_change_s) & (shares.sum(axis=1) > 0.0)
+        calm = outside & steady_mask(t, rho, self.steady_after_change_s)
+        steady = calm & (shares.sum(axis=1) > 0.0)
         share_error = share_error_pp(shares[steady], rho[steady])
         dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
         oscillation, oscillation_segments, oscillation_none = self._cable_force_oscillation(
@@ -700,14 +697,11 @@ class RunMetrics:
             checks["time_below_distance_min"] = _not_applicable(th.time_below_distance_min_max_s, reason)
         else:
             checks["distance_respected"] = _check(distance_ok, self._min_xy, distance_floor)
+            below_max = th.time_below_distance_min_max_s
             checks["time_below_distance_min"] = (
-                _check(
-                    self._below_min_s <= th.time_below_distance_min_max_s,
-                    self._below_min_s,
-                    th.time_below_distance_min_max_s,
-                )  # fmt: skip
+                _check(self._below_min_s <= below_max, self._below_min_s, below_max)
                 if self._physics_t
-                else _not_applicable(th.time_below_distance_min_max_s, "no physics sample was taken")
+                else _not_applicable(below_max, "no physics sample was taken")
             )
         if outside.any():
             checks["path_rms_outside_zones"] = _check(
@@ -729,7 +723,9 @@ class RunMetrics:
                 th.formation_rms_max_m, "no controller update was recorded"
             )
         no_steady = (
-            f"no steady segment: every controller update is inside a zone or within "
+            "no cable force was measured on the steady segments"
+            if calm.any()
+            else f"no steady segment: every controller update is inside a zone or within "
             f"{self.steady_after_change_s:g} s of the start or of a load-share change"
         )
         if share_error.size:
