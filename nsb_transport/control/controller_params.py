@@ -18,7 +18,10 @@ class ControllerParams:
     """Controller parameters; the equation each one belongs to is given in brackets."""
 
     rate_hz: float = 60.0
-    """Controller update rate [Hz] (VI-C). Sets the moving-average window in time."""
+    """Controller update rate [Hz] (VI-C). The loop runs the controller at this rate
+    (``Scenario.rates.controller_hz``); the controller itself counts updates, so this sets the
+    moving-average window in time (``force_filter_window`` / rate_hz) and the altitude step of (7)
+    per second (``altitude_gain_m`` per update)."""
 
     # --- Path following (8) and payload task of (14)
     speed_max_m_s: float = 2.5
