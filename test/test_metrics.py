@@ -694,7 +694,7 @@ def test_a_24_m_line_completes_though_the_run_stops_half_a_metre_short(line_run)
 def test_the_embedded_runner_feeds_commands_forces_and_distances(line_run):
     _, summary = line_run
     checks = summary["checks"]
-    assert summary["samples"]["commands"] == summary["samples"]["controller"] > 0
+    assert summary["samples"]["commands"] == 3 * summary["samples"]["controller"] > 0
     assert 0.5 < summary["command_speed_m_s"]["max"] < 10.0
     assert checks["time_below_distance_min"] == {
         "status": "passed", "passed": True, "value": 0.0, "threshold": 0.5, "reason": None

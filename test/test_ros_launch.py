@@ -74,6 +74,12 @@ def test_lockstep_launch_records_every_topic_and_equals_the_embedded_runner(tmp_
         assert len(ia) >= len(ref[topic]) - 1  # the embedded bag's samples, but its last
         for name in ("position_m", "velocity_m_s"):
             assert np.abs(ref[topic][name][ia] - bag[topic][name][ib]).max() < 1e-9
+    # The simulator's metrics see the controller's commands (cmd_vel) as the embedded runner's do.
+    speeds = json.loads((embedded / "summary.json").read_text())["command_speed_m_s"]
+    assert summary["samples"]["commands"] == 4 * len(bag["/uav1/cmd_vel"])
+    np.testing.assert_allclose(
+        summary["command_speed_m_s"]["max_per_vehicle"], speeds["max_per_vehicle"], rtol=1e-9
+    )
 
 
 def test_killed_adaptation_node_in_real_time_falls_back_and_the_run_ends_cleanly(tmp_path):

@@ -18,7 +18,7 @@ Summary keys (all numbers plain floats, inf/nan written as null):
   ``real_time_factor_excluding_compile`` (null unless ``compile_time_s`` given), ``path_progress``,
   ``path_end_distance_m`` (the payload's last sampled distance to the path's end point; null
   without path or payload), ``time_to_complete_s`` (null unless the path was completed),
-  ``n_vehicles``, ``samples`` (``controller``, ``physics``, ``commands``).
+  ``n_vehicles``, ``samples`` (``controller``, ``physics``, ``commands``: per-vehicle v_c).
 - ``path_error_m``: ``rms``, ``max`` (whole run), ``rms_outside_zones``, ``max_outside_zones``.
 - ``formation_error_m``: ``rms_per_vehicle``, ``max_per_vehicle``, ``rms`` (all vehicles),
   ``rms_outside_zones``.
@@ -413,7 +413,7 @@ class RunMetrics:
         self._rho: list[np.ndarray] = []
         self._avoidance_acts: list[bool] = []
 
-        # Commands: running per-vehicle maxima of the translational |v_c|.
+        # Commands (counted per vehicle): running per-vehicle maxima of the translational |v_c|.
         self._commands = 0
         self._command_t_last = -math.inf
         self._speed_max = np.zeros(self.n_vehicles)
@@ -494,7 +494,7 @@ class RunMetrics:
                 )
             command = np.asarray(v_c, dtype=float).reshape(1, 4)
             rows = slice(vehicle, vehicle + 1)
-        self._commands += 1
+        self._commands += command.shape[0]
         speed = np.sqrt(np.square(command[:, :3]).sum(axis=1))
         if speed.max() > self._speed_max.max():
             self._speed_max_t = float(t_s)
