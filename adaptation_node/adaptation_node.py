@@ -187,7 +187,7 @@ class AdaptationNode(Node):
         self._publish(ns)
 
     def _on_state_realtime(self) -> None:
-        """Real time: every state the simulator sends (500 Hz) is answered at once with the
+        """Real time: every state the simulator sends (one per period) is answered at once with the
         newest v_c, with the fallback for a stale v_c stream."""
         if self.adapter is None or self.state_ns <= self.answered_ns:
             return

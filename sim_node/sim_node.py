@@ -1,6 +1,6 @@
 """sim_node: the physics testbed of a scenario as a ROS 2 node (``nsb_ros.lockstep`` protocol).
 
-Publishes per vehicle ``/uav{i}/state_compact`` (every 2 ms period), ``state_telemetry`` (the
+Publishes per vehicle ``/uav{i}/state_compact`` (every adaptation period), ``state_telemetry`` (the
 same at the controller's periods, for the controller), ``cable_force_reading``
 (at controller ticks and at the scenario's ``record.states_hz``), ``lidar/points`` (every
 scan), ``state`` and ``cable_force`` (``record.viewer_hz``), and /payload/state (with the

@@ -453,6 +453,9 @@ CASES = {
         "record.states_hz",
         "adaptation.rate_hz",
     ),
+    "markers faster than the adaptation": (
+        lambda d: set_in(d, ("record", "markers_hz"), 600), "record.markers_hz", "adaptation.rate_hz"
+    ),
     "lidar faster than the adaptation": (
         lambda d: d.update(lidar={"rate_hz": 1000}), "lidar.rate_hz", "adaptation.rate_hz"
     ),
