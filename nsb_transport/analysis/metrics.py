@@ -416,7 +416,7 @@ class RunMetrics:
         # Commands (counted per vehicle): running per-vehicle maxima of the translational |v_c|.
         self._commands = 0
         self._command_t_last = -math.inf
-        self._speed_max = np.zeros(self.n_vehicles)
+        self._speed_max = [0.0] * self.n_vehicles
         self._speed_max_t = math.nan
 
         # Physics-rate running extremes and contact states; the cable-force norms are kept for
@@ -485,20 +485,21 @@ class RunMetrics:
                     f"RunMetrics.on_command: t_s must increase, got {t_s} after {self._command_t_last}"
                 )
             self._command_t_last = float(t_s)
-            command = np.asarray(v_c, dtype=float).reshape(self.n_vehicles, 4)
-            rows = slice(None)
+            rows, first = np.asarray(v_c, dtype=float).reshape(self.n_vehicles, 4).tolist(), 0
+        elif 0 <= vehicle < self.n_vehicles:
+            rows, first = [np.asarray(v_c, dtype=float).reshape(4).tolist()], vehicle
         else:
-            if not 0 <= vehicle < self.n_vehicles:
-                raise ValueError(
-                    f"RunMetrics.on_command: vehicle must be in 0..{self.n_vehicles - 1}, got {vehicle}"
-                )
-            command = np.asarray(v_c, dtype=float).reshape(1, 4)
-            rows = slice(vehicle, vehicle + 1)
-        self._commands += command.shape[0]
-        speed = np.sqrt(np.square(command[:, :3]).sum(axis=1))
-        if speed.max() > self._speed_max.max():
-            self._speed_max_t = float(t_s)
-        self._speed_max[rows] = np.maximum(self._speed_max[rows], speed)
+            raise ValueError(
+                f"RunMetrics.on_command: vehicle must be in 0..{self.n_vehicles - 1}, got {vehicle}"
+            )
+        self._commands += len(rows)
+        # Plain floats: a few vehicles per controller tick cost less than numpy calls.
+        for i, (x, y, z, _) in enumerate(rows, first):
+            speed = math.sqrt(x * x + y * y + z * z)
+            if speed > self._speed_max[i]:
+                if speed > max(self._speed_max):
+                    self._speed_max_t = float(t_s)
+                self._speed_max[i] = speed
 
     def warm_up(self) -> None:
         """Compile (or load from numba's cache) the kernels without recording anything."""
@@ -745,7 +746,7 @@ class RunMetrics:
             checks["cable_force_oscillation"] = _not_applicable(
                 th.cable_force_oscillation_max_n, no_steady if not steady.any() else oscillation_none
             )
-        speed_max = float(self._speed_max.max()) if self._commands else math.nan
+        speed_max = max(self._speed_max) if self._commands else math.nan
         if speed_limit is None:
             checks["command_speed_within_limit"] = _not_applicable(
                 None, "the controller has no speed limit (ControllerParams.speed_limit_m_s)"
