@@ -1,5 +1,6 @@
 """Null-space composition (12)-(15) and the controller built on it."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -24,19 +25,31 @@ def _random_active_jacobian(rng, n):
 
 
 @pytest.mark.parametrize("n", [2, 3, 4, 5, 6])
-def test_task1_jacobian_annihilates_its_null_space_projector(n):
+def test_task1_jacobian_annihilates_its_exact_null_space_projector(n):
     rng = np.random.default_rng(n)
     for _ in range(10):
         j1 = _random_active_jacobian(rng, n)
-        pinv = nullspace.pseudo_inverse(j1, PARAMS.singular_value_min)
+        pinv = nullspace.pseudo_inverse(j1, 0.0)
         projector = nullspace.null_space_projector(j1, pinv)
         assert np.allclose(projector @ projector, projector, atol=1e-10)
-        sigma = np.linalg.svd(j1, compute_uv=False) if j1.size else np.zeros(0)
-        if np.all((sigma >= PARAMS.singular_value_min) | (sigma < 1e-12)):
-            assert np.allclose(j1 @ projector, 0.0, atol=1e-10)
-        else:
-            # directions with 0 < sigma < singular_value_min are treated as singular
-            assert np.linalg.norm(j1 @ projector, 2) <= PARAMS.singular_value_min
+        assert np.allclose(j1 @ projector, 0.0, atol=1e-10)
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 5, 6])
+def test_damped_pseudo_inverse_is_bounded_and_close_where_well_conditioned(n):
+    rng = np.random.default_rng(100 + n)
+    damping = PARAMS.pinv_damping
+    for _ in range(10):
+        j1 = _random_active_jacobian(rng, n)
+        if j1.shape[0] == 0:
+            continue
+        damped = nullspace.pseudo_inverse(j1, damping)
+        assert np.linalg.norm(damped, 2) <= 1.0 / (2.0 * damping) + 1e-12
+        sigma = np.linalg.svd(j1, compute_uv=False)
+        if sigma.min() >= 1.0:
+            # lambda^2 / (sigma^2 + lambda^2) <= 4 % of the task lost (ControllerParams.pinv_damping)
+            residual = np.linalg.norm(j1 @ damped - np.eye(j1.shape[0]), 2)
+            assert residual <= damping**2 / (sigma.min() ** 2 + damping**2) + 1e-12
 
 
 def test_empty_task1_leaves_task2_untouched():
@@ -66,10 +79,10 @@ def test_active_distance_rates_equal_k_d_times_error_whatever_task2_asks(n):
     checked = 0
     for _ in range(10):
         j1 = _random_active_jacobian(rng, n)
-        if j1.shape[0] == 0 or np.linalg.svd(j1, compute_uv=False).min() < PARAMS.singular_value_min:
+        if j1.shape[0] == 0 or np.linalg.svd(j1, compute_uv=False).min() < 0.05:
             continue  # infeasible (dependent rows): least squares, tested for finiteness below
-        pinv = nullspace.pseudo_inverse(j1, PARAMS.singular_value_min)
-        d_tilde = -rng.uniform(0.0, 2.0, size=j1.shape[0])
+        pinv = nullspace.pseudo_inverse(j1, 0.0)
+        d_tilde = rng.uniform(0.0, 2.0, size=j1.shape[0])
         v1 = nullspace.task1_velocity(pinv, 1.7, d_tilde)
         for _ in range(3):
             v2 = rng.normal(scale=5.0, size=4 * n)
@@ -120,7 +133,8 @@ def test_controller_without_active_pairs_meets_each_task2_demand(n):
 
 @pytest.mark.parametrize("n", [2, 3, 4, 6])
 def test_controller_with_close_pairs_achieves_the_distance_rates(n):
-    controller = _controller(n)
+    exact = dataclasses.replace(PARAMS, pinv_damping=0.0, speed_limit_m_s=1e3, yaw_rate_limit_rad_s=1e3)
+    controller = _controller(n, params=exact)
     rng = np.random.default_rng(40 + n)
     checked = 0
     for _ in range(8):
@@ -140,12 +154,12 @@ def test_controller_with_close_pairs_achieves_the_distance_rates(n):
         assert len(active) > 0
         q = tasks.configuration(pos, np.zeros(n))
         j1 = tasks.distance_jacobian(q, active)
-        if np.linalg.svd(j1, compute_uv=False).min() < PARAMS.singular_value_min:
+        if np.linalg.svd(j1, compute_uv=False).min() < 0.05:
             continue
         pairs = tasks.vehicle_pairs(n)
         lookup = {tuple(pair): k for k, pair in enumerate(pairs)}
         d_tilde = np.array([status.distance_error_m[lookup[tuple(pair)]] for pair in active])
-        assert np.all(d_tilde < 0.0)
+        assert np.all(d_tilde > 0.0)  # desired minus actual: the pair is pushed apart
         assert np.allclose(j1 @ v_c.ravel(), PARAMS.distance_gain_1_s * d_tilde, atol=1e-9)
         checked += 1
     assert checked >= 2
@@ -175,9 +189,7 @@ def test_rank_deficient_task1_gives_finite_moderate_commands(xy):
     )
     assert np.all(np.isfinite(v_c))
     assert len(status.active_pairs) > 0
-    # 1 / singular_value_min bounds the task-1 amplification
-    bound = PARAMS.distance_gain_1_s * PARAMS.distance_min_m * 6 / PARAMS.singular_value_min + 10.0
-    assert np.max(np.abs(v_c)) < bound
+    assert np.max(np.linalg.norm(v_c[:, :3], axis=1)) <= PARAMS.speed_limit_m_s + 1e-9
 
 
 def test_kinematic_closed_loop_on_the_figure_eight():

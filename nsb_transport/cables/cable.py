@@ -132,6 +132,35 @@ def _sagged_chain(anchor: np.ndarray, payload: np.ndarray, cable: CableParams) -
     return straight + sag * shape[:, None] * down
 
 
+def straight_cable_payload(
+    anchor_pos_enu: np.ndarray,
+    cable: CableParams = TABLE_I_CABLE,
+    payload: PayloadParams = TABLE_I_PAYLOAD,
+    env: AirGroundParams = TABLE_I_AIR_GROUND,
+    payload_ext_n: np.ndarray | None = None,
+) -> np.ndarray:
+    """Payload position (3,) [m, ENU] hanging from anchors (n, 3) [m] on straight massless
+    springs of the cables' axial stiffness k / (M + 1), each cable's half mass lumped at the
+    payload, tension only; ``payload_ext_n`` (3,) [N] an extra steady load on the payload."""
+    anchors = _anchors(anchor_pos_enu)
+    n = anchors.shape[0]
+    k_cable = cable.spring_rate_n_m / (cable.n_masses + 1)
+    weight = np.array([0.0, 0.0, -(payload.mass_kg + 0.5 * n * cable.mass_kg) * env.gravity_m_s2])
+    if payload_ext_n is not None:
+        weight = weight + payload_ext_n
+
+    def reduced_energy(q: np.ndarray) -> tuple[float, np.ndarray]:
+        d = q - anchors
+        dist = np.linalg.norm(d, axis=1)
+        stretch = np.maximum(dist - cable.length_m, 0.0)
+        value = 0.5 * k_cable * np.sum(stretch**2) - weight @ q
+        grad = k_cable * np.sum((stretch / dist)[:, None] * d, axis=0) - weight
+        return value, grad
+
+    guess = anchors.mean(axis=0) - np.array([0.0, 0.0, cable.length_m + 0.1])
+    return scipy.optimize.minimize(reduced_energy, guess, jac=True, method="BFGS", options={"gtol": 1e-10}).x
+
+
 def hanging_equilibrium(
     anchor_pos_enu: np.ndarray,
     cable: CableParams = TABLE_I_CABLE,
@@ -169,23 +198,8 @@ def hanging_equilibrium(
     payload_ext = kp.payload_drag_n_s2_m2 * np.linalg.norm(wind) * wind + air_friction
     payload_ext = payload_ext + 0.5 * n * link_drag
 
-    # Initial guess: each cable a straight massless spring (k / (M + 1)), half its mass lumped
-    # at the payload, tension only; then straight (or sagging) chains to that payload position.
-    k_cable = k / (m_count + 1)
-    weight = np.array([0.0, 0.0, -(payload.mass_kg + 0.5 * n * cable.mass_kg) * g]) + payload_ext
-
-    def reduced_energy(q: np.ndarray) -> tuple[float, np.ndarray]:
-        d = q - anchors
-        dist = np.linalg.norm(d, axis=1)
-        stretch = np.maximum(dist - cable.length_m, 0.0)
-        value = 0.5 * k_cable * np.sum(stretch**2) - weight @ q
-        grad = k_cable * np.sum((stretch / dist)[:, None] * d, axis=0) - weight
-        return value, grad
-
-    guess = anchors.mean(axis=0) - np.array([0.0, 0.0, cable.length_m + 0.1])
-    payload0 = scipy.optimize.minimize(
-        reduced_energy, guess, jac=True, method="BFGS", options={"gtol": 1e-10}
-    ).x
+    # Initial guess: straight (or sagging) chains to the straight-spring payload position.
+    payload0 = straight_cable_payload(anchors, cable, payload, env, payload_ext)
     x = np.concatenate([np.vstack([_sagged_chain(a, payload0, cable) for a in anchors]).ravel(), payload0])
 
     def residual(x_vec: np.ndarray):

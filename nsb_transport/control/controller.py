@@ -13,7 +13,7 @@ import numpy as np
 
 from nsb_transport.control import avoidance, nullspace, objectives, tasks
 from nsb_transport.control import controller_kernel as ck
-from nsb_transport.control.controller_params import ControllerParams
+from nsb_transport.control.controller_params import TABLE_I_CABLE_STIFFNESS_N_M, ControllerParams
 from nsb_transport.control.objectives import Formation, LoadShares
 from nsb_transport.paths.paths import Path, PathArrays
 from nsb_transport.paths.tracker import ClosestPointTracker
@@ -49,9 +49,9 @@ class ControllerStatus:
     pair_distance_m: np.ndarray
     """d_ij (n(n-1)/2,) [m] for all pairs i < j (order of ``tasks.vehicle_pairs``)."""
     distance_error_m: np.ndarray
-    """d~_ij (n(n-1)/2,) [m] of (15): d_ij - d_min when active, else 0."""
+    """d~_ij (n(n-1)/2,) [m] of (15): d_min + band - d_ij when active, else 0."""
     active_pairs: np.ndarray
-    """(k, 2) int: pairs closer than d_min (rows of J_1)."""
+    """(k, 2) int: pairs closer than d_min + band (rows of J_1, ``distance_band_m``)."""
     load_shares: np.ndarray
     """rho (n,) in force at t."""
     filtered_force_n: np.ndarray
@@ -64,6 +64,14 @@ class ControllerStatus:
     """varsigma_i (n, 3) as held from the scans (``force_hold_s``), ENU axes; 0 without obstacle."""
     flexed: np.ndarray
     """(n,) bool: vehicles whose formation offset (11) modified."""
+
+
+def share_integral_weight(params: ControllerParams) -> float:
+    """b / a [1/s]: the share integral's weight beside the share error in the scheduled (7)
+    (0 for ``load_law: paper``)."""
+    if params.load_law == "paper":
+        return 0.0
+    return params.share_integral_gain_1_s2 / params.share_loop_gain_1_s
 
 
 def kernel_constants(params: ControllerParams, tracker: ClosestPointTracker) -> np.ndarray:
@@ -82,12 +90,12 @@ def kernel_constants(params: ControllerParams, tracker: ClosestPointTracker) -> 
     k[ck.K_FORMATION_GAIN] = p.formation_gain_m_s
     k[ck.K_FORMATION_GAIN_2] = p.formation_gain_2_1_m
     k[ck.K_ALTITUDE_GAIN] = p.altitude_gain_m
-    k[ck.K_FORCE_GAIN_1] = p.force_gain_1_n
+    k[ck.K_DISTANCE_BAND] = p.distance_band_m
     k[ck.K_HEADING_GAIN] = p.heading_gain_rad_s
     k[ck.K_HEADING_GAIN_2] = p.heading_gain_2_1_rad
     k[ck.K_DISTANCE_MIN] = p.distance_min_m
     k[ck.K_DISTANCE_GAIN] = p.distance_gain_1_s
-    k[ck.K_SINGULAR_MIN] = p.singular_value_min
+    k[ck.K_DAMPING] = p.pinv_damping
     k[ck.K_COINCIDENT] = p.coincident_distance_m
     k[ck.K_RANGE_MIN] = p.lidar_range_min_m
     k[ck.K_RANGE_MAX] = p.lidar_range_max_m
@@ -104,12 +112,19 @@ def kernel_constants(params: ControllerParams, tracker: ClosestPointTracker) -> 
     k[ck.K_TRACKER_STEP] = tracker.step_m
     k[ck.K_TRACKER_ITERATIONS] = tracker.iterations
     k[ck.K_TRACKER_TOLERANCE] = tracker.tolerance_m
+    k[ck.K_SPEED_LIMIT] = p.speed_limit_m_s
+    k[ck.K_YAW_RATE_LIMIT] = p.yaw_rate_limit_rad_s
+    k[ck.K_SHARE_INTEGRAL] = share_integral_weight(p)
     return k
 
 
 class NsbController:
     """v_c = v_c^(1) + (I - J_1^+ J_1) v_c^(2) (13) with task 1 the inter-vehicle distances (15) and
-    task 2 formation + payload path + headings (14).
+    task 2 formation + payload path + headings (14), saturated (``speed_limit_m_s``).
+
+    ``load_stiffness_n_m`` (n,) [N/m]: S_i of the scheduled (7) (``ControllerParams.load_law``),
+    from the composition (``cables.load_stiffness``); ``params.load_stiffness_n_m`` > 0
+    overrides it, and without either the straight Table I cable's (1 - 1/n) k / (M + 1) is used.
 
     ``kernel`` True runs each update in ``controller_kernel``; False in the plain numpy form
     (tasks, objectives, nullspace, avoidance), kept as its reference. Both give the same numbers.
@@ -123,6 +138,7 @@ class NsbController:
         formation: Formation,
         rho: LoadShares,
         kernel: bool = True,
+        load_stiffness_n_m: np.ndarray | None = None,
     ) -> None:
         if n_vehicles < 2:
             raise ValueError(f"NsbController: n_vehicles must be >= 2, got {n_vehicles}")
@@ -140,13 +156,32 @@ class NsbController:
         self.formation = formation
         self.rho = rho
         self._pairs = tasks.vehicle_pairs(n_vehicles)
+        if params.load_stiffness_n_m > 0.0:
+            stiffness = np.full(n_vehicles, params.load_stiffness_n_m)
+        elif load_stiffness_n_m is not None:
+            stiffness = np.asarray(load_stiffness_n_m, dtype=float).reshape(n_vehicles)
+            if not np.all(np.isfinite(stiffness) & (stiffness > 0.0)):
+                raise ValueError(f"NsbController: load_stiffness_n_m must be > 0, got {stiffness}")
+        else:
+            stiffness = np.full(n_vehicles, (1.0 - 1.0 / n_vehicles) * TABLE_I_CABLE_STIFFNESS_N_M)
+        self.load_stiffness_n_m = stiffness
+        # Bound of the share integral: its term alone saturates the tanh of (7).
+        weight = share_integral_weight(params)
+        gain = params.formation_gain_m_s * params.formation_gain_2_1_m * params.altitude_gain_m
+        self._share_limit_n_s = (
+            gain * stiffness / (params.share_loop_gain_1_s * weight) if weight > 0.0 else np.zeros(n_vehicles)
+        )
+        self._share_memory = np.full(n_vehicles + 1, np.nan)  # integrals [N s], last update time [s]
+        self._share_memory[:n_vehicles] = 0.0
         if formation.constant:
             offsets = formation.offsets_m(0.0)
             closest = np.min(np.linalg.norm(offsets[self._pairs[:, 0]] - offsets[self._pairs[:, 1]], axis=1))
-            if closest < params.distance_min_m:
+            # Task 1 acts up to d_min + band: a formation inside it would fight task 1.
+            if closest < params.distance_min_m + params.distance_band_m:
                 raise ValueError(
                     f"NsbController: formation has vehicles {closest:.3g} m apart, closer than "
-                    f"distance_min_m = {params.distance_min_m} (task 1 would fight the formation)"
+                    f"distance_min_m + distance_band_m = {params.distance_min_m + params.distance_band_m}"
+                    " (task 1 would fight the formation)"
                 )
         # J_2 is constant (III-A, B, D): its pseudo-inverse is computed once.
         self._j2_pinv = np.linalg.pinv(tasks.task2_jacobian(n_vehicles))
@@ -176,6 +211,19 @@ class NsbController:
             self._force_hold = avoidance.ForceHold(n_vehicles, ck.HOLD_SIZE, params.force_hold_s)
             self._path_gain = np.asarray(params.path_gain_m_s)
             self._path_gain_2 = np.asarray(params.path_gain_2_1_m)
+
+    def _force_gains(self, rho: np.ndarray) -> np.ndarray:
+        """k_w,2 of (7) per vehicle at shares ``rho`` (n,) [1/N] (``ControllerParams.load_law``)."""
+        p = self.params
+        return objectives.share_force_gains(
+            rho,
+            p.load_law,
+            p.force_gain_1_n,
+            p.share_loop_gain_1_s,
+            p.altitude_gain_m,
+            p.formation_gain_m_s * p.formation_gain_2_1_m,
+            self.load_stiffness_n_m,
+        )
 
     def _ingest_scans(self, t_s: float, scans: Sequence[Scan | None] | None, yaw_rad: np.ndarray) -> None:
         """Fictitious forces (9) of the new scans, offered to the hold (``force_hold_s``)."""
@@ -297,6 +345,9 @@ class NsbController:
             np.ascontiguousarray(payload_vel, dtype=float).reshape(3),
             np.ascontiguousarray(cable_force_norm_n, dtype=float).reshape(n),
             rho,
+            self._force_gains(rho),
+            self._share_limit_n_s,
+            self._share_memory,
             offsets,
             rates,
             mode,
@@ -409,8 +460,19 @@ class NsbController:
         offsets, flexed = avoidance.formation_flex(
             self.formation.offsets_m(t_s), force_world, relative[:, :2], p.flex_gain_m
         )
+        memory = self._share_memory
+        dt_s = t_s - memory[n] if not np.isnan(memory[n]) else 0.0
+        memory[n] = t_s
+        memory[:n] = np.clip(
+            memory[:n] + (force - rho * force.sum()) * dt_s, -self._share_limit_n_s, self._share_limit_n_s
+        )
         altitude = objectives.desired_relative_altitudes(
-            relative[:, 2], force, rho, p.altitude_gain_m, p.force_gain_1_n
+            relative[:, 2],
+            force,
+            rho,
+            p.altitude_gain_m,
+            self._force_gains(rho),
+            share_integral_weight(p) * memory[:n],
         )
         relative_ref = np.column_stack((offsets, altitude))
         relative_rate_ref = np.column_stack((self.formation.rates_m_s(t_s), np.zeros(n)))
@@ -427,18 +489,23 @@ class NsbController:
         demand = np.concatenate((relative_demand.ravel(), payload_demand, heading_demand))
         v_task2 = nullspace.task2_velocity(self._j2_pinv, demand)
 
-        # Task 1 (15): only the pairs closer than d_min.
+        # Task 1 (15): error d_min + band - d (desired minus actual; the printed d - d_min
+        # attracts), rows of the pairs within the band weighted by their smooth activation.
         distance = tasks.xy_distances(q, self._pairs)
-        active = distance < p.distance_min_m
+        band_edge = p.distance_min_m + p.distance_band_m
+        active = distance < band_edge
         active_pairs = self._pairs[active]
-        distance_error = np.where(active, distance - p.distance_min_m, 0.0)
+        distance_error = np.where(active, band_edge - distance, 0.0)
         if active_pairs.shape[0] == 0:
             v_c = v_task2.reshape(n, 4)  # J1 empty: its null space is everything (13)
         else:
-            jacobian1 = tasks.distance_jacobian(q, active_pairs, p.coincident_distance_m)
-            jacobian1_pinv = nullspace.pseudo_inverse(jacobian1, p.singular_value_min)
-            v_task1 = nullspace.task1_velocity(jacobian1_pinv, p.distance_gain_1_s, distance_error[active])
+            weight = tasks.task1_activation(distance[active], p.distance_min_m, p.distance_band_m)
+            jacobian1 = weight[:, None] * tasks.distance_jacobian(q, active_pairs, p.coincident_distance_m)
+            jacobian1_pinv = nullspace.pseudo_inverse(jacobian1, p.pinv_damping)
+            task1_error = weight * distance_error[active]
+            v_task1 = nullspace.task1_velocity(jacobian1_pinv, p.distance_gain_1_s, task1_error)
             v_c = nullspace.compose(v_task1, jacobian1, jacobian1_pinv, v_task2).reshape(n, 4)
+        v_c = nullspace.saturate(v_c, p.speed_limit_m_s, p.yaw_rate_limit_rad_s)
 
         total_force = force.sum()
         status = ControllerStatus(

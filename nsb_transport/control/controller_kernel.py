@@ -20,14 +20,18 @@ from nsb_transport.paths.paths import PATH_HELIX, PATH_LINE, PV_CLOSED, PV_DATA,
 K_SPEED_MAX, K_SPEED_GAIN_1, K_SPEED_GAIN_2 = 0, 1, 2
 K_PATH_GAIN, K_PATH_GAIN_2 = 3, 6  # 3 each
 K_SWING, K_END_SLOWDOWN, K_HEADING_STEP = 9, 10, 11
-K_FORMATION_GAIN, K_FORMATION_GAIN_2, K_ALTITUDE_GAIN, K_FORCE_GAIN_1 = 12, 13, 14, 15
+K_FORMATION_GAIN, K_FORMATION_GAIN_2, K_ALTITUDE_GAIN, K_DISTANCE_BAND = 12, 13, 14, 15
 K_HEADING_GAIN, K_HEADING_GAIN_2 = 16, 17
-K_DISTANCE_MIN, K_DISTANCE_GAIN, K_SINGULAR_MIN, K_COINCIDENT = 18, 19, 20, 21
+K_DISTANCE_MIN, K_DISTANCE_GAIN, K_DAMPING, K_COINCIDENT = 18, 19, 20, 21
 K_RANGE_MIN, K_RANGE_MAX, K_GAIN_LON, K_GAIN_LAT, K_GAIN_VER = 22, 23, 24, 25, 26
 K_OFFSET_GAIN, K_OFFSET_FORCE_GAIN = 27, 30  # 3 each
 K_HOLD, K_FLEX, K_REDUCTION_MAX, K_REDUCTION_SCALE = 33, 34, 35, 36
 K_TRACKER_WINDOW, K_TRACKER_STEP, K_TRACKER_ITERATIONS, K_TRACKER_TOLERANCE = 37, 38, 39, 40
-CONSTANTS_SIZE = 41
+K_SPEED_LIMIT, K_YAW_RATE_LIMIT, K_SHARE_INTEGRAL = 41, 42, 43
+CONSTANTS_SIZE = 44
+
+# Singular values below this fraction of the largest are rank deficiency, not small gains.
+RANK_TOLERANCE = 1e-12
 
 # Held fictitious forces per vehicle (HOLD_SIZE columns): varsigma_i (ENU, 3), varsigma_i without
 # F_lon (ENU, 3), F_lon.
@@ -261,18 +265,42 @@ def _wrap(angle_rad: float) -> float:
 
 
 @njit(cache=True)
-def _pseudo_inverse(jacobian: np.ndarray, singular_value_min: float) -> np.ndarray:
-    """``nullspace.pseudo_inverse`` (12): SVD with singular values below the floor dropped."""
+def _pseudo_inverse(jacobian: np.ndarray, damping: float) -> np.ndarray:
+    """``nullspace.pseudo_inverse`` (12): damped least squares, sigma / (sigma^2 + lambda^2)."""
     u, sigma, vt = np.linalg.svd(jacobian, full_matrices=False)
     rows, cols = jacobian.shape
     pinv = np.zeros((cols, rows))
+    floor = RANK_TOLERANCE * sigma[0] if sigma.shape[0] > 0 else 0.0
     for m in range(sigma.shape[0]):
-        if sigma[m] >= singular_value_min:
-            inverse = 1.0 / sigma[m]
+        if sigma[m] > floor:
+            inverse = sigma[m] / (sigma[m] * sigma[m] + damping * damping)
             for c in range(cols):
                 for r in range(rows):
                     pinv[c, r] += vt[m, c] * inverse * u[r, m]
     return pinv
+
+
+@njit(cache=True)
+def _activation(distance_m: float, distance_min_m: float, band_m: float) -> float:
+    """Weight of a pair's task-1 row (``tasks.task1_activation``): 1 at and below d_min, 0 from
+    d_min + band, a C1 smooth step between."""
+    u = min(max((distance_min_m + band_m - distance_m) / band_m, 0.0), 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
+@njit(cache=True)
+def _saturate(v_c: np.ndarray, speed_limit_m_s: float, yaw_rate_limit_rad_s: float) -> None:
+    """``nullspace.saturate`` in place: the fleet's v_c scaled so no vehicle exceeds the speed
+    limit (directions kept), each psi-dot clipped."""
+    n = v_c.shape[0]
+    fastest = 0.0
+    for i in range(n):
+        fastest = max(fastest, math.sqrt(v_c[i, 0] ** 2 + v_c[i, 1] ** 2 + v_c[i, 2] ** 2))
+    scale = speed_limit_m_s / fastest if fastest > speed_limit_m_s else 1.0
+    for i in range(n):
+        for a in range(3):
+            v_c[i, a] *= scale
+        v_c[i, 3] = min(max(v_c[i, 3], -yaw_rate_limit_rad_s), yaw_rate_limit_rad_s)
 
 
 @njit(cache=True)
@@ -285,6 +313,9 @@ def update(
     payload_vel: np.ndarray,
     cable_force_n: np.ndarray,
     rho: np.ndarray,
+    force_gain_n: np.ndarray,
+    share_limit_n_s: np.ndarray,
+    share_memory: np.ndarray,
     offsets_m: np.ndarray,
     offset_rates_m_s: np.ndarray,
     mode: int,
@@ -312,11 +343,13 @@ def update(
     """One controller step (``NsbController.update`` after the scans are ingested).
 
     Inputs as there ((n, 3) positions [m], velocities [m/s], (n,) headings [rad], payload (3,)
-    [m] and (3,) [m/s], cable force norms (n,) [N]), rho (n,), formation offsets and their rates
+    [m] and (3,) [m/s], cable force norms (n,) [N]), rho (n,), k_w,2 of (7) per vehicle (n,)
+    [1/N], the bound of each share integral (n,) [N s] and the integrals with the last update's
+    time (n + 1,) [N s, s] (in place, ``NsbController``), formation offsets and their rates
     (n, 2) [m], [m/s] at t. ``mode`` TRACK: s from the tracker in the window around ``s_m``;
     GIVEN: ``s_m`` and ``given_pos``, ``given_tan`` (3, 3) at [s, s - ds, s + ds]. Updates the
-    force filter (``filter_*``) in place; writes v_c (n, 4), ``result``, varsigma_i (n, 3) and
-    the flex / active-pair masks.
+    force filter (``filter_*``) in place; writes v_c (n, 4) (saturated), ``result``, varsigma_i
+    (n, 3) and the flex / active-pair masks.
     """
     n = pos.shape[0]
     n_pairs = pairs.shape[0]
@@ -357,6 +390,13 @@ def update(
     for i in range(n):
         force[i] = filter_sum[i] / filter_counters[0]
         force_total += force[i]
+    # Integral of the share errors f_i - rho_i sum f [N s] of the scheduled (7), bounded.
+    last_s = share_memory[n]
+    dt_s = t_s - last_s if last_s == last_s else 0.0  # NaN before the first update
+    share_memory[n] = t_s
+    for i in range(n):
+        value = share_memory[i] + (force[i] - rho[i] * force_total) * dt_s
+        share_memory[i] = min(max(value, -share_limit_n_s[i]), share_limit_n_s[i])
 
     # Held fictitious forces (9) at t.
     hold_s = k[K_HOLD]
@@ -419,8 +459,8 @@ def update(
         inward = 1.0 if flexed[i] else 0.0
         error_x = offsets_m[i, 0] + k[K_FLEX] * fx * inward - relative[i, 0]
         error_y = offsets_m[i, 1] + k[K_FLEX] * fy * inward - relative[i, 1]
-        excess_n = force[i] / rho[i] - force_total
-        altitude = relative[i, 2] - k[K_ALTITUDE_GAIN] * math.tanh(k[K_FORCE_GAIN_1] * excess_n)
+        excess_n = (force[i] - rho[i] * force_total + k[K_SHARE_INTEGRAL] * share_memory[i]) / rho[i]
+        altitude = relative[i, 2] - k[K_ALTITUDE_GAIN] * math.tanh(force_gain_n[i] * excess_n)
         error_z = altitude - relative[i, 2]
         demand[3 * i] = offset_rates_m_s[i, 0] + gain * math.tanh(gain_2 * error_x)
         demand[3 * i + 1] = offset_rates_m_s[i, 1] + gain * math.tanh(gain_2 * error_y)
@@ -441,22 +481,26 @@ def update(
             total += j2_pinv[r, c] * demand[c]
         v_task2[r] = total
 
-    # Task 1 (15): only the pairs closer than d_min.
+    # Task 1 (15), error d_min + band - d (desired minus actual: the printed d - d_min attracts),
+    # rows of the pairs closer than d_min + band, each weighted by its smooth activation.
     r_dist, r_derr = r_pair_distance(n), r_distance_error(n)
+    d_min, band = k[K_DISTANCE_MIN], k[K_DISTANCE_BAND]
+    weight = np.zeros(n_pairs)
     n_active = 0
     for p in range(n_pairs):
         i, j = pairs[p, 0], pairs[p, 1]
         dx, dy = pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1]
         distance = math.sqrt(dx * dx + dy * dy)
         result[r_dist + p] = distance
-        active[p] = distance < k[K_DISTANCE_MIN]
-        result[r_derr + p] = distance - k[K_DISTANCE_MIN] if active[p] else 0.0
-        n_active += 1 if active[p] else 0
-    if n_active == 0:
-        for r in range(4 * n):  # J1 empty: its null space is everything (13)
-            v_c[r // 4, r % 4] = v_task2[r]
-    else:
-        # J_d of (4)-(5) for the active pairs; x direction where the pair coincides.
+        active[p] = distance < d_min + band
+        result[r_derr + p] = d_min + band - distance if active[p] else 0.0
+        if active[p]:
+            weight[p] = _activation(distance, d_min, band)
+            n_active += 1
+    for r in range(4 * n):
+        v_c[r // 4, r % 4] = v_task2[r]
+    if n_active > 0:
+        # W J_d of (4)-(5) for the active pairs; x direction where the pair coincides.
         jacobian1 = np.zeros((n_active, 4 * n))
         error1 = np.empty(n_active)
         row = 0
@@ -470,13 +514,14 @@ def update(
                 ux, uy = 1.0, 0.0
             else:
                 ux, uy = dx / distance, dy / distance
-            jacobian1[row, 4 * i] = ux
-            jacobian1[row, 4 * i + 1] = uy
-            jacobian1[row, 4 * j] = -ux
-            jacobian1[row, 4 * j + 1] = -uy
-            error1[row] = k[K_DISTANCE_GAIN] * result[r_derr + p]
+            w = weight[p]
+            jacobian1[row, 4 * i] = w * ux
+            jacobian1[row, 4 * i + 1] = w * uy
+            jacobian1[row, 4 * j] = -w * ux
+            jacobian1[row, 4 * j + 1] = -w * uy
+            error1[row] = w * k[K_DISTANCE_GAIN] * result[r_derr + p]
             row += 1
-        jacobian1_pinv = _pseudo_inverse(jacobian1, k[K_SINGULAR_MIN])
+        jacobian1_pinv = _pseudo_inverse(jacobian1, k[K_DAMPING])
         # v_c = J_1^+ K_d d~ + (I - J_1^+ J_1) v_c^(2) (13), (15).
         task1_rate = np.zeros(n_active)
         for r in range(n_active):
@@ -489,6 +534,7 @@ def update(
                 v1 += jacobian1_pinv[c, r] * error1[r]
                 correction += jacobian1_pinv[c, r] * task1_rate[r]
             v_c[c // 4, c % 4] = v1 + v_task2[c] - correction
+    _saturate(v_c, k[K_SPEED_LIMIT], k[K_YAW_RATE_LIMIT])
 
     r_force, r_shares = r_filtered_force(n), r_measured_shares(n)
     for i in range(n):

@@ -12,6 +12,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+LOAD_LAWS = ("scheduled", "paper")
+"""Forms of the load-distribution law (7), see ``ControllerParams.load_law``."""
+TABLE_I_CABLE_STIFFNESS_N_M = 10000.0 / 40.0
+"""Axial stiffness of a Table I cable [N/m]: 40 links of 10000 N/m in series."""
+
 
 @dataclass(frozen=True)
 class ControllerParams:
@@ -56,16 +61,48 @@ class ControllerParams:
     """K_r,2 [1/m] (14)."""
     altitude_gain_m: float = 0.2
     """k_w,1 [m] (7): largest altitude correction per update."""
+    load_law: str = "scheduled"
+    """Form of the load-distribution law (7): "scheduled" (default) or "paper". "paper" is (7) as
+    printed with the fixed k_w,2 of ``force_gain_1_n``: its small-signal loop gain
+    K_r1 K_r2 k_w1 k_w2 (dF_i/dz_i) / rho_i grows with the load path's stiffness and with 1/rho_i,
+    and small shares or stiff loads drive it into a limit cycle of the cable forces (issue 9:
+    6.7 N peak to peak at 1.75 Hz for five vehicles at rho = 0.15). "scheduled" schedules k_w,2
+    per vehicle as k_w2,i = a rho_i / (K_r1 K_r2 k_w1 S_i), a = ``share_loop_gain_1_s`` and S_i the
+    estimate of dF_i/dz_i (``load_stiffness_n_m``): the argument of (7) becomes
+    a (f_i - rho_i sum f) / (K_r1 K_r2 k_w1 S_i), so the altitude demand is a times the height
+    change that would remove the share error, and the loop gain is a (1 - rho_i) <= a whatever
+    the fleet, shares, payload and cables."""
+    share_loop_gain_1_s: float = 1.0
+    """a [1/s] of the scheduled (7) (``load_law``): the share loop's crossover. What limits it is
+    not S_i any more but the payload's bounce and swing modes on the cables (1.2-1.8 Hz, lightly
+    damped), which the loop drives into a limit cycle when a is too close to them. Measured in
+    hover with the shares changed to max/min 1.5-2 (band 0.5-5 Hz peak to peak over 30 s):
+    2 vehicles / 6 kg / 4 m cables (S_i 28 N/m, the softest, lowest modes) 0.004 N at a = 1,
+    limit cycles of 13 N from a = 1.5 with the integral; 3 / 8 kg / 4 m: 0.03 N at 1.5, 10 N at
+    2; 5 / 7 kg / 7 m (S_i 118 N/m): 0.003 N at 1.5 and 3; 8 / 10 kg / 5 m (S_i 104 N/m): 0.3-0.5
+    N at 0.1-3 (a mode the law does not drive). a = 1 is the largest value with margin for every
+    fleet: a gain margin of ~1.5-2 on the worst case (two vehicles), a share error back to 1/e
+    in ~1 s. It is slower than (7) as printed on the paper's scenario (7.6 pp instead of 4.4 pp
+    in its windy lobe, where that law's fixed gain happens to give ~3 1/s)."""
+    share_integral_gain_1_s2: float = 0.5
+    """b [1/s^2] of the scheduled (7): the altitude rate is a e_i + b int e_i dt with e_i the share
+    error in metres, (f_i - rho_i sum f) / S_i; the integral is bounded where its term alone
+    saturates (7)'s tanh. It rejects the slow share disturbances (centripetal and wind loads in
+    the turns) that a proportional loop, kept well below the payload's bounce mode, cannot: its
+    zero at b / a = 0.5 rad/s costs ~27 deg of phase at the crossover a."""
     force_gain_1_n: float = 0.06
-    """k_w,2 [1/N] (7). The Table I cables are stiff: on the testbed a vehicle 1 cm above the
-    others takes ~3.3 N more (df_i/dz_i ~ 330 N/m), so the loop of (7) through the formation task
-    has a small-signal gain of K_r1 K_r2 k_w1 k_w2 4 df_i/dz_i, slowed by the vehicles' own vertical
-    compliance under a changing load. What limits it is phase: the moving average delays by
-    (window - 1) / 2 samples, and with the vehicles' lag the loop breaks into a ~1.3 Hz limit
-    cycle. With a 0.5 s window that starts near k_w2 = 0.04 (0.01 was used then); with the
-    4-sample window below it starts near 0.1 on the paper's scenario, so 0.06 keeps a gain margin
-    of ~1.7 while the shares in the figure-eight's curves (wind included) stay within ~4
-    percentage points (~8 with 0.01 and the 0.5 s window)."""
+    """k_w,2 [1/N] of (7) with ``load_law: paper`` only. The Table I cables are stiff: on the
+    testbed a vehicle 1 cm above the others takes ~3.3 N more (df_i/dz_i ~ 330 N/m), so the loop
+    of (7) through the formation task has a small-signal gain of K_r1 K_r2 k_w1 k_w2 df_i/dz_i /
+    rho_i, slowed by the vehicles' own vertical compliance under a changing load. What limits it
+    is phase: the moving average delays by (window - 1) / 2 samples, and with the vehicles' lag
+    the loop breaks into a ~1.3 Hz limit cycle; on the paper's scenario that starts near
+    k_w2 = 0.1, so 0.06 keeps a gain margin of ~1.7 there, and less for smaller shares."""
+    load_stiffness_n_m: float = 0.0
+    """S_i, the estimate of dF_i/dz_i [N/m] used by the scheduled (7), the same for every vehicle
+    when > 0. 0 (default): the composition computes it per vehicle from the scenario's cables,
+    payload and start geometry (``cables.load_stiffness``); a controller built without that
+    uses the straight Table I cable, (1 - 1/n) k / (M + 1)."""
     force_filter_window: int = 4
     """Moving-average length for the cable force norms [samples] (IV-A): 1/15 s at 60 Hz. The
     force norms of the testbed carry little noise at 60 Hz; a short window keeps the phase lag
@@ -79,11 +116,31 @@ class ControllerParams:
 
     # --- Inter-vehicle distances, task 1 (15)
     distance_min_m: float = 2.5
-    """d_min [m] (15): pairs closer in x-y are active in task 1."""
+    """d_min [m] (15): pairs closer in x-y must separate."""
+    distance_band_m: float = 0.5
+    """Width of task 1's blending band above d_min [m] (15). A pair's row of J_1 is weighted by
+    w = u^2 (3 - 2 u), u = (d_min + band - d) / band clipped to [0, 1] (1 at and below d_min, 0
+    from d_min + band), and its error is d_min + band - d: the pair separates past d_min in
+    finite time and the row fades in continuously, so with the damped pseudo-inverse v_c is
+    continuous in the distances (a row switched on at d_min makes the projector jump)."""
     distance_gain_1_s: float = 1.0
-    """K_d (scalar times identity) [1/s] (15)."""
-    singular_value_min: float = 0.05
-    """Singular values of J_1 below this are dropped in its pseudo-inverse (12)-(15) [-]."""
+    """K_d (scalar times identity) [1/s] (15). Printed as K_d (d_ij - d_min), which attracts a
+    close pair (paper-notes); here the task error is desired minus actual."""
+    pinv_damping: float = 0.2
+    """lambda of the damped least-squares pseudo-inverse of J_1, J^T (J J^T + lambda^2 I)^-1
+    (12)-(15) [-, the unit of J_1's unit-vector rows]. It bounds task 1's amplification by
+    1 / (2 lambda) = 2.5 (nearly collinear or coincident vehicles), and costs at most
+    lambda^2 / (sigma^2 + lambda^2) of the task where sigma >= 1 (one or two separate pairs:
+    sigma = sqrt(2)): <= 4 %. 0 gives the exact Moore-Penrose inverse, unbounded near
+    singular configurations."""
+    speed_limit_m_s: float = 6.0
+    """Largest translational |v_c| of any vehicle [m/s] (13). Above it the whole fleet's v_c
+    is scaled down by one factor, which keeps every vehicle's direction and the tasks' ratios
+    (task 1's separation included). The defaults' bounded terms give at most ~5 m/s (module
+    docstring) plus the payload swing term; the paper's run peaks near 3.5 m/s."""
+    yaw_rate_limit_rad_s: float = 1.0
+    """Largest |psi-dot| of v_c per vehicle [rad/s]; K_psi,1 (0.5) plus the path's turn rate
+    stay below it on the paper's scenario."""
     coincident_distance_m: float = 1e-6
     """Below this x-y distance [m] the pair's gradient in J_d (4) falls back to the x axis."""
 
@@ -141,7 +198,10 @@ class ControllerParams:
             "heading_gain_2_1_rad",
             "distance_min_m",
             "distance_gain_1_s",
-            "singular_value_min",
+            "distance_band_m",
+            "speed_limit_m_s",
+            "yaw_rate_limit_rad_s",
+            "share_loop_gain_1_s",
             "coincident_distance_m",
             "lidar_range_max_m",
             "speed_reduction_force_scale",
@@ -174,5 +234,10 @@ class ControllerParams:
             )
         if self.force_hold_s < 0.0:
             raise ValueError(f"ControllerParams.force_hold_s must be >= 0, got {self.force_hold_s}")
+        if self.load_law not in LOAD_LAWS:
+            raise ValueError(f"ControllerParams.load_law must be one of {LOAD_LAWS}, got {self.load_law!r}")
+        for name in ("pinv_damping", "load_stiffness_n_m", "share_integral_gain_1_s2"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"ControllerParams.{name} must be >= 0, got {getattr(self, name)}")
         if self.flex_gain_m < 0.0:
             raise ValueError(f"ControllerParams.flex_gain_m must be >= 0, got {self.flex_gain_m}")

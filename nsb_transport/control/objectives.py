@@ -83,17 +83,44 @@ def desired_relative_altitudes(
     filtered_force_n: np.ndarray,
     load_shares: np.ndarray,
     altitude_gain_m: float,
-    force_gain_1_n: float,
+    force_gain_1_n: float | np.ndarray,
+    share_integral_n: np.ndarray | float = 0.0,
 ) -> np.ndarray:
-    """xi*_r,i,z (n,) [m] of (7): xi_r,i,z - k_w1 tanh(k_w2 (f_i / rho_i - sum_j f_j)).
+    """xi*_r,i,z (n,) [m] of (7): xi_r,i,z - k_w1 tanh(k_w2 (f_i / rho_i - sum_j f_j + I_i / rho_i)).
+
+    ``share_integral_n`` I_i (n,) [N]: the weighted integral of f_i - rho_i sum f of the
+    scheduled law (0 for (7) as printed).
 
     ``relative_z_m`` (n,) [m], ``filtered_force_n`` (n,) [N], ``load_shares`` rho (n,),
-    ``altitude_gain_m`` k_w1 [m], ``force_gain_1_n`` k_w2 [1/N]. A vehicle carrying more than its
-    share (f_i / rho_i > sum f) is sent lower.
+    ``altitude_gain_m`` k_w1 [m], ``force_gain_1_n`` k_w2 [1/N], one or per vehicle (n,)
+    (``share_force_gains``). A vehicle carrying more than its share (f_i / rho_i > sum f) is sent
+    lower.
     """
     f = np.asarray(filtered_force_n, dtype=float)
-    excess_n = f / load_shares - f.sum()
+    excess_n = (f - load_shares * f.sum() + share_integral_n) / load_shares
     return np.asarray(relative_z_m, dtype=float) - altitude_gain_m * np.tanh(force_gain_1_n * excess_n)
+
+
+def share_force_gains(
+    load_shares: np.ndarray,
+    load_law: str,
+    force_gain_1_n: float,
+    share_loop_gain_1_s: float,
+    altitude_gain_m: float,
+    formation_gain_1_s: float,
+    load_stiffness_n_m: np.ndarray,
+) -> np.ndarray:
+    """k_w,2 of (7) per vehicle (n,) [1/N] (``ControllerParams.load_law``).
+
+    "paper": ``force_gain_1_n`` for all. "scheduled": a rho_i / (K_r1 K_r2 k_w1 S_i), with a
+    ``share_loop_gain_1_s`` [1/s], K_r1 K_r2 ``formation_gain_1_s`` [1/s], k_w1
+    ``altitude_gain_m`` [m] and S_i ``load_stiffness_n_m`` (n,) [N/m]: the small-signal altitude
+    rate becomes a (f_i - rho_i sum f) / S_i, a loop gain a (1 - rho_i) for any rho_i and S_i.
+    """
+    rho = np.asarray(load_shares, dtype=float)
+    if load_law == "paper":
+        return np.full(rho.shape, force_gain_1_n)
+    return share_loop_gain_1_s * rho / (formation_gain_1_s * altitude_gain_m * np.asarray(load_stiffness_n_m))
 
 
 class Formation:

@@ -82,6 +82,14 @@ def distance_jacobian(q: np.ndarray, pairs: np.ndarray, coincident_distance_m: f
     return jac
 
 
+def task1_activation(distance_m: np.ndarray, distance_min_m: float, band_m: float) -> np.ndarray:
+    """Weights (m,) of task 1's rows (15) for pair distances (m,) [m]: 1 at and below d_min, 0
+    from d_min + band [m], the C1 smooth step u^2 (3 - 2u) between (u the depth into the band), so
+    a pair's row fades in continuously instead of switching on at d_min."""
+    u = np.clip((distance_min_m + band_m - np.asarray(distance_m, dtype=float)) / band_m, 0.0, 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
 def headings(q: np.ndarray) -> np.ndarray:
     """psi (n,) [rad] (Section III-D)."""
     return split_configuration(q)[1].copy()
