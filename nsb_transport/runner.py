@@ -34,6 +34,7 @@ import numpy as np
 from nsb_transport import frames
 from nsb_transport.analysis.metrics import RunMetrics
 from nsb_transport.bag.writer import MODE_ROTOR_SPEED, RunBagWriter
+from nsb_transport.cables.load_stiffness import load_stiffness
 from nsb_transport.control import NsbController
 from nsb_transport.control.controller import ControllerStatus
 from nsb_transport.control.xcell_adaptation import XCellAdaptation
@@ -155,13 +156,16 @@ def build_loop(scenario: Scenario) -> ClosedLoop:
 
 
 def scenario_controller(scenario: Scenario) -> NsbController:
-    """The NSB controller of ``scenario`` (embedded, in the controller node, in replay checks)."""
+    """The NSB controller of ``scenario`` (embedded, in the controller node, in replay checks),
+    its load stiffness S_i of (7) from the cables under the start positions."""
+    cables = scenario.cables
     return NsbController(
         scenario.controller,
         len(scenario.vehicle_pos_enu),
         scenario.path,
         scenario.formation,
         scenario.load_shares,
+        load_stiffness_n_m=load_stiffness(scenario.vehicle_pos_enu, cables.cable, cables.payload, cables.env),
     )
 
 

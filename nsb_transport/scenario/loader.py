@@ -472,7 +472,7 @@ def _formation(value: Any, n: int, d_min_m: float) -> tuple[Formation, TimedValu
                 raise _InvalidError(
                     key,
                     f"vehicles {i} and {j} come {distance:.3g} m apart {when}, closer than "
-                    f"controller.distance_min_m = {d_min_m:g} m",
+                    f"controller.distance_min_m + distance_band_m = {d_min_m:g} m (task 1 acts there)",
                 )
     if not changes:
         return Formation(initial), timed
@@ -856,7 +856,9 @@ def _load(file_path: FilePath) -> Scenario:
 
     vehicles = _mapping(top["vehicles"], "vehicles", VEHICLES_KEYS, ("count",))
     n = _integer(vehicles["count"], "vehicles.count", 1)
-    formation, formation_timed = _formation(top.get("formation"), n, controller.distance_min_m)
+    formation, formation_timed = _formation(
+        top.get("formation"), n, controller.distance_min_m + controller.distance_band_m
+    )
     cable = _dataclass_section(CableParams, top.get("cable"), "cable", names=CABLE_FIELDS)
     payload = _dataclass_section(PayloadParams, top.get("payload"), "payload", names=PAYLOAD_FIELDS)
     reach_m = max(
