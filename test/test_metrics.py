@@ -385,6 +385,17 @@ def test_every_check_has_one_form_and_not_applicable_ones_say_why():
     assert out["passed"] is True and failed_checks(out) == []
 
 
+def test_a_run_that_recorded_nothing_judges_nothing():
+    out = metrics(path=LINE, command_speed_limit_m_s=6.0).summary(False, 0.0, 0.1, 0.0)
+    reasons = {name: check["reason"] for name, check in out["checks"].items()}
+    assert {check["status"] for check in out["checks"].values()} == {"not_applicable"}
+    assert (
+        reasons["formation_rms"] == reasons["path_rms_outside_zones"] == "no controller update was recorded"
+    )
+    assert reasons["command_speed_within_limit"] == "no velocity command was recorded"
+    assert reasons["zero_contacts"] == "no physics sample was taken"
+
+
 def test_avoidance_acting_all_run_leaves_nothing_to_judge_and_the_run_passes():
     # Issue 9: a wide obstacle keeps the avoidance acting the whole run (path errors of metres):
     # the "outside the zones" checks have no sample and are not applicable, not failed.
