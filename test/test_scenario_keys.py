@@ -34,6 +34,7 @@ from nsb_transport.runner import build_loop, run_scenario, scenario_adapter, sce
 from nsb_transport.scenario import Scenario, ScenarioError, load_scenario
 from nsb_transport.scenario import loader as ld
 from nsb_transport.sensors.lidar import Lidar, LidarParams
+from nsb_transport.sim.closed_loop import LoopRates
 from nsb_transport.sim.testbed import SimulationDivergedError, TestbedParams
 from nsb_transport.vehicles import xcell60_kernel as xk
 from nsb_transport.vehicles.xcell60_params import XCellParams
@@ -202,11 +203,8 @@ def cable_probe(scenario: Scenario) -> np.ndarray:
 def lidar_probe(scenario: Scenario) -> np.ndarray:
     """One scan with the scenario's LiDAR of a box 30 m ahead, a box 45 m aside, a cylinder, the
     ground, two other vehicles and the payload."""
-    world = World(
-        (Box((30.0, 0.0, 10.0), (2.0, 6.0, 8.0)), Box((0.0, 45.0, 10.0), (6.0, 2.0, 8.0))),
-        ground_height_m=0.0,
-    )
-    world = World((*world.obstacles, Cylinder((-15.0, -10.0), 1.5, height_m=30.0)), 0.0)
+    ahead, aside = Box((30.0, 0.0, 10.0), (2.0, 6.0, 8.0)), Box((0.0, 45.0, 10.0), (6.0, 2.0, 8.0))
+    world = World((ahead, aside, Cylinder((-15.0, -10.0), 1.5, height_m=30.0)), ground_height_m=0.0)
     scan = Lidar(scenario.lidar).scan(
         np.array([0.0, 0.0, 10.0]),
         0.2,
@@ -258,32 +256,16 @@ PROBE_OF = {
     "lidar.rate_hz": loop_probe,
 }
 VALUES = {
-    # A different valid value each, where 1.5 x and 0.5 x the default do not fit (or do not act
-    # on the probe: a limit must be reached, an iteration stopped early).
+    # Where 1.5 x and 0.5 x the default do not fit (a choice) or do not act on the probe (a limit
+    # the probe must reach, an iteration it must stop early).
     "controller.swing_rate_gain": [0.0, 1.0],
     "controller.load_law": ["paper"],
     "controller.speed_limit_m_s": [1.0],
-    "controller.yaw_rate_limit_rad_s": [0.2],
-    "controller.speed_reduction_max": [0.9, 0.1],
-    "controller.lidar_range_min_m": [10.0, 3.0],
-    "controller.load_stiffness_n_m": [500.0],
-    "controller.rate_hz": [30.0],
-    "adaptation.rate_hz": [250.0],
     "helicopter.inflow_max_iterations": [2],
-    "helicopter.inflow_tolerance": [1e-2],
-    "helicopter.inflow_full_newton_below": [0.5],
-    "helicopter.inflow_newton_damping": [0.9],
     "helicopter.rotor_speed_floor_rad_s": [40.0],
-    "helicopter.main_rotor_ct_max": [0.004],  # clips the probe's descent; 0.65 T_max still holds
-    "lidar.horizontal_fov_deg": [180.0],
-    "lidar.vertical_fov_deg": [[-45.0, 20.0]],
-    "lidar.rate_hz": [20.0],
-    "testbed.physics_step_s": [0.002],
     "testbed.max_body_speed_m_s": [0.05],
     "testbed.max_body_rate_rad_s": [0.001],
-    "testbed.rotor_speed_range_rad_s": [[166.99, 167.01]],
     "testbed.max_link_stretch": [1.0001],
-    "testbed.cable_substeps": [6],
 }
 
 
@@ -303,22 +285,24 @@ def candidates(key: str, default: object) -> list:
     return []
 
 
+OVERRIDE_SECTIONS = {
+    "controller": ControllerParams,
+    "adaptation": XCellAdaptationParams,
+    "helicopter": XCellParams,
+    "environment": AirGroundParams,
+    "lidar": LidarParams,
+    "testbed": TestbedParams,
+}
+
+
 def override_keys() -> list[tuple[str, str, object]]:
     """(section, key, default) of every override key, from the dataclasses and the loader."""
-    sections = {
-        "controller": ControllerParams,
-        "adaptation": XCellAdaptationParams,
-        "helicopter": XCellParams,
-        "environment": AirGroundParams,
-        "lidar": LidarParams,
-        "testbed": TestbedParams,
-    }
     keys = []
-    for section, cls in sections.items():
+    for section, cls in OVERRIDE_SECTIONS.items():
         for field in dataclasses.fields(cls):
             if field.init:
                 keys.append((section, field.name, field.default))
-    keys += [("adaptation", key, ld.LoopRates.adaptation_hz) for key in ld.ADAPTATION_LOOP_KEYS]
+    keys += [("adaptation", key, LoopRates.adaptation_hz) for key in ld.ADAPTATION_LOOP_KEYS]
     return keys
 
 
@@ -611,7 +595,6 @@ STRUCTURAL = {
         wind_probe,
     ),
 }
-OVERRIDE_SECTIONS = {"controller", "adaptation", "helicopter", "environment", "lidar", "testbed"}
 
 
 def structural_keys() -> list[str]:
@@ -635,7 +618,7 @@ def test_every_key_the_loader_knows_has_a_case():
     assert sorted(keys) == sorted(STRUCTURAL)
     # Every top-level key is a key above, a parameter set enumerated from its dataclass, or rejected.
     sections = {key.split(".")[0].split("[")[0] for key in keys}
-    assert set(ld.TOP_LEVEL_KEYS) == sections | OVERRIDE_SECTIONS
+    assert set(ld.TOP_LEVEL_KEYS) == sections | set(OVERRIDE_SECTIONS)
     assert not set(ld.REJECTED_KEYS) & set(ld.TOP_LEVEL_KEYS)
 
 
