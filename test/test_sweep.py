@@ -1,0 +1,348 @@
+"""nsb-transport sweep: family files, reproducible samples, local and Dask runs, outputs, Ctrl-C
+and --resume, failed samples re-run with nsb-transport run."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+import yaml
+
+from nsb_transport import cli
+from nsb_transport.control.controller_params import ControllerParams
+from nsb_transport.scenario import load_scenario
+from nsb_transport.sweep.family import FamilyError, load_family
+from nsb_transport.sweep.results import METRICS, check_status, metric_value
+from nsb_transport.sweep.sampling import build_sample, sample_seed, scenario_yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "scenarios" / "sweeps" / "smoke.yaml"
+NSB_TRANSPORT = [sys.executable, "-m", "nsb_transport.cli"]
+BASE = {
+    "vehicles": {"count": 3},
+    "payload": {"mass": 2.0},
+    "cable": {"length": 5.0, "masses": 10},
+    "path": {"type": "line", "start": [0.0, 0.0, 10.0], "end": [20.0, 0.0, 10.0]},
+}
+
+
+def write_family(tmp_path: Path, family: dict, name: str = "fam.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(family, sort_keys=False))
+    return path
+
+
+def records(out_dir: Path) -> dict[int, dict]:
+    return {
+        r["index"]: r for r in (json.loads(p.read_text()) for p in (out_dir / "summaries").glob("*.json"))
+    }
+
+
+# --------------------------------------------------------------------------- family files
+
+
+@pytest.mark.parametrize(
+    ("family", "key", "problem"),
+    [
+        ({"base": BASE, "sampels": 3}, "sampels", "unknown key"),
+        ({"samples": 3}, "base", "missing required key"),
+        ({"base": "missing.yaml"}, "base", "file not found"),
+        (
+            {"base": BASE, "parameters": {"payload.mass": {"uniform": [5, 1]}}},
+            "parameters.payload.mass",
+            "low <= high",
+        ),
+        (
+            {"base": BASE, "parameters": {"payloads.mass": 3.0}},
+            "parameters.payloads.mass",
+            "dotted scenario key",
+        ),
+        (
+            {"base": BASE, "parameters": {"cable.length": {"normal": [5, -1]}}},
+            "parameters.cable.length",
+            "std >= 0",
+        ),
+        ({"base": BASE, "generate": {"path": {"type": "spiral"}}}, "generate.path.type", "path type"),
+        (
+            {"base": BASE, "generate": {"path": {"type": "line", "lenght": 5}}},
+            "generate.path.lenght",
+            "unknown field",
+        ),
+        (
+            {"base": BASE, "generate": {"fleet": {"count": {"uniform": [2, 4]}}}},
+            "generate.fleet.count",
+            "integer",
+        ),
+        (
+            {"base": BASE, "generate": {"fleet": {"side": 3.0}}},
+            "generate.fleet.count",
+            "missing required field",
+        ),
+        (
+            {"base": BASE, "generate": {"gains": {"controller.nope": 1.0}}},
+            "generate.gains.controller.nope",
+            "no field",
+        ),
+        ({"base": BASE, "generate": {"storm": {}}}, "generate.storm", "unknown generator"),
+    ],
+)
+def test_bad_family_gives_one_line_naming_the_key_and_exit_2(tmp_path, capsys, family, key, problem):
+    path = write_family(tmp_path, family)
+    with pytest.raises(FamilyError) as error:
+        load_family(path)
+    assert error.value.key == key
+    assert cli.main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert f"fam.yaml: {key}: " in err and problem in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_existing_output_needs_resume_and_the_same_family(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "something").write_text("")
+    assert cli.main(["sweep", str(SMOKE), "--out", str(out)]) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert cli.main(["sweep", str(SMOKE), "--out", str(out), "--resume"]) == 2
+    assert "holds no sweep of this family" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- samples
+
+
+def test_sample_k_is_the_same_scenario_whatever_was_built_before():
+    family = load_family(SMOKE)
+    forward = {k: build_sample(family, k) for k in range(6)}
+    again = load_family(SMOKE)
+    backward = {k: build_sample(again, k) for k in reversed(range(6))}
+    for k in range(6):
+        assert forward[k] == backward[k]
+        assert scenario_yaml(forward[k].scenario) == scenario_yaml(backward[k].scenario)
+    assert len({json.dumps(s.scenario, sort_keys=True) for s in forward.values()}) == 6
+    assert len({s.seed for s in forward.values()}) == 6
+    reseeded = load_family(SMOKE)
+    reseeded = type(reseeded)(**{**reseeded.__dict__, "seed": reseeded.seed + 1})
+    assert build_sample(reseeded, 0).scenario != forward[0].scenario
+    assert sample_seed(reseeded, 0) != forward[0].seed
+
+
+def test_rejected_draws_are_counted_and_drawn_again_or_the_sample_skipped(tmp_path):
+    # A 0.5 m cable is shorter than any vehicle's distance from the centroid: the loader rejects it.
+    family = load_family(
+        write_family(tmp_path, {"base": BASE, "parameters": {"cable.length": {"choice": [0.5, 6.0]}}})
+    )
+    samples = [build_sample(family, k) for k in range(8)]
+    assert all(s.scenario["cable"]["length"] == 6.0 for s in samples)
+    rejected = [s for s in samples if s.rejections]
+    assert rejected, "with p = 1/2 per draw, 8 samples without a rejection is a 1/256 case"
+    for s in rejected:
+        assert s.attempt == len(s.rejections)
+        assert all("cable.length" in m and "too short" in m for m in s.rejections)
+    hopeless = load_family(
+        write_family(
+            tmp_path, {"base": BASE, "max_attempts": 3, "parameters": {"cable.length": 0.5}}, "bad.yaml"
+        )
+    )
+    skipped = build_sample(hopeless, 0)
+    assert skipped.scenario is None and skipped.attempt is None and len(skipped.rejections) == 3
+
+
+def test_generators_build_what_they_draw(tmp_path):
+    family = {
+        "base": BASE,
+        "generate": {
+            "fleet": {"count": 4, "side": 4.0, "position_jitter": 0.2},
+            "path": {"type": "line", "length": 40.0, "height": 12.0, "heading": {"uniform": [0.0, 360.0]}},
+            "shares": {"ratio_max": 2.5, "change_probability": 1.0, "change_at": 10.0},
+            "wind": {"speed": 6.0, "direction": 90.0, "onset": 3.0, "gust_count": 2, "gust_start": 5.0},
+            "obstacles": {
+                "count": 2,
+                "kind": {"choice": ["box", "cylinder"]},
+                "lateral": 15.0,
+                "box_height": 8.0,
+            },
+            "gains": {"controller.path_gain_m_s": 2.0, "controller.formation_gain_m_s": 0.5},
+        },
+    }
+    fam = load_family(write_family(tmp_path, family))
+    for k in range(3):
+        sample = build_sample(fam, k)
+        s = sample.scenario
+        positions = s["vehicles"]["positions"]
+        assert len(positions) == 4
+        loaded = load_scenario(write_family(tmp_path, s, "s.yaml"))
+        assert loaded.n_vehicles == 4 and loaded.path_type == "line"
+        assert loaded.path.length_m == pytest.approx(40.0, rel=0.05)
+        shares = s["rho"]["shares"]
+        assert sum(shares) == pytest.approx(1.0) and max(shares) / min(shares) <= 2.5
+        assert s["rho"]["changes"][0]["at"] == 10.0
+        assert (
+            s["wind"]["toward"] == pytest.approx([0.0, 1.0, 0.0], abs=1e-12) and len(s["wind"]["gusts"]) == 2
+        )
+        obstacles = s["obstacles"]
+        assert len(obstacles) == 2
+        for o in obstacles:
+            if "box" in o:
+                assert o["box"]["center"][2] == pytest.approx(
+                    o["box"]["size"][2] / 2.0
+                )  # stands on the ground
+            xy = o.get("box", o.get("cylinder"))["center"][:2]  # 15 m beside the line's middle
+            points = loaded.path.position(np.linspace(0.0, loaded.path.length_m, 401))
+            assert min(math.dist(xy, p[:2]) for p in points) == pytest.approx(15.0, abs=0.05)
+        default = ControllerParams()
+        assert s["controller"]["path_gain_m_s"] == [2.0 * g for g in default.path_gain_m_s]
+        assert s["controller"]["formation_gain_m_s"] == 0.5 * default.formation_gain_m_s
+
+
+@pytest.mark.parametrize("path_type", ["figure_eight", "line", "circle", "helix", "waypoints", "hover"])
+def test_every_path_type_gives_a_valid_scenario_of_the_drawn_length(tmp_path, path_type):
+    family = {
+        "base": BASE,
+        "generate": {
+            "path": {"type": path_type, "length": 150.0, "nu_max": 2.0, "radius": 20.0, "climb": 3.0}
+        },
+    }
+    sample = build_sample(load_family(write_family(tmp_path, family)), 0)
+    assert sample.attempt == 0
+    loaded = load_scenario(write_family(tmp_path, sample.scenario, "s.yaml"))
+    assert loaded.path_type == path_type
+    if path_type == "hover":
+        assert loaded.duration_s == 60.0
+    else:
+        assert loaded.path.length_m == pytest.approx(150.0, rel=0.03)
+    if path_type == "circle":
+        assert loaded.duration_s == pytest.approx(150.0 / 2.0 + 20.0)
+
+
+# --------------------------------------------------------------------------- sweeps
+
+
+@pytest.fixture(scope="module")
+def local_sweep(tmp_path_factory) -> tuple[Path, int]:
+    out = tmp_path_factory.mktemp("sweep") / "local"
+    status = cli.main(["sweep", str(SMOKE), "--out", str(out), "--workers", "2", "--quiet"])
+    return out, status
+
+
+def test_local_sweep_writes_table_report_plots_and_summaries(local_sweep):
+    out, status = local_sweep
+    recs = records(out)
+    assert sorted(recs) == [0, 1, 2, 3]
+    assert status == (0 if all(r["status"] == "passed" for r in recs.values()) else 1)
+    table = pq.read_table(out / "results.parquet").to_pylist()
+    assert [row["sample"] for row in table] == [0, 1, 2, 3]
+    for row in table:
+        record = recs[row["sample"]]
+        summary = record["summary"]
+        assert row["status"] == record["status"] and row["seed"] == record["seed"]
+        assert row["passed"] == bool(summary["passed"])
+        assert row["sim_time_s"] == summary["sim_time_s"]
+        for metric in METRICS:
+            assert row[metric.column] == metric_value(summary, metric)
+        for name, check in summary["checks"].items():
+            assert row[f"check_{name}"] == check_status(check)
+        for name, value in record["parameters"].items():
+            assert row[name] == value
+        assert row["wall_time_s"] > 0.0
+    assert "fleet.count" in table[0] and "path.type" in table[0]
+    csv_header = (out / "results.csv").read_text().splitlines()[0]
+    assert '"sample"' in csv_header and '"path_rms_outside_m"' in csv_header
+    report = (out / "report.md").read_text()
+    assert "Success rate:" in report and "### `path.type`" in report and "## Worst cases" in report
+    assert (out / "plots" / "path_rms_outside_m.png").stat().st_size > 1000
+    assert not (out / "runs").exists()  # summaries only without --keep
+    failed = {p.name for p in (out / "failed").glob("*.yaml")}
+    assert failed == {f"sample-{k:05d}.yaml" for k, r in recs.items() if r["status"] != "passed"}
+
+
+def test_dask_local_cluster_gives_the_same_results(local_sweep, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    out_local, _ = local_sweep
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        out = tmp_path / "dask"
+        status = cli.main(
+            [
+                "sweep",
+                str(SMOKE),
+                "--out",
+                str(out),
+                "--scheduler",
+                cluster.scheduler_address,
+                "--quiet",
+                "--no-plot",
+            ]
+        )
+    assert status in (0, 1)
+    local, remote = records(out_local), records(out)
+    assert sorted(remote) == [0, 1, 2, 3]
+    for k in remote:  # a sample run twice (other process, other backend) gives the same summary
+        assert remote[k]["scenario"] == local[k]["scenario"]
+        a, b = local[k]["summary"], remote[k]["summary"]
+        for key in (
+            "path_error_m",
+            "formation_error_m",
+            "load_share_error_pp",
+            "distance",
+            "checks",
+            "sim_time_s",
+        ):
+            assert a[key] == b[key], key
+
+
+def test_failed_sample_file_reruns_with_nsb_transport_run(tmp_path):
+    # 4 s are too short for the 20 m line: path_completed fails.
+    family = write_family(
+        tmp_path, {"name": "short", "samples": 1, "base": BASE, "parameters": {"duration": 4.0}}
+    )
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(family), "--out", str(out), "--workers", "1", "--quiet", "--no-plot"]) == 1
+    record = records(out)[0]
+    assert record["status"] == "failed" and record["exit_status"] == 1
+    scenario_file = out / "failed" / "sample-00000.yaml"
+    assert "nsb-transport run failed/sample-00000.yaml" in scenario_file.read_text()
+    run_dir = tmp_path / "rerun"
+    done = subprocess.run(
+        [*NSB_TRANSPORT, "run", str(scenario_file), "--out", str(run_dir), "--no-plot", "--quiet"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert done.returncode == 1, done.stderr
+    summary = json.loads((run_dir / "summary.json").read_text())
+    for key in ("path_progress", "path_error_m", "distance", "checks"):
+        assert summary[key] == record["summary"][key], key
+
+
+def test_ctrl_c_keeps_finished_samples_and_resume_runs_only_the_rest(tmp_path):
+    out = tmp_path / "out"
+    arguments = ["sweep", str(SMOKE), "--out", str(out), "--samples", "2", "--workers", "1", "--no-plot"]
+    process = subprocess.Popen(
+        [*NSB_TRANSPORT, *arguments], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    deadline = time.monotonic() + 60.0
+    while not list((out / "summaries").glob("*.json")) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=30)
+    assert process.returncode == 130, err
+    first = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in (out / "summaries").glob("*.json")}
+    assert len(first) == 1  # one worker: the second sample was running
+    assert len(pq.read_table(out / "results.parquet")) == 1  # tabled what finished
+    assert not list(out.glob("summaries/*.partial"))
+    assert cli.main([*arguments, "--resume", "--quiet"]) in (0, 1)
+    after = {p.name: p for p in (out / "summaries").glob("*.json")}
+    assert sorted(after) == ["sample-00000.json", "sample-00001.json"]
+    for name, (mtime, content) in first.items():  # finished samples were not run again
+        assert after[name].stat().st_mtime_ns == mtime and after[name].read_bytes() == content
+    assert [row["sample"] for row in pq.read_table(out / "results.parquet").to_pylist()] == [0, 1]
