@@ -1,0 +1,230 @@
+"""Issue 9's controller defects, each as a behaviour: task 1 repels, fades in continuously, stays
+bounded near singular configurations, v_c is saturated, and the scheduled load-distribution law
+(7) holds unequal shares without a limit cycle for 2, 3, 5 and 8 vehicles."""
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.signal
+
+from nsb_transport.cables.cable import hanging_equilibrium
+from nsb_transport.cables.cable_params import CableParams, PayloadParams
+from nsb_transport.cables.load_stiffness import load_stiffness
+from nsb_transport.control import ControllerParams, Formation, LoadShares, NsbController
+from nsb_transport.paths import LinePath
+from nsb_transport.runner import build_loop
+from nsb_transport.scenario import load_scenario
+
+PARAMS = ControllerParams()
+HANG_M = np.array([0.0, 0.0, 6.0])
+DT_S = 1.0 / 60.0
+SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+
+
+def _line() -> LinePath:
+    return LinePath(np.array([0.0, 0.0, 10.0]), np.array([400.0, 0.0, 10.0]))
+
+
+def _state(offsets_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    n = len(offsets_xy)
+    pos = np.column_stack((offsets_xy, np.full(n, 16.0)))
+    return pos, pos.mean(axis=0) - HANG_M
+
+
+def _command(controller: NsbController, offsets_xy: np.ndarray) -> np.ndarray:
+    n = len(offsets_xy)
+    pos, payload = _state(offsets_xy)
+    v_c, _ = controller.update(
+        0.0, pos, np.zeros((n, 3)), np.zeros(n), payload, np.zeros(3), np.full(n, 12.0), None
+    )
+    return v_c
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 5, 6, 7, 8])
+def test_a_pair_inside_d_min_separates_within_2_s_while_the_path_goes_on(n):
+    """Kinematic vehicles (q' = v_c), whole controller; the printed (15) pulled such a pair
+    together (2.3 m -> 0.025 m in 4 s)."""
+    formation = Formation.regular_polygon(n, 4.0)
+    controller = NsbController(PARAMS, n, _line(), formation, LoadShares.even(n))
+    offsets = formation.offsets_m(0.0).copy()
+    towards = offsets[1] - offsets[0]
+    offsets[1] = offsets[0] + towards / np.linalg.norm(towards) * (PARAMS.distance_min_m - 0.5)
+    pos, _ = _state(offsets)
+    yaw = np.zeros(n)
+    distances, progress = [], []
+    for k in range(int(2.0 / DT_S) + 1):
+        payload = pos.mean(axis=0) - HANG_M
+        v_c, status = controller.update(
+            k * DT_S, pos, np.zeros((n, 3)), yaw, payload, np.zeros(3), np.full(n, 12.0), None
+        )
+        distances.append(np.linalg.norm(pos[0, :2] - pos[1, :2]))
+        progress.append(status.s_m)
+        pos = pos + DT_S * v_c[:, :3]
+        yaw = yaw + DT_S * v_c[:, 3]
+    distances = np.array(distances)
+    assert distances[0] == pytest.approx(PARAMS.distance_min_m - 0.5)
+    assert np.all(np.diff(distances) > -1e-9)  # never closer
+    assert distances[-1] >= PARAMS.distance_min_m
+    assert progress[-1] - progress[0] > 1.0  # the payload keeps moving along the path
+
+
+def test_v_c_is_continuous_as_a_pair_crosses_d_min_and_the_band():
+    """One pair's distance swept in 1 mm steps through d_min + band and d_min: with rows
+    switched on at d_min (the old task 1) v_c jumped there; now each step changes it by a
+    small amount, proportional to the step."""
+    n = 3
+    formation = Formation.regular_polygon(n, 4.0)
+    base = formation.offsets_m(0.0)
+    direction = (base[1] - base[0]) / np.linalg.norm(base[1] - base[0])
+    band_edge = PARAMS.distance_min_m + PARAMS.distance_band_m
+    sweep = np.arange(band_edge + 0.2, PARAMS.distance_min_m - 0.3, -0.001)
+    commands = []
+    for distance in sweep:
+        offsets = base.copy()
+        offsets[1] = offsets[0] + direction * distance
+        controller = NsbController(PARAMS, n, _line(), formation, LoadShares.even(n), kernel=False)
+        commands.append(_command(controller, offsets - offsets.mean(axis=0)))
+    steps = np.abs(np.diff(np.array(commands), axis=0)).max(axis=(1, 2))
+    assert steps.max() < 0.01  # m/s (or rad/s) per mm of distance
+    separation = np.array([np.dot(c[1, :2] - c[0, :2], direction) for c in commands])
+    inside = sweep < PARAMS.distance_min_m
+    assert np.all(separation[inside] > 0.5)  # inside d_min the pair is pushed apart
+
+
+@pytest.mark.parametrize("kernel", [True, False])
+def test_collinear_and_coincident_vehicles_get_bounded_continuous_commands(kernel):
+    """Three vehicles 1.2 m apart on a line, the middle one swept across it (the plain
+    pseudo-inverse jumped from 0.47 to 23 m/s when its offset passed 8.6 cm), then two vehicles
+    coincident."""
+    n = 3
+    formation = Formation.regular_polygon(n, 4.0)
+    previous = None
+    for lateral in np.linspace(-0.3, 0.3, 601):
+        offsets = np.array([[-1.2, 0.0], [0.0, lateral], [1.2, 0.0]])
+        controller = NsbController(PARAMS, n, _line(), formation, LoadShares.even(n), kernel=kernel)
+        v_c = _command(controller, offsets - offsets.mean(axis=0))
+        assert np.all(np.isfinite(v_c))
+        assert np.linalg.norm(v_c[:, :3], axis=1).max() <= PARAMS.speed_limit_m_s + 1e-9
+        if previous is not None:
+            assert np.abs(v_c - previous).max() < 0.1  # per mm of offset
+        previous = v_c
+    coincident = np.array([[0.0, 0.0], [0.0, 0.0], [1.5, 0.0]])
+    controller = NsbController(PARAMS, n, _line(), formation, LoadShares.even(n), kernel=kernel)
+    v_c = _command(controller, coincident - coincident.mean(axis=0))
+    assert np.all(np.isfinite(v_c))
+    assert np.linalg.norm(v_c[:, :3], axis=1).max() <= PARAMS.speed_limit_m_s + 1e-9
+    assert abs(v_c[0, 0] - v_c[1, 0]) > 0.5  # the coincident pair is driven apart
+
+
+@pytest.mark.parametrize("kernel", [True, False])
+def test_saturation_keeps_every_direction_and_the_limit(kernel):
+    slow = dataclasses.replace(PARAMS, speed_limit_m_s=0.5, yaw_rate_limit_rad_s=0.05)
+    n = 4
+    formation = Formation.regular_polygon(n, 4.0)
+    offsets = formation.offsets_m(0.0) * 1.5
+    free = NsbController(
+        dataclasses.replace(PARAMS, speed_limit_m_s=100.0), n, _line(), formation, LoadShares.even(n)
+    )
+    limited = NsbController(slow, n, _line(), formation, LoadShares.even(n), kernel=kernel)
+    v_free, v_limited = _command(free, offsets), _command(limited, offsets)
+    speeds = np.linalg.norm(v_limited[:, :3], axis=1)
+    assert speeds.max() == pytest.approx(0.5)
+    scale = 0.5 / np.linalg.norm(v_free[:, :3], axis=1).max()
+    assert np.allclose(v_limited[:, :3], scale * v_free[:, :3], atol=1e-9)
+    assert np.all(np.abs(v_limited[:, 3]) <= 0.05 + 1e-12)
+
+
+def test_load_stiffness_matches_the_cable_model_statics():
+    """S_i against finite differences of the full hanging equilibrium (39 masses per cable):
+    vehicle 0 up by 1 cm, the others down by 1/(n-1) cm."""
+    n = 3
+    angles = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
+    anchors = np.column_stack((2.0 * np.cos(angles), 2.0 * np.sin(angles), np.full(n, 20.0)))
+    cable, payload = CableParams(length_m=4.0), PayloadParams(mass_kg=6.0)
+    estimate = load_stiffness(anchors, cable, payload)
+
+    def tension(shift_m: float) -> float:
+        moved = anchors.copy()
+        moved[:, 2] += np.where(np.arange(n) == 0, shift_m, -shift_m / (n - 1))
+        state = hanging_equilibrium(moved, cable, payload)
+        return float(
+            cable.spring_rate_n_m
+            * (np.linalg.norm(moved[0] - state.mass_pos_enu[0, 0]) - cable.rest_length_m)
+        )
+
+    measured = (tension(0.01) - tension(-0.01)) / 0.02
+    assert estimate[0] == pytest.approx(measured, rel=0.1)
+    vertical = np.column_stack((anchors[:, :2] * 1e-3, anchors[:, 2]))
+    axial = cable.spring_rate_n_m / (cable.n_masses + 1)
+    assert np.allclose(load_stiffness(vertical, cable, payload), axial, rtol=1e-3)
+
+
+def _hover_case(
+    tmp_path: Path, n: int, side_m: float, mass_kg: float, cable_m: float, shares: list[float]
+) -> Path:
+    text = f"""
+name: hover_{n}
+duration: 55.0
+vehicles: {{count: {n}, yaw: 0}}
+formation: {{side: {side_m}}}
+rho: {{shares: even, changes: [{{at: 5.0, ramp: 5.0, shares: {shares}}}]}}
+payload: {{mass: {mass_kg}}}
+cable: {{length: {cable_m}}}
+path: {{type: hover, point: [0.0, 0.0, 12.0], heading: 0}}
+"""
+    path = tmp_path / f"hover_{n}.yaml"
+    path.write_text(text)
+    return path
+
+
+def _band_peak_to_peak(scenario_path: Path, load_law: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Band-passed (0.5-5 Hz) cable-force peak to peak per vehicle [N] over 25-55 s of hover,
+    and the mean measured shares over the last second."""
+    scenario = load_scenario(scenario_path)
+    if load_law is not None:
+        scenario = dataclasses.replace(
+            scenario, controller=dataclasses.replace(scenario.controller, load_law=load_law)
+        )
+    loop = build_loop(scenario)
+    rows = []
+
+    def observe(tick) -> None:
+        if tick.status is not None:
+            rows.append((tick.time_s, *loop.testbed.cable_force_norm_n(), *tick.status.measured_shares))
+
+    loop.run(55.0, observer=observe)
+    table = np.array(rows)
+    n = (table.shape[1] - 1) // 2
+    t, force, shares = table[:, 0], table[:, 1 : 1 + n], table[:, 1 + n :]
+    b, a = scipy.signal.butter(2, [0.5, 5.0], btype="band", fs=1.0 / np.median(np.diff(t)))
+    band = scipy.signal.filtfilt(b, a, force, axis=0)
+    hover = t >= 25.0
+    return np.ptp(band[hover], axis=0), shares[t >= 54.0].mean(axis=0)
+
+
+@pytest.mark.parametrize(
+    ("n", "side_m", "mass_kg", "cable_m", "shares"),
+    [
+        (2, 4.0, 6.0, 4.0, [0.6, 0.4]),
+        (3, 4.0, 8.0, 4.0, [0.45, 0.3, 0.25]),
+        (8, 3.2, 10.0, 6.0, [0.2, 0.1, 0.1, 0.1, 0.15, 0.1, 0.1, 0.15]),
+    ],
+)
+def test_scheduled_law_holds_unequal_shares_without_oscillation(
+    tmp_path, n, side_m, mass_kg, cable_m, shares
+):
+    peak_to_peak, measured = _band_peak_to_peak(_hover_case(tmp_path, n, side_m, mass_kg, cable_m, shares))
+    assert peak_to_peak.max() < 0.5
+    assert np.abs(measured - np.array(shares)).max() < 0.01
+
+
+def test_five_vehicles_hold_their_shares_where_the_printed_law_limit_cycles():
+    scenario = SCENARIOS / "five_vehicles_unequal_shares.yaml"
+    scheduled, measured = _band_peak_to_peak(scenario)
+    assert scheduled.max() < 0.5
+    assert np.abs(measured - np.array([0.3, 0.2, 0.2, 0.15, 0.15])).max() < 0.01
+    printed, _ = _band_peak_to_peak(scenario, load_law="paper")
+    assert printed.max() > 2.0  # issue 9: ~7 N peak to peak at ~1.7 Hz
