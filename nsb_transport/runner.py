@@ -91,6 +91,7 @@ def run_metrics(scenario: Scenario) -> RunMetrics:
         vehicle_radius_m=scenario.lidar.vehicle_radius_m,
         payload_edge_m=scenario.cables.payload.edge_m,
         wind_onset_s=scenario.wind_onsets_s,
+        transitions_s=scenario.transitions_s,
         path=scenario.path,
         command_speed_limit_m_s=getattr(scenario.controller, "speed_limit_m_s", None),
         obstacle_names=scenario.obstacle_names,

@@ -228,6 +228,16 @@ def test_load_share_error_on_steady_segments_skips_the_transients():
     assert out["steady_time_s"] == pytest.approx(14.0, abs=2 * DT)
 
 
+def test_a_formation_change_is_not_steady_until_it_settled():
+    m = metrics(steady_after_change_s=3.0, transitions_s=[(10.0, 12.0)])
+    for t in times(20.0):
+        # The shares wander while the formation changes and settles (10-15 s); rho stays put.
+        m.on_controller(t, status(shares=RHO + (0.1 if 10.0 <= t < 15.0 else 0.01)))
+    out = summarise(m, 20.0)["load_share_error_pp"]
+    assert out["max"] == pytest.approx(1.0)
+    assert out["steady_time_s"] == pytest.approx(20.0 - 3.0 - 5.0, abs=2 * DT)
+
+
 def test_clearance_against_hand_computed_box_and_cylinder_distances():
     world = World((Box((1.0, 1.0, 1.0), (2.0, 2.0, 2.0)), Cylinder((10.0, 0.0), 1.0, height_m=5.0)))
     m = metrics(world)

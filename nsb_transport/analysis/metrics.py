@@ -330,6 +330,10 @@ class RunMetrics:
         each.
     steady_after_change_s: load shares count as steady this long [s] after each rho change (and
         after the start); default 10.0 (about ten time constants of the altitude loop of (7)).
+    transitions_s: (start, end) [s] of the formation and load-share changes
+        (``Scenario.transitions_s``): not steady from each start until steady_after_change_s
+        after its end (a formation change moves the cables, and so the forces, without rho
+        moving).
     path: the reference path, for the completion check (None: not applicable).
     command_speed_limit_m_s: the controller's per-vehicle translational |v_c| limit [m/s]
         (None: the controller has none, the check is not applicable).
@@ -358,6 +362,7 @@ class RunMetrics:
         obstacle_margin_before_s: float = 5.0,
         obstacle_margin_after_s: float = 5.0,
         steady_after_change_s: float = 10.0,
+        transitions_s: Sequence[tuple[float, float]] = (),
         path: Path | None = None,
         command_speed_limit_m_s: float | None = None,
         oscillation_band_hz: tuple[float, float] = (0.5, 5.0),
@@ -385,6 +390,7 @@ class RunMetrics:
         self.steady_after_change_s = _positive(
             steady_after_change_s, "steady_after_change_s", allow_zero=True
         )
+        self.transitions_s = np.asarray(transitions_s, dtype=float).reshape(-1, 2)
         self.path = path
         self.command_speed_limit_m_s = (
             None
@@ -649,7 +655,8 @@ class RunMetrics:
                 }
             )
 
-        calm = outside & steady_mask(t, rho, self.steady_after_change_s)
+        changing = widen_and_merge(self.transitions_s, 0.0, self.steady_after_change_s)
+        calm = outside & steady_mask(t, rho, self.steady_after_change_s) & ~in_intervals(t, changing)
         steady = calm & (shares.sum(axis=1) > 0.0)
         share_error = share_error_pp(shares[steady], rho[steady])
         dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
@@ -727,7 +734,7 @@ class RunMetrics:
             "no cable force was measured on the steady segments"
             if calm.any()
             else f"no steady segment: every controller update is inside a zone or within "
-            f"{self.steady_after_change_s:g} s of the start or of a load-share change"
+            f"{self.steady_after_change_s:g} s of the start or of a formation or load-share change"
         )
         if share_error.size:
             checks["load_shares"] = _check(
