@@ -93,7 +93,7 @@ def run_metrics(scenario: Scenario) -> RunMetrics:
         wind_onset_s=scenario.wind_onsets_s,
         transitions_s=scenario.transitions_s,
         path=scenario.path,
-        command_speed_limit_m_s=getattr(scenario.controller, "speed_limit_m_s", None),
+        command_speed_limit_m_s=scenario.controller.speed_limit_m_s,
         obstacle_names=scenario.obstacle_names,
     )
 

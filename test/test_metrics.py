@@ -725,7 +725,8 @@ def test_the_embedded_runner_feeds_commands_forces_and_distances(line_run):
     assert checks["cable_force_oscillation"]["status"] in ("passed", "failed")
     assert oscillation["segments"] == 1
     assert checks["cable_force_oscillation"]["value"] == max(oscillation["peak_to_peak_per_vehicle"])
-    assert checks["command_speed_within_limit"]["status"] in ("passed", "not_applicable")
+    assert checks["command_speed_within_limit"]["status"] == "passed"  # the 6 m/s default limit
+    assert checks["command_speed_within_limit"]["threshold"] == pytest.approx(6.0)
 
 
 def test_bad_parameters_raise_one_clear_error():
