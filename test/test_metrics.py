@@ -443,8 +443,9 @@ def test_wind_from_the_first_seconds_leaves_the_shares_unjudged_not_failed():
 
 
 def test_path_completed_is_the_payload_distance_to_the_end_of_an_open_path():
-    def completed(payload_end: list[float] | None, path=LINE, progress: float = 1.0) -> dict:
-        m = metrics(path=path)
+    def completed(payload_end: list[float] | None, progress: float = 1.0, acting: bool = False) -> dict:
+        m = metrics(path=LINE)
+        m.on_controller(1.0, status(force=active_force(0) if acting else None))
         m.on_physics(0.0, SQUARE, None, np.array([0.0, 0.0, 10.0]) if payload_end else None)
         if payload_end is not None:
             m.on_physics(1.0, SQUARE, None, np.array(payload_end))
@@ -461,7 +462,8 @@ def test_path_completed_is_the_payload_distance_to_the_end_of_an_open_path():
     assert lag["time"] == 1.0
     off = completed([23.5, 1.0, 10.0])  # progress 1, but 1.1 m beside the end
     assert off["status"] == "failed" and off["value"] == pytest.approx(math.hypot(0.5, 1.0))
-    assert off["time"] is None
+    assert off["time"] is None and off["reason"] is None
+    assert "avoidance still acts" in completed([23.5, 3.0, 10.0], acting=True)["reason"]
     assert completed(None)["status"] == "not_applicable"
     assert metrics().summary(True, 1.0, 1.0, 1.0)["checks"]["path_completed"]["status"] == "not_applicable"
 

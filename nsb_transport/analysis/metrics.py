@@ -691,8 +691,12 @@ class RunMetrics:
                     "closed path: arc length [m] the payload's s(t) still had to go for one lap",
                 )  # fmt: skip
             else:
+                arrived = end_distance <= th.path_end_tolerance_m
+                # An obstacle by the end point keeps the reference offset (10) from it: say so.
+                acting = not arrived and bool(self._avoidance_acts) and self._avoidance_acts[-1]
+                note = "the obstacle avoidance still acts at the end, its offset (10) moves the reference"
                 checks["path_completed"] = _check(
-                    end_distance <= th.path_end_tolerance_m, end_distance, th.path_end_tolerance_m
+                    arrived, end_distance, th.path_end_tolerance_m, note if acting else None
                 )
         completed = checks["path_completed"]["status"] == CHECK_PASSED
         if not self._physics_t:
