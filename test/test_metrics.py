@@ -657,6 +657,11 @@ def test_exit_status_and_printout_count_only_the_applicable_checks(capsys):
     assert "[FAIL] path_rms_outside_zones: 0.9" in printed
     assert "[n/a ] command_speed_within_limit: the controller has no speed limit" in printed
     assert "[ok  ] formation_rms: 0.0 (threshold 0.5)" in printed
+    # `info` on a run directory written before the checks had a status.
+    _print_summary(
+        {"checks": {"load_shares": {"passed": False, "value": 7.0, "threshold": 5.0}}}, Path("old")
+    )
+    assert "[FAIL] load_shares: 7.0 (threshold 5.0)" in capsys.readouterr().out
 
 
 def test_the_node_graphs_status_messages_give_the_same_zones():
