@@ -415,8 +415,11 @@ def run_scenario(
     progress_stream: TextIO | None = None,
     plot: bool = True,
     overwrite: bool = False,
+    record: bool = True,
 ) -> RunResult:
-    """Run ``scenario`` and leave its run directory (see the module docstring)."""
+    """Run ``scenario`` and leave its run directory (see the module docstring). ``record=False``
+    writes no bag and no figures (scenario and summary only, as sweeps run), sparing the
+    recording's quarter of the loop's time."""
     run_dir = Path(run_dir)
     prepare_run_dir(run_dir, overwrite)
     Path(run_dir, "scenario.yaml").write_text(Path(scenario.source).read_text())
@@ -436,8 +439,11 @@ def run_scenario(
     def at_path_end(status: ControllerStatus) -> bool:
         return scenario.ends_at_path_end and path_length - status.s_m < END_OF_PATH_TOLERANCE_M
 
+    recorder: Recorder | None = None
+
     def observe(tick: LoopTick) -> None:
-        recorder.record(tick, loop)
+        if recorder is not None:
+            recorder.record(tick, loop)
         if tick.status is not None:
             metrics.on_controller(tick.time_s, tick.status)
             metrics.on_command(tick.time_s, tick.v_c)
@@ -456,8 +462,8 @@ def run_scenario(
     previous_sigterm = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
     t_start = time.perf_counter()
     try:
-        with RunBagWriter(run_dir / "bag", tb.n_vehicles) as writer:
-            recorder = Recorder(writer, scenario, tb)
+        with RunBagWriter(run_dir / "bag", tb.n_vehicles) if record else contextlib.nullcontext() as writer:
+            recorder = Recorder(writer, scenario, tb) if writer is not None else None
             try:
                 loop.run(
                     scenario.duration_s,
@@ -467,10 +473,11 @@ def run_scenario(
                 )
                 complete = state["done"] or not scenario.ends_at_path_end
             finally:
-                recorder.flush()  # what the run reached, also after an error or Ctrl-C
-                counts = dict(writer.message_counts)
-                writer.set_custom_data("nsb_transport.scenario", scenario.name)
-                writer.close(complete=complete)
+                if writer is not None:
+                    recorder.flush()  # what the run reached, also after an error or Ctrl-C
+                    counts = dict(writer.message_counts)
+                    writer.set_custom_data("nsb_transport.scenario", scenario.name)
+                    writer.close(complete=complete)
     except KeyboardInterrupt:
         error = "interrupted"
     except SimulationDivergedError as exc:
@@ -489,7 +496,7 @@ def run_scenario(
         json.dumps(summary, indent=2, default=json_default, allow_nan=False)
     )
     figures = []
-    if plot and tb.time_s > 0.0:
+    if plot and record and tb.time_s > 0.0:
         from nsb_transport.analysis.figures import plot_run
 
         figures = plot_run(run_dir)

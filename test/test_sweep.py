@@ -260,6 +260,7 @@ def test_local_sweep_writes_table_report_plots_and_summaries(local_sweep):
     assert "Success rate:" in report and "### `path.type`" in report and "## Worst cases" in report
     assert (out / "plots" / "path_rms_outside_m.png").stat().st_size > 1000
     assert not (out / "runs").exists()  # summaries only without --keep
+    assert all(r["summary"]["message_counts"] == {} for r in recs.values())  # and no bag written
     failed = {p.name for p in (out / "failed").glob("*.yaml")}
     assert failed == {f"sample-{k:05d}.yaml" for k, r in recs.items() if r["status"] != "passed"}
 
@@ -279,14 +280,18 @@ def test_dask_local_cluster_gives_the_same_results(local_sweep, tmp_path):
                 str(out),
                 "--scheduler",
                 cluster.scheduler_address,
+                "--keep",
                 "--quiet",
                 "--no-plot",
             ]
         )
     assert status in (0, 1)
+    for k in range(4):  # --keep: whole run directories, bag included (the local sweep wrote none)
+        run_dir = out / "runs" / f"sample-{k:05d}"
+        assert (run_dir / "bag" / "metadata.yaml").is_file() and (run_dir / "summary.json").is_file()
     local, remote = records(out_local), records(out)
     assert sorted(remote) == [0, 1, 2, 3]
-    for k in remote:  # a sample run twice (other process, other backend) gives the same summary
+    for k in remote:  # a sample run twice (other process, backend, with a bag) gives the same summary
         assert remote[k]["scenario"] == local[k]["scenario"]
         a, b = local[k]["summary"], remote[k]["summary"]
         for key in (

@@ -64,6 +64,7 @@ GENERATOR_FIELDS: dict[str, dict[str, tuple[str, Any]]] = {
     "path": {
         "type": ("path_type", None),
         "length": (_N, 150.0),
+        "figure_eight_r": ("optional", None),
         "height": (_N, 10.0),
         "heading": (_N, 0.0),
         "nu_max": ("optional", None),

@@ -226,7 +226,10 @@ def _path(spec: dict[str, Distribution], scenario: dict, rng: np.random.Generato
     params.update({"path.type": kind, "path.length": length, "path.height": height, "path.nu_max": nu})
     duration: Any = "end_of_path"
     if kind == "figure_eight":
-        path = {"type": kind, "r": length / FIGURE_EIGHT_LENGTH_PER_R, "base_height": height}
+        # Its tightest turn has a radius of r / 8: a drawn r keeps it flyable at any length.
+        r = length / FIGURE_EIGHT_LENGTH_PER_R if v["figure_eight_r"] is None else float(v["figure_eight_r"])
+        path = {"type": kind, "r": r, "base_height": height}
+        params.update({"path.length": r * FIGURE_EIGHT_LENGTH_PER_R, "path.figure_eight_r": r})
     elif kind == "line":
         end = [length * math.cos(heading), length * math.sin(heading), height + float(v["climb"])]
         path = {"type": kind, "start": start, "end": end}

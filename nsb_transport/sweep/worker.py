@@ -2,11 +2,12 @@
 
 ``python -m nsb_transport.sweep.worker`` reads one task per line on stdin (JSON: ``family``, the
 family mapping with its base inline; ``source``, its file name; ``index``; ``run_dir``, where to
-keep the run or null for none) and answers each with one JSON line on stdout (``run_task``'s
-result). The process stays up between samples, so imports and numba's cache load are paid once
-per worker, not per sample; every run still gets a process of its own, outside any thread
-(the runner's signal handling needs the main thread). SIGTERM during a run ends it early
-(``status: interrupted``) and the worker exits; EOF on stdin ends it between runs.
+keep the run, bag included, or null: then no bag is written and only the summary kept) and
+answers each with one JSON line on stdout (``run_task``'s result). The process stays up between
+samples, so imports and numba's cache load are paid once per worker, not per sample; every run
+still gets a process of its own, outside any thread (the runner's signal handling needs the
+main thread). SIGTERM during a run ends it early (``status: interrupted``) and the worker exits;
+EOF on stdin ends it between runs.
 
 ``WorkerProcess`` is the parent's side: it starts the worker and exchanges the lines.
 """
@@ -93,7 +94,8 @@ def run_task(task: dict) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="nsb-sweep-run-") as tmp:
         scenario_file = Path(tmp) / f"{sample_name(sample.index)}.yaml"
         scenario_file.write_text(scenario_yaml(sample.scenario))
-        run_dir = Path(task["run_dir"]) if task.get("run_dir") else Path(tmp) / "run"
+        keep = bool(task.get("run_dir"))
+        run_dir = Path(task["run_dir"]) if keep else Path(tmp) / "run"
         try:
             run = run_scenario(
                 load_scenario(scenario_file),
@@ -101,6 +103,7 @@ def run_task(task: dict) -> dict[str, Any]:
                 progress_stream=_NullStream(),
                 plot=False,
                 overwrite=True,
+                record=keep,  # a bag only for a run directory that is kept
             )
             result["summary"] = json.loads((run_dir / "summary.json").read_text())
         except Exception as exc:  # a sweep reports a sample that breaks the runner and goes on

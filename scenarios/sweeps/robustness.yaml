@@ -1,0 +1,59 @@
+# Robustness of the whole stack beyond the paper's scenario (issue 9): 2-8 helicopters, 1-10 kg
+# payloads (the loader rejects loads beyond the fleet's thrust margin, and the sample is drawn
+# again), 3-10 m cables, load shares with max/min up to 2.5 that may change in flight, wind up to
+# 10 m/s from any direction with its onset anywhere in the run and gusts, 0-3 boxes and cylinders
+# near the path, every path type. Paths of 120-260 m (figure-eights of r = 28-36 m) at 1.5-2.5 m/s:
+# 60-150 s of sim time a sample. Run: nsb-transport sweep scenarios/sweeps/robustness.yaml
+# Format: scenarios/sweeps/README.md.
+name: robustness
+seed: 2026
+samples: 200
+max_attempts: 50
+base:
+  vehicles: {count: 4}
+  path: {type: line, start: [0.0, 0.0, 10.0], end: [100.0, 0.0, 10.0]}
+generate:
+  fleet:
+    count: {integer: [2, 8]}
+    side: {uniform: [3.0, 5.0]}                 # m, regular polygon
+    position_jitter: 0.25                       # m, start positions off the polygon
+  path:
+    type: {choice: [figure_eight, line, circle, helix, waypoints, hover]}
+    length: {uniform: [120.0, 260.0]}           # m (circle: one lap)
+    figure_eight_r: {uniform: [28.0, 36.0]}     # m: 265-340 m, turns of r / 8 >= 3.5 m
+    height: {uniform: [8.0, 15.0]}              # m, payload start height
+    heading: {uniform: [0.0, 360.0]}            # deg
+    nu_max: {uniform: [1.5, 2.5]}               # m/s
+    climb: {uniform: [0.0, 8.0]}                # m: line end above its start, helix per turn
+    radius: {uniform: [15.0, 30.0]}             # m, helix
+    points: {integer: [3, 5]}                   # waypoints
+    turn: 60.0                                  # deg, largest heading change at a waypoint
+    rise: 3.0                                   # m, largest height change per leg
+    hover_duration: {uniform: [60.0, 120.0]}    # s
+  shares:
+    ratio_max: {uniform: [1.0, 2.5]}
+    change_probability: 0.5
+    change_at: {uniform: [15.0, 90.0]}          # s
+    change_ramp: {uniform: [0.0, 10.0]}         # s
+  wind:
+    speed: {uniform: [0.0, 10.0]}               # m/s
+    direction: {uniform: [0.0, 360.0]}          # deg, where the air goes
+    onset: {uniform: [0.0, 120.0]}              # s
+    gust_count: {integer: [0, 2]}
+    gust_peak: {uniform: [0.0, 4.0]}            # m/s
+    gust_direction: {uniform: [0.0, 360.0]}     # deg
+    gust_start: {uniform: [0.0, 120.0]}         # s
+    gust_duration: {uniform: [2.0, 8.0]}        # s
+  obstacles:
+    count: {integer: [0, 3]}
+    kind: {choice: [box, cylinder]}
+    at: {uniform: [0.25, 0.85]}                 # fraction of the path length
+    lateral: {uniform: [-12.0, 12.0]}           # m, sideways from the path
+    box_length: {uniform: [2.0, 8.0]}           # m (x)
+    box_width: {uniform: [2.0, 8.0]}            # m (y)
+    box_height: {uniform: [5.0, 25.0]}          # m
+    cylinder_radius: {uniform: [0.5, 3.0]}      # m
+    cylinder_height: {uniform: [5.0, 30.0]}     # m
+parameters:
+  payload.mass: {uniform: [1.0, 10.0]}          # kg
+  cable.length: {uniform: [3.0, 10.0]}          # m
