@@ -220,7 +220,7 @@ def test_every_path_type_gives_a_valid_scenario_of_the_drawn_length(tmp_path, pa
     else:
         assert loaded.path.length_m == pytest.approx(150.0, rel=0.03)
     if path_type == "circle":
-        assert loaded.duration_s == pytest.approx(150.0 / 2.0 + 20.0)
+        assert loaded.duration_s == pytest.approx(150.0 / 2.0 * 1.5 + 30.0)  # as end_of_path bounds a line
 
 
 # --------------------------------------------------------------------------- sweeps

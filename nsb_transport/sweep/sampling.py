@@ -23,6 +23,7 @@ import yaml
 
 from nsb_transport.control.controller_params import ControllerParams
 from nsb_transport.scenario import Scenario, ScenarioError, load_scenario
+from nsb_transport.scenario.schema import END_OF_PATH_MARGIN_S, END_OF_PATH_TIME_FACTOR
 from nsb_transport.sweep.distributions import Distribution
 from nsb_transport.sweep.family import Family, gain_default
 
@@ -37,9 +38,6 @@ FIGURE_EIGHT_LENGTH_PER_R = float(
     )
 )
 """Arc length of the loader's figure-eight per metre of r [-] (~9.5: r = 60 m gives 569 m)."""
-CIRCLE_MARGIN_S = 20.0
-"""A generated circle (one lap of the drawn length) runs for its length / nu_max plus this [s]:
-a circle has no end, and the payload needs the time to speed up and to make up wind delays."""
 FLAT_TANGENT = 1e-6
 """A path tangent with less horizontal part than this is vertical: obstacles go off along +x."""
 
@@ -237,7 +235,8 @@ def _path(spec: dict[str, Distribution], scenario: dict, rng: np.random.Generato
     elif kind == "circle":
         radius = length / (2.0 * math.pi)  # one lap of the drawn length
         path = {"type": kind, "center": start, "radius": radius, "start_angle": float(v["heading"])}
-        duration = length / nu + CIRCLE_MARGIN_S
+        # A circle has no end: it runs as long as end_of_path allows an open path of its length.
+        duration = length / nu * END_OF_PATH_TIME_FACTOR + END_OF_PATH_MARGIN_S
         params["path.radius"] = radius
     elif kind == "helix":
         radius, climb = float(v["radius"]), float(v["climb"])
