@@ -3,6 +3,7 @@ and --resume, failed samples re-run with nsb-transport run."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import signal
@@ -129,8 +130,7 @@ def test_sample_k_is_the_same_scenario_whatever_was_built_before():
         assert scenario_yaml(forward[k].scenario) == scenario_yaml(backward[k].scenario)
     assert len({json.dumps(s.scenario, sort_keys=True) for s in forward.values()}) == 6
     assert len({s.seed for s in forward.values()}) == 6
-    reseeded = load_family(SMOKE)
-    reseeded = type(reseeded)(**{**reseeded.__dict__, "seed": reseeded.seed + 1})
+    reseeded = dataclasses.replace(family, seed=family.seed + 1)
     assert build_sample(reseeded, 0).scenario != forward[0].scenario
     assert sample_seed(reseeded, 0) != forward[0].seed
 

@@ -195,7 +195,7 @@ def _fleet(
     if v["orientation"] is not None:
         scenario["formation"]["orientation"] = float(v["orientation"])
     rho = scenario.get("rho")
-    if isinstance(rho, list) and len(rho) != n or isinstance(rho, dict):
+    if (isinstance(rho, list) and len(rho) != n) or isinstance(rho, dict):
         scenario["rho"] = "even"  # the base's shares were for another fleet
     params.update({"fleet.count": n, "fleet.side": float(v["side"])})
     for name in ("orientation", "height_above_payload", "position_jitter"):

@@ -31,8 +31,9 @@ from nsb_transport.sweep.sampling import build_sample, sample_name, scenario_yam
 
 STATUS_PASSED, STATUS_FAILED, STATUS_DIVERGED = "passed", "failed", "diverged"
 STATUS_ERROR, STATUS_SKIPPED, STATUS_INTERRUPTED = "error", "skipped", "interrupted"
-FINISHED_STATUSES = (STATUS_PASSED, STATUS_FAILED, STATUS_DIVERGED, STATUS_ERROR, STATUS_SKIPPED)
-"""Outcomes a sweep keeps (``interrupted`` samples run again on ``--resume``)."""
+FINISHED_STATUSES = (STATUS_PASSED, STATUS_FAILED, STATUS_DIVERGED, STATUS_SKIPPED)
+"""Outcomes ``--resume`` keeps; ``error`` samples (the runner raised, or the worker process died)
+run again, and ``interrupted`` ones are never saved."""
 EXIT_STATUS = {STATUS_PASSED: 0, STATUS_FAILED: 1, STATUS_DIVERGED: 3}
 """The ``nsb-transport run`` exit status of each outcome of a run."""
 STOP_WAIT_S = 10.0
