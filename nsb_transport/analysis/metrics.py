@@ -110,9 +110,10 @@ class ResultThresholds:
     cable_force_oscillation_max_n: largest peak to peak [N] of a vehicle's band-passed cable-force
         norm within a steady segment (``RunMetrics.oscillation_band_hz``); default 1.0. The limit
         cycle of (7) seen in issue 9 reaches 4-6.7 N at 1.75 Hz; a healthy run's cable forces in
-        that band are wind and swing residue of a few tenths of a newton (the paper's run: see the
-        README), and 1 N stays below 10 % of a vehicle's share for payloads of a few kg. Issue 9's
-        stricter 0.5 N over 30 s is for a hover, with no flight disturbance at all.
+        that band are wind and turn residue of a few tenths of a newton (0.24-0.46 N per vehicle
+        in the paper's run, 0.02 N in a calm hover): 1 N is twice the paper's worst and a sixth of
+        the limit cycle, under 10 % of a share of its 4.5 kg payload. Issue 9's stricter 0.5 N
+        over 30 s is for a hover, with no flight disturbance at all.
     command_speed_tolerance_m_s: how far [m/s] a translational |v_c| may exceed the controller's
         speed limit; default 1e-6 (the saturation scales v_c onto the limit, so only rounding).
     """
