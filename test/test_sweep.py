@@ -4,6 +4,7 @@ and --resume, failed samples re-run with nsb-transport run."""
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import math
 import signal
@@ -20,6 +21,7 @@ import yaml
 from nsb_transport import cli
 from nsb_transport.control.controller_params import ControllerParams
 from nsb_transport.scenario import load_scenario
+from nsb_transport.sweep.command import SweepProgress
 from nsb_transport.sweep.family import FamilyError, load_family
 from nsb_transport.sweep.results import METRICS, check_status, metric_value
 from nsb_transport.sweep.sampling import build_sample, sample_seed, scenario_yaml
@@ -351,3 +353,20 @@ def test_ctrl_c_keeps_finished_samples_and_resume_runs_only_the_rest(tmp_path):
     for name, (mtime, content) in first.items():  # finished samples were not run again
         assert after[name].stat().st_mtime_ns == mtime and after[name].read_bytes() == content
     assert [row["sample"] for row in pq.read_table(out / "results.parquet").to_pylist()] == [0, 1]
+
+
+def test_progress_line_shows_counts_and_eta_on_a_terminal_only():
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    terminal, pipe = Terminal(), io.StringIO()
+    for stream in (terminal, pipe):
+        progress = SweepProgress(stream, "smoke", total=4, done=1)
+        progress.update(force=True)
+        progress.finished(passed=False)
+        progress.close()
+    lines = terminal.getvalue().split("\r")
+    assert "1/4 samples" in lines[1] and "ETA --:--" in lines[1]  # nothing finished in this session yet
+    assert "2/4 samples, 1 not passed" in lines[2] and "ETA 0:00" in lines[2]
+    assert pipe.getvalue() == ""
