@@ -536,8 +536,8 @@ class RunMetrics:
         if t_s <= t_last:
             raise ValueError(f"RunMetrics.on_physics: t_s must increase, got {t_s} after {t_last}")
         self._physics_t.append(float(t_s))
-        if cable_force_n is not None:
-            self._force_norm.append(self._vector(cable_force_n, "cable_force_n"))
+        if cable_force_n is not None:  # a copy: the caller may reuse its array
+            self._force_norm.append(self._vector(cable_force_n, "cable_force_n").copy())
         vehicles = np.ascontiguousarray(vehicle_pos, dtype=float).reshape(self.n_vehicles, 3)
         cables = (
             self._no_points if cable_mass_pos is None else np.ascontiguousarray(cable_mass_pos, dtype=float)
@@ -545,7 +545,7 @@ class RunMetrics:
         payload = self._no_payload if payload_pos is None else np.ascontiguousarray(payload_pos, dtype=float)
         half_edge = 0.5 * self.payload_edge_m
         if payload_pos is not None:
-            self._payload_last = payload
+            self._payload_last = payload.copy()
             on_ground = float(payload[2]) - self.world.ground_height_m <= half_edge
             if self._payload_on_ground is None:
                 self._payload_on_ground_at_start = on_ground
