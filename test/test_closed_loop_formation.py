@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from nsb_transport import frames
+from nsb_transport.cables.load_stiffness import load_stiffness
 from nsb_transport.control import ControllerParams, Formation, LoadShares, NsbController
 from nsb_transport.control.xcell_adaptation import XCellAdaptation
 from nsb_transport.paths import LinePath
@@ -33,7 +34,10 @@ def hover_run():
     # A 1 m line: the payload creeps to its end and the formation then hovers there.
     path = LinePath(payload, payload + np.array([1.0, 0.0, 0.0]))
     params = ControllerParams()
-    controller = NsbController(params, 4, path, formation, LoadShares(_shares, 4))
+    stiffness = load_stiffness(start)  # S_i of (7), as the composition gives it
+    controller = NsbController(
+        params, 4, path, formation, LoadShares(_shares, 4), load_stiffness_n_m=stiffness
+    )
     adapters = [
         XCellAdaptation(trim=hover_trim(testbed.heli, load_force_ned=frames.enu_to_ned(f)))
         for f in testbed.cable_force_enu

@@ -66,14 +66,6 @@ class ControllerStatus:
     """(n,) bool: vehicles whose formation offset (11) modified."""
 
 
-def share_integral_weight(params: ControllerParams) -> float:
-    """b / a [1/s]: the share integral's weight beside the share error in the scheduled (7)
-    (0 for ``load_law: paper``)."""
-    if params.load_law == "paper":
-        return 0.0
-    return params.share_integral_gain_1_s2 / params.share_loop_gain_1_s
-
-
 def kernel_constants(params: ControllerParams, tracker: ClosestPointTracker) -> np.ndarray:
     """The constants array of ``controller_kernel`` (CONSTANTS_SIZE,) from the parameters and the
     closest-point tracker's settings (units as in ControllerParams)."""
@@ -114,7 +106,6 @@ def kernel_constants(params: ControllerParams, tracker: ClosestPointTracker) -> 
     k[ck.K_TRACKER_TOLERANCE] = tracker.tolerance_m
     k[ck.K_SPEED_LIMIT] = p.speed_limit_m_s
     k[ck.K_YAW_RATE_LIMIT] = p.yaw_rate_limit_rad_s
-    k[ck.K_SHARE_INTEGRAL] = share_integral_weight(p)
     return k
 
 
@@ -124,7 +115,7 @@ class NsbController:
 
     ``load_stiffness_n_m`` (n,) [N/m]: S_i of the scheduled (7) (``ControllerParams.load_law``),
     from the composition (``cables.load_stiffness``); ``params.load_stiffness_n_m`` > 0
-    overrides it, and without either the straight Table I cable's (1 - 1/n) k / (M + 1) is used.
+    overrides it, and without either straight vertical Table I cables' k / (M + 1) is used.
 
     ``kernel`` True runs each update in ``controller_kernel``; False in the plain numpy form
     (tasks, objectives, nullspace, avoidance), kept as its reference. Both give the same numbers.
@@ -163,16 +154,8 @@ class NsbController:
             if not np.all(np.isfinite(stiffness) & (stiffness > 0.0)):
                 raise ValueError(f"NsbController: load_stiffness_n_m must be > 0, got {stiffness}")
         else:
-            stiffness = np.full(n_vehicles, (1.0 - 1.0 / n_vehicles) * TABLE_I_CABLE_STIFFNESS_N_M)
+            stiffness = np.full(n_vehicles, TABLE_I_CABLE_STIFFNESS_N_M)
         self.load_stiffness_n_m = stiffness
-        # Bound of the share integral: its term alone saturates the tanh of (7).
-        weight = share_integral_weight(params)
-        gain = params.formation_gain_m_s * params.formation_gain_2_1_m * params.altitude_gain_m
-        self._share_limit_n_s = (
-            gain * stiffness / (params.share_loop_gain_1_s * weight) if weight > 0.0 else np.zeros(n_vehicles)
-        )
-        self._share_memory = np.full(n_vehicles + 1, np.nan)  # integrals [N s], last update time [s]
-        self._share_memory[:n_vehicles] = 0.0
         if formation.constant:
             offsets = formation.offsets_m(0.0)
             closest = np.min(np.linalg.norm(offsets[self._pairs[:, 0]] - offsets[self._pairs[:, 1]], axis=1))
@@ -346,8 +329,6 @@ class NsbController:
             np.ascontiguousarray(cable_force_norm_n, dtype=float).reshape(n),
             rho,
             self._force_gains(rho),
-            self._share_limit_n_s,
-            self._share_memory,
             offsets,
             rates,
             mode,
@@ -460,19 +441,12 @@ class NsbController:
         offsets, flexed = avoidance.formation_flex(
             self.formation.offsets_m(t_s), force_world, relative[:, :2], p.flex_gain_m
         )
-        memory = self._share_memory
-        dt_s = t_s - memory[n] if not np.isnan(memory[n]) else 0.0
-        memory[n] = t_s
-        memory[:n] = np.clip(
-            memory[:n] + (force - rho * force.sum()) * dt_s, -self._share_limit_n_s, self._share_limit_n_s
-        )
         altitude = objectives.desired_relative_altitudes(
             relative[:, 2],
             force,
             rho,
             p.altitude_gain_m,
             self._force_gains(rho),
-            share_integral_weight(p) * memory[:n],
         )
         relative_ref = np.column_stack((offsets, altitude))
         relative_rate_ref = np.column_stack((self.formation.rates_m_s(t_s), np.zeros(n)))

@@ -27,8 +27,8 @@ K_RANGE_MIN, K_RANGE_MAX, K_GAIN_LON, K_GAIN_LAT, K_GAIN_VER = 22, 23, 24, 25, 2
 K_OFFSET_GAIN, K_OFFSET_FORCE_GAIN = 27, 30  # 3 each
 K_HOLD, K_FLEX, K_REDUCTION_MAX, K_REDUCTION_SCALE = 33, 34, 35, 36
 K_TRACKER_WINDOW, K_TRACKER_STEP, K_TRACKER_ITERATIONS, K_TRACKER_TOLERANCE = 37, 38, 39, 40
-K_SPEED_LIMIT, K_YAW_RATE_LIMIT, K_SHARE_INTEGRAL = 41, 42, 43
-CONSTANTS_SIZE = 44
+K_SPEED_LIMIT, K_YAW_RATE_LIMIT = 41, 42
+CONSTANTS_SIZE = 43
 
 # Singular values below this fraction of the largest are rank deficiency, not small gains.
 RANK_TOLERANCE = 1e-12
@@ -314,8 +314,6 @@ def update(
     cable_force_n: np.ndarray,
     rho: np.ndarray,
     force_gain_n: np.ndarray,
-    share_limit_n_s: np.ndarray,
-    share_memory: np.ndarray,
     offsets_m: np.ndarray,
     offset_rates_m_s: np.ndarray,
     mode: int,
@@ -344,8 +342,7 @@ def update(
 
     Inputs as there ((n, 3) positions [m], velocities [m/s], (n,) headings [rad], payload (3,)
     [m] and (3,) [m/s], cable force norms (n,) [N]), rho (n,), k_w,2 of (7) per vehicle (n,)
-    [1/N], the bound of each share integral (n,) [N s] and the integrals with the last update's
-    time (n + 1,) [N s, s] (in place, ``NsbController``), formation offsets and their rates
+    [1/N], formation offsets and their rates
     (n, 2) [m], [m/s] at t. ``mode`` TRACK: s from the tracker in the window around ``s_m``;
     GIVEN: ``s_m`` and ``given_pos``, ``given_tan`` (3, 3) at [s, s - ds, s + ds]. Updates the
     force filter (``filter_*``) in place; writes v_c (n, 4) (saturated), ``result``, varsigma_i
@@ -390,13 +387,6 @@ def update(
     for i in range(n):
         force[i] = filter_sum[i] / filter_counters[0]
         force_total += force[i]
-    # Integral of the share errors f_i - rho_i sum f [N s] of the scheduled (7), bounded.
-    last_s = share_memory[n]
-    dt_s = t_s - last_s if last_s == last_s else 0.0  # NaN before the first update
-    share_memory[n] = t_s
-    for i in range(n):
-        value = share_memory[i] + (force[i] - rho[i] * force_total) * dt_s
-        share_memory[i] = min(max(value, -share_limit_n_s[i]), share_limit_n_s[i])
 
     # Held fictitious forces (9) at t.
     hold_s = k[K_HOLD]
@@ -459,7 +449,7 @@ def update(
         inward = 1.0 if flexed[i] else 0.0
         error_x = offsets_m[i, 0] + k[K_FLEX] * fx * inward - relative[i, 0]
         error_y = offsets_m[i, 1] + k[K_FLEX] * fy * inward - relative[i, 1]
-        excess_n = (force[i] - rho[i] * force_total + k[K_SHARE_INTEGRAL] * share_memory[i]) / rho[i]
+        excess_n = force[i] / rho[i] - force_total
         altitude = relative[i, 2] - k[K_ALTITUDE_GAIN] * math.tanh(force_gain_n[i] * excess_n)
         error_z = altitude - relative[i, 2]
         demand[3 * i] = offset_rates_m_s[i, 0] + gain * math.tanh(gain_2 * error_x)

@@ -70,26 +70,22 @@ class ControllerParams:
     per vehicle as k_w2,i = a rho_i / (K_r1 K_r2 k_w1 S_i), a = ``share_loop_gain_1_s`` and S_i the
     estimate of dF_i/dz_i (``load_stiffness_n_m``): the argument of (7) becomes
     a (f_i - rho_i sum f) / (K_r1 K_r2 k_w1 S_i), so the altitude demand is a times the height
-    change that would remove the share error, and the loop gain is a (1 - rho_i) <= a whatever
-    the fleet, shares, payload and cables."""
+    change that would remove the share error, and the loop gain is a (at most; less in modes
+    where the payload's coupling spreads the change) whatever the fleet, shares, payload and
+    cables."""
     share_loop_gain_1_s: float = 1.0
-    """a [1/s] of the scheduled (7) (``load_law``): the share loop's crossover. What limits it is
-    not S_i any more but the payload's bounce and swing modes on the cables (1.2-1.8 Hz, lightly
-    damped), which the loop drives into a limit cycle when a is too close to them. Measured in
-    hover with the shares changed to max/min 1.5-2 (band 0.5-5 Hz peak to peak over 30 s):
-    2 vehicles / 6 kg / 4 m cables (S_i 28 N/m, the softest, lowest modes) 0.004 N at a = 1,
-    limit cycles of 13 N from a = 1.5 with the integral; 3 / 8 kg / 4 m: 0.03 N at 1.5, 10 N at
-    2; 5 / 7 kg / 7 m (S_i 118 N/m): 0.003 N at 1.5 and 3; 8 / 10 kg / 5 m (S_i 104 N/m): 0.3-0.5
-    N at 0.1-3 (a mode the law does not drive). a = 1 is the largest value with margin for every
-    fleet: a gain margin of ~1.5-2 on the worst case (two vehicles), a share error back to 1/e
-    in ~1 s. It is slower than (7) as printed on the paper's scenario (7.6 pp instead of 4.4 pp
-    in its windy lobe, where that law's fixed gain happens to give ~3 1/s)."""
-    share_integral_gain_1_s2: float = 0.5
-    """b [1/s^2] of the scheduled (7): the altitude rate is a e_i + b int e_i dt with e_i the share
-    error in metres, (f_i - rho_i sum f) / S_i; the integral is bounded where its term alone
-    saturates (7)'s tanh. It rejects the slow share disturbances (centripetal and wind loads in
-    the turns) that a proportional loop, kept well below the payload's bounce mode, cannot: its
-    zero at b / a = 0.5 rad/s costs ~27 deg of phase at the crossover a."""
+    """a [1/s] of the scheduled (7) (``load_law``): the share loop's crossover. With S_i
+    scheduled, what limits a is no longer the stiffness or the shares but the payload's bounce
+    and swing modes on the cables (1.2-1.8 Hz, lightly damped in hover), which a too fast share
+    loop drives into a limit cycle. Hover with the shares changed to max/min 1.5-2, band 0.5-5
+    Hz peak to peak over 30 s (test_controller_safety): 2 vehicles, 6 kg, 4 m cables (S_i
+    28 N/m, the fewest cables) 0.001 N at a = 1 and a 10 N limit cycle at 1.5; 2 / 7.5 kg / 3 m
+    0.000 N at 1; 3 / 8 kg / 4 m 0.003 N at 1.5; 5 / 7 kg / 7 m (S_i 118 N/m) 0.000 N at 1.5;
+    8 / 10 kg / 6 m 0.1-0.2 N at 1 and 1.5 (a mode the law does not drive). So a = 1 keeps a gain
+    margin of ~1.4 on the worst case found (two vehicles) and more on the rest; a share error
+    decays to 1/e in ~1 s (~4 s in the slow diagonal mode of a square). On the paper's scenario
+    it is slower than the printed law, whose fixed k_w2 happens to give ~3 1/s there: 7.5 pp
+    instead of 4.4 pp in the windy lobe (scenarios/paper.yaml keeps ``load_law: paper``)."""
     force_gain_1_n: float = 0.06
     """k_w,2 [1/N] of (7) with ``load_law: paper`` only. The Table I cables are stiff: on the
     testbed a vehicle 1 cm above the others takes ~3.3 N more (df_i/dz_i ~ 330 N/m), so the loop
@@ -99,10 +95,11 @@ class ControllerParams:
     the loop breaks into a ~1.3 Hz limit cycle; on the paper's scenario that starts near
     k_w2 = 0.1, so 0.06 keeps a gain margin of ~1.7 there, and less for smaller shares."""
     load_stiffness_n_m: float = 0.0
-    """S_i, the estimate of dF_i/dz_i [N/m] used by the scheduled (7), the same for every vehicle
-    when > 0. 0 (default): the composition computes it per vehicle from the scenario's cables,
-    payload and start geometry (``cables.load_stiffness``); a controller built without that
-    uses the straight Table I cable, (1 - 1/n) k / (M + 1)."""
+    """S_i, the estimate of d|f_i|/dz_i [N/m] used by the scheduled (7) (vehicle i up, the others
+    down by 1/(n-1) of it: the formation task moves relative altitudes), the same for every
+    vehicle when > 0. 0 (default): the composition computes it per vehicle from the scenario's
+    cables, payload and start geometry (``cables.load_stiffness``: 85 N/m on the paper's
+    scenario); a controller built without that uses straight vertical Table I cables, k / (M + 1)."""
     force_filter_window: int = 4
     """Moving-average length for the cable force norms [samples] (IV-A): 1/15 s at 60 Hz. The
     force norms of the testbed carry little noise at 60 Hz; a short window keeps the phase lag
@@ -236,7 +233,7 @@ class ControllerParams:
             raise ValueError(f"ControllerParams.force_hold_s must be >= 0, got {self.force_hold_s}")
         if self.load_law not in LOAD_LAWS:
             raise ValueError(f"ControllerParams.load_law must be one of {LOAD_LAWS}, got {self.load_law!r}")
-        for name in ("pinv_damping", "load_stiffness_n_m", "share_integral_gain_1_s2"):
+        for name in ("pinv_damping", "load_stiffness_n_m"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"ControllerParams.{name} must be >= 0, got {getattr(self, name)}")
         if self.flex_gain_m < 0.0:

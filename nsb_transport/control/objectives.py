@@ -84,12 +84,8 @@ def desired_relative_altitudes(
     load_shares: np.ndarray,
     altitude_gain_m: float,
     force_gain_1_n: float | np.ndarray,
-    share_integral_n: np.ndarray | float = 0.0,
 ) -> np.ndarray:
-    """xi*_r,i,z (n,) [m] of (7): xi_r,i,z - k_w1 tanh(k_w2 (f_i / rho_i - sum_j f_j + I_i / rho_i)).
-
-    ``share_integral_n`` I_i (n,) [N]: the weighted integral of f_i - rho_i sum f of the
-    scheduled law (0 for (7) as printed).
+    """xi*_r,i,z (n,) [m] of (7): xi_r,i,z - k_w1 tanh(k_w2 (f_i / rho_i - sum_j f_j)).
 
     ``relative_z_m`` (n,) [m], ``filtered_force_n`` (n,) [N], ``load_shares`` rho (n,),
     ``altitude_gain_m`` k_w1 [m], ``force_gain_1_n`` k_w2 [1/N], one or per vehicle (n,)
@@ -97,7 +93,7 @@ def desired_relative_altitudes(
     lower.
     """
     f = np.asarray(filtered_force_n, dtype=float)
-    excess_n = (f - load_shares * f.sum() + share_integral_n) / load_shares
+    excess_n = f / load_shares - f.sum()
     return np.asarray(relative_z_m, dtype=float) - altitude_gain_m * np.tanh(force_gain_1_n * excess_n)
 
 
