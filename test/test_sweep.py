@@ -24,7 +24,7 @@ from nsb_transport.scenario import load_scenario
 from nsb_transport.sweep.command import SweepProgress
 from nsb_transport.sweep.family import FamilyError, load_family
 from nsb_transport.sweep.results import METRICS, check_status, metric_value
-from nsb_transport.sweep.sampling import build_sample, sample_seed, scenario_yaml
+from nsb_transport.sweep.sampling import build_sample, check_family, sample_seed, scenario_yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "scenarios" / "sweeps" / "smoke.yaml"
@@ -95,12 +95,22 @@ def records(out_dir: Path) -> dict[int, dict]:
             "no field",
         ),
         ({"base": BASE, "generate": {"storm": {}}}, "generate.storm", "unknown generator"),
+        (
+            {"base": BASE, "parameters": {"path.start.5": 1.0}},
+            "parameters.path.start.5",
+            "no item of a list of 3",
+        ),
+        (
+            {"base": BASE, "parameters": {"payload.mass.kg": 1.0}},
+            "parameters.payload.mass.kg",
+            "payload.mass is 2.0",
+        ),
     ],
 )
 def test_bad_family_gives_one_line_naming_the_key_and_exit_2(tmp_path, capsys, family, key, problem):
     path = write_family(tmp_path, family)
     with pytest.raises(FamilyError) as error:
-        load_family(path)
+        check_family(load_family(path))
     assert error.value.key == key
     assert cli.main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()

@@ -143,11 +143,12 @@ def run(args: argparse.Namespace) -> int:
     from nsb_transport.sweep.backends import SchedulerError, run_dask, run_local
     from nsb_transport.sweep.family import FamilyError, load_family
     from nsb_transport.sweep.results import results_table, table_rows, write_plots, write_report, write_table
-    from nsb_transport.sweep.sampling import sample_name, scenario_yaml
+    from nsb_transport.sweep.sampling import check_family, sample_name, scenario_yaml
     from nsb_transport.sweep.worker import STATUS_INTERRUPTED, STATUS_PASSED, STATUS_SKIPPED
 
     try:
         family = load_family(args.family)
+        check_family(family)
     except FamilyError as exc:
         print(f"nsb-transport: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -25,7 +25,7 @@ from nsb_transport.control.controller_params import ControllerParams
 from nsb_transport.scenario import Scenario, ScenarioError, load_scenario
 from nsb_transport.scenario.schema import END_OF_PATH_MARGIN_S, END_OF_PATH_TIME_FACTOR
 from nsb_transport.sweep.distributions import Distribution
-from nsb_transport.sweep.family import Family, gain_default
+from nsb_transport.sweep.family import Family, FamilyError, gain_default
 
 FIGURE_EIGHT_LENGTH_PER_R = float(
     np.trapezoid(
@@ -77,12 +77,37 @@ def build_sample(family: Family, index: int) -> Sample:
     with tempfile.TemporaryDirectory(prefix="nsb-sweep-") as tmp:
         file_path = Path(tmp) / f"{sample_name(index)}.yaml"
         for attempt in range(family.max_attempts):
-            rng = np.random.default_rng(np.random.SeedSequence(family.seed, spawn_key=(index, attempt)))
-            scenario, parameters = _draw(family, index, rng, file_path)
-            if scenario is not None:
-                return Sample(index, seed, attempt, scenario, parameters, tuple(rejections))
-            rejections.append(parameters["rejected"])
+            draw = _compose(family, index, _rng(family, index, attempt))
+            try:
+                _validate(draw, file_path)
+            except ScenarioError as exc:
+                rejections.append(str(exc))
+                continue
+            return Sample(index, seed, attempt, draw.scenario, draw.parameters, tuple(rejections))
     return Sample(index, seed, None, None, {}, tuple(rejections))
+
+
+def check_family(family: Family) -> None:
+    """Raise FamilyError if the family's generators and parameters do not fit its base (a dotted
+    key through a scalar, a list item that does not exist); tried on sample 0's first draw."""
+    try:
+        _compose(family, 0, _rng(family, 0, 0))
+    except DottedKeyError as exc:
+        raise FamilyError(family.source, exc.key, exc.problem) from None
+
+
+class DottedKeyError(KeyError):
+    """A dotted key that does not lead anywhere in the scenario: ``key`` (the family's key
+    path, ``parameters.path.points.5``) and ``problem``."""
+
+    def __init__(self, key: str, problem: str) -> None:
+        super().__init__(key, problem)
+        self.key = key
+        self.problem = problem
+
+
+def _rng(family: Family, index: int, attempt: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence(family.seed, spawn_key=(index, attempt)))
 
 
 def scenario_yaml(scenario: dict, header: str = "") -> str:
@@ -96,10 +121,27 @@ def _load(scenario: dict, file_path: Path) -> Scenario:
     return load_scenario(file_path)
 
 
-def _draw(
-    family: Family, index: int, rng: np.random.Generator, file_path: Path
-) -> tuple[dict | None, dict[str, Any]]:
-    """One attempt: (scenario, parameters), or (None, {"rejected": message})."""
+@dataclass(frozen=True)
+class _Placement:
+    kind: str
+    at_fraction: float
+    lateral_m: float
+    size_m: tuple[float, ...]  # box: length (x), width (y), height; cylinder: radius, height
+
+
+@dataclass(frozen=True)
+class _Draw:
+    """One attempt before the loader has seen it: the scenario, the drawn parameters, and what
+    needs the loaded path and start formation (x-y jitter (n, 2) [m] or None, obstacles)."""
+
+    scenario: dict
+    parameters: dict[str, Any]
+    jitter_xy: np.ndarray | None
+    placements: list[_Placement]
+
+
+def _compose(family: Family, index: int, rng: np.random.Generator) -> _Draw:
+    """Every draw of one attempt, in a fixed order (the generators', then the parameters')."""
     scenario = {"name": f"{family.name}-{sample_name(index)}"}
     scenario.update((k, v) for k, v in copy.deepcopy(family.base).items() if k != "name")
     params: dict[str, Any] = {}
@@ -120,28 +162,31 @@ def _draw(
             if isinstance(value, list | tuple | np.ndarray)
             else float(value) * factor
         )
-        _set_dotted(scenario, dotted, scaled)
+        _set_dotted(scenario, dotted, scaled, f"generate.gains.{dotted}")
         params[f"gains.{dotted}"] = factor
     for dotted, dist in family.parameters:
         value = dist.draw(rng)
-        _set_dotted(scenario, dotted, value)
+        _set_dotted(scenario, dotted, value, f"parameters.{dotted}")
         params[dotted] = (
             value if value is None or isinstance(value, bool | int | float | str) else json.dumps(value)
         )
     placements = _obstacle_draws(gens["obstacles"], rng, params) if "obstacles" in gens else []
-    try:
-        if jitter_xy is not None or placements:
-            loaded = _load(scenario, file_path)
-            if jitter_xy is not None:
-                positions = loaded.vehicle_pos_enu.copy()
-                positions[:, :2] += jitter_xy
-                scenario["vehicles"]["positions"] = positions.tolist()
-                scenario["vehicles"].pop("height_above_payload", None)
-            _place_obstacles(placements, loaded, scenario)
-        _load(scenario, file_path)
-    except ScenarioError as exc:
-        return None, {"rejected": str(exc)}
-    return scenario, params
+    return _Draw(scenario, params, jitter_xy, placements)
+
+
+def _validate(draw: _Draw, file_path: Path) -> None:
+    """Complete ``draw.scenario`` with what needs the loaded scenario and check it with the
+    loader (ScenarioError: rejected)."""
+    scenario = draw.scenario
+    if draw.jitter_xy is not None or draw.placements:
+        loaded = _load(scenario, file_path)
+        if draw.jitter_xy is not None:
+            positions = loaded.vehicle_pos_enu.copy()
+            positions[:, :2] += draw.jitter_xy
+            scenario["vehicles"]["positions"] = positions.tolist()
+            scenario["vehicles"].pop("height_above_payload", None)
+        _place_obstacles(draw.placements, loaded, scenario)
+    _load(scenario, file_path)
 
 
 def _get_dotted(mapping: dict, dotted: str) -> Any:
@@ -156,21 +201,29 @@ def _get_dotted(mapping: dict, dotted: str) -> Any:
     return node
 
 
-def _set_dotted(mapping: dict, dotted: str, value: Any) -> None:
-    """Set ``a.b.c`` (list items by index: ``path.points.1``), creating missing mappings."""
-    *parents, last = dotted.split(".")
+def _set_dotted(mapping: dict, dotted: str, value: Any, key: str) -> None:
+    """Set ``a.b.c`` (list items by index: ``path.points.1``), creating missing or null
+    mappings; DottedKeyError (at the family's ``key``) for a list item that does not exist or a
+    value in the way."""
+    parts = dotted.split(".")
     node: Any = mapping
-    for part in parents:
-        if isinstance(node, list) and part.isdigit() and int(part) < len(node):
+    for depth, part in enumerate(parts):
+        last = depth == len(parts) - 1
+        if isinstance(node, list):
+            if not (part.isdigit() and int(part) < len(node)):
+                raise DottedKeyError(key, f"{part!r} is no item of a list of {len(node)}")
+            if last:
+                node[int(part)] = value
             node = node[int(part)]
-            continue
-        if not isinstance(node.get(part), dict | list):
-            node[part] = {}
-        node = node[part]
-    if isinstance(node, list) and last.isdigit() and int(last) < len(node):
-        node[int(last)] = value
-    elif isinstance(node, dict):
-        node[last] = value
+        elif isinstance(node, dict):
+            if last:
+                node[part] = value
+            elif node.get(part) is None:
+                node[part] = {}  # a section the base leaves out
+            node = node[part]
+        else:
+            where = ".".join(parts[:depth])
+            raise DottedKeyError(key, f"{where} is {node!r} in the scenario, not a mapping or list")
 
 
 def _draw_all(spec: dict[str, Distribution], rng: np.random.Generator) -> dict[str, Any]:
@@ -325,14 +378,6 @@ def _wind(spec: dict[str, Distribution], scenario: dict, rng: np.random.Generato
             "wind.gusts": len(gusts),
         }
     )
-
-
-@dataclass(frozen=True)
-class _Placement:
-    kind: str
-    at_fraction: float
-    lateral_m: float
-    size_m: tuple[float, ...]  # box: length (x), width (y), height; cylinder: radius, height
 
 
 def _obstacle_draws(
