@@ -11,12 +11,14 @@ import pytest
 import scipy.signal
 
 from nsb_transport.cables.cable import hanging_equilibrium
-from nsb_transport.cables.cable_params import CableParams, PayloadParams
+from nsb_transport.cables.cable_params import CableParams, CableSystemParams, PayloadParams
 from nsb_transport.cables.load_stiffness import load_stiffness
 from nsb_transport.control import ControllerParams, Formation, LoadShares, NsbController
 from nsb_transport.paths import LinePath
 from nsb_transport.runner import build_loop
 from nsb_transport.scenario import load_scenario
+from nsb_transport.sensors.lidar import LidarParams
+from nsb_transport.sim.testbed import Testbed
 
 PARAMS = ControllerParams()
 HANG_M = np.array([0.0, 0.0, 6.0])
@@ -228,3 +230,33 @@ def test_five_vehicles_hold_their_shares_where_the_printed_law_limit_cycles():
     assert np.abs(measured - np.array([0.3, 0.2, 0.2, 0.15, 0.15])).max() < 0.01
     printed, _ = _band_peak_to_peak(scenario, load_law="paper")
     assert printed.max() > 2.0  # issue 9: ~7 N peak to peak at ~1.7 Hz
+
+
+@pytest.mark.parametrize("kernel", [True, False])
+def test_a_formation_wider_than_d_min_does_not_see_itself_as_an_obstacle(kernel):
+    """Eight vehicles on a 5 m polygon (13 m across, D_min 7 m): every LiDAR sees teammates in
+    [D_min, D_max]. Without the teammate filter they push each other and the path aside."""
+    n = 8
+    formation = Formation.regular_polygon(n, 5.0)
+    start = np.column_stack((formation.offsets_m(0.0), np.full(n, 20.0)))
+    cables = CableSystemParams(cable=CableParams(length_m=9.0))
+    testbed = Testbed.hovering(start, cables=cables, lidar=LidarParams())
+    scans = [(s.range_m, s.azimuth_rad, s.elevation_rad) for s in testbed.scan()]
+    inputs = (
+        0.0,
+        testbed.position_enu(),
+        np.zeros((n, 3)),
+        testbed.yaw_enu(),
+        testbed.payload_position_enu(),
+        np.zeros(3),
+        testbed.cable_force_norm_n(),
+        scans,
+    )
+    forces = {}
+    for radius in (PARAMS.teammate_filter_radius_m, 0.0):
+        params = dataclasses.replace(PARAMS, teammate_filter_radius_m=radius)
+        controller = NsbController(params, n, _line(), formation, LoadShares.even(n), kernel=kernel)
+        _, status = controller.update(*inputs)
+        forces[radius] = np.abs(status.fictitious_force_world).max()
+    assert forces[0.0] > 0.05
+    assert forces[PARAMS.teammate_filter_radius_m] == 0.0

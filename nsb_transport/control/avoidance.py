@@ -51,6 +51,42 @@ def fictitious_force(
     )
 
 
+def teammate_returns(
+    range_m: np.ndarray,
+    azimuth_rad: np.ndarray,
+    elevation_rad: np.ndarray,
+    vehicle: int,
+    vehicle_pos_m: np.ndarray,
+    yaw_rad: float,
+    payload_pos_m: np.ndarray,
+    radius_m: float,
+) -> np.ndarray:
+    """(k,) bool: the returns of ``vehicle``'s scan (sensor frame at its position, x along its
+    heading ``yaw_rad``) that lie within ``radius_m`` [m] of another vehicle (``vehicle_pos_m``
+    (n, 3) [m]) or of the payload (3,) [m]: the fleet itself, not an obstacle. A formation wider
+    than D_min sees its own vehicles in [D_min, D_max], which (9) would push away from; 0 keeps
+    every return."""
+    range_m = np.asarray(range_m, dtype=float)
+    if radius_m <= 0.0:
+        return np.zeros(range_m.shape, dtype=bool)
+    fleet = np.asarray(vehicle_pos_m, dtype=float)
+    others = np.vstack((np.delete(fleet, vehicle, axis=0), np.asarray(payload_pos_m, dtype=float)[None]))
+    pos = fleet[vehicle]
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    with np.errstate(invalid="ignore"):  # returns without a hit (inf range) are never near
+        horizontal = range_m * np.cos(elevation_rad)
+        local_x, local_y = horizontal * np.cos(azimuth_rad), horizontal * np.sin(azimuth_rad)
+        hits = np.column_stack(
+            (
+                pos[0] + c * local_x - s * local_y,
+                pos[1] + s * local_x + c * local_y,
+                pos[2] + range_m * np.sin(elevation_rad),
+            )
+        )
+        near = np.linalg.norm(hits[:, None, :] - others[None, :, :], axis=2) < radius_m
+    return near.any(axis=1)
+
+
 def rotate_by_heading(force_sensor: np.ndarray, yaw_rad: float) -> np.ndarray:
     """varsigma_i = R(psi_i) FF_i (3,): sensor-frame force to ENU world axes (rotation about z)."""
     c, s = math.cos(yaw_rad), math.sin(yaw_rad)

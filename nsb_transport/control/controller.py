@@ -106,6 +106,7 @@ def kernel_constants(params: ControllerParams, tracker: ClosestPointTracker) -> 
     k[ck.K_TRACKER_TOLERANCE] = tracker.tolerance_m
     k[ck.K_SPEED_LIMIT] = p.speed_limit_m_s
     k[ck.K_YAW_RATE_LIMIT] = p.yaw_rate_limit_rad_s
+    k[ck.K_TEAMMATE_RADIUS] = p.teammate_filter_radius_m
     return k
 
 
@@ -208,8 +209,16 @@ class NsbController:
             self.load_stiffness_n_m,
         )
 
-    def _ingest_scans(self, t_s: float, scans: Sequence[Scan | None] | None, yaw_rad: np.ndarray) -> None:
-        """Fictitious forces (9) of the new scans, offered to the hold (``force_hold_s``)."""
+    def _ingest_scans(
+        self,
+        t_s: float,
+        scans: Sequence[Scan | None] | None,
+        pos: np.ndarray,
+        yaw_rad: np.ndarray,
+        payload: np.ndarray,
+    ) -> None:
+        """Fictitious forces (9) of the new scans without the returns of the fleet itself,
+        offered to the hold (``force_hold_s``)."""
         if scans is None:
             return
         if len(scans) != self.n_vehicles:
@@ -220,7 +229,18 @@ class NsbController:
         for i, scan in enumerate(scans):
             if scan is None:
                 continue
-            range_m, azimuth_rad, elevation_rad = scan
+            range_m, azimuth_rad, elevation_rad = (np.asarray(a, dtype=float) for a in scan)
+            keep = ~avoidance.teammate_returns(
+                range_m,
+                azimuth_rad,
+                elevation_rad,
+                i,
+                pos,
+                float(yaw_rad[i]),
+                payload,
+                p.teammate_filter_radius_m,
+            )
+            range_m, azimuth_rad, elevation_rad = range_m[keep], azimuth_rad[keep], elevation_rad[keep]
             force_sensor = avoidance.fictitious_force(
                 range_m,
                 azimuth_rad,
@@ -302,6 +322,8 @@ class NsbController:
                         self._k,
                         self._hold_peak,
                         self._hold_stamp_s,
+                        pos,
+                        payload,
                     )
 
         if self._path_in_kernel and self._s_m is not None:
@@ -405,7 +427,7 @@ class NsbController:
 
         force = self._force_filter.update(np.asarray(cable_force_norm_n, dtype=float).reshape(n))
         rho = self.rho.at(t_s)
-        self._ingest_scans(t_s, scans, yaw)
+        self._ingest_scans(t_s, scans, pos, yaw, payload)
         held = self._force_hold.value(t_s)
         force_world, force_lateral_vertical, force_frontal = held[:, :3], held[:, 3:6], held[:, 6]
 

@@ -27,8 +27,8 @@ K_RANGE_MIN, K_RANGE_MAX, K_GAIN_LON, K_GAIN_LAT, K_GAIN_VER = 22, 23, 24, 25, 2
 K_OFFSET_GAIN, K_OFFSET_FORCE_GAIN = 27, 30  # 3 each
 K_HOLD, K_FLEX, K_REDUCTION_MAX, K_REDUCTION_SCALE = 33, 34, 35, 36
 K_TRACKER_WINDOW, K_TRACKER_STEP, K_TRACKER_ITERATIONS, K_TRACKER_TOLERANCE = 37, 38, 39, 40
-K_SPEED_LIMIT, K_YAW_RATE_LIMIT = 41, 42
-CONSTANTS_SIZE = 43
+K_SPEED_LIMIT, K_YAW_RATE_LIMIT, K_TEAMMATE_RADIUS = 41, 42, 43
+CONSTANTS_SIZE = 44
 
 # Singular values below this fraction of the largest are rank deficiency, not small gains.
 RANK_TOLERANCE = 1e-12
@@ -226,23 +226,44 @@ def ingest_scan(
     k: np.ndarray,
     peak: np.ndarray,
     stamp_s: np.ndarray,
+    pos: np.ndarray,
+    payload: np.ndarray,
 ) -> None:
     """Fictitious force (9) of one scan of ``vehicle`` (sensor frame, rotated by its heading
-    ``yaw_rad``), offered to the hold ``peak``, ``stamp_s`` (n, HOLD_SIZE) in place."""
+    ``yaw_rad``), offered to the hold ``peak``, ``stamp_s`` (n, HOLD_SIZE) in place. Returns
+    near the other vehicles ``pos`` (n, 3) or the payload (3,) [m] are dropped
+    (``avoidance.teammate_returns``)."""
     range_min, range_max = k[K_RANGE_MIN], k[K_RANGE_MAX]
+    radius_sq = k[K_TEAMMATE_RADIUS] * k[K_TEAMMATE_RADIUS]
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
     lon = 0.0
     lat = 0.0
     ver = 0.0
     for b in range(range_m.shape[0]):
         d = range_m[b]
         if d >= range_min and d <= range_max:  # D_k of (9) is 0 outside [D_min, D_max]
-            weight = (range_max - d) / (range_max - range_min)
             cos_elevation = math.cos(elevation_rad[b])
+            if radius_sq > 0.0:
+                fx = d * cos_elevation * math.cos(azimuth_rad[b])
+                fy = d * cos_elevation * math.sin(azimuth_rad[b])
+                hit_x = pos[vehicle, 0] + c * fx - s * fy
+                hit_y = pos[vehicle, 1] + s * fx + c * fy
+                hit_z = pos[vehicle, 2] + d * math.sin(elevation_rad[b])
+                teammate = (hit_x - payload[0]) ** 2 + (hit_y - payload[1]) ** 2 + (
+                    hit_z - payload[2]
+                ) ** 2 < radius_sq
+                for j in range(pos.shape[0]):
+                    if j != vehicle and not teammate:
+                        teammate = (hit_x - pos[j, 0]) ** 2 + (hit_y - pos[j, 1]) ** 2 + (
+                            hit_z - pos[j, 2]
+                        ) ** 2 < radius_sq
+                if teammate:
+                    continue
+            weight = (range_max - d) / (range_max - range_min)
             lon += weight * math.cos(azimuth_rad[b]) * cos_elevation
             lat += weight * math.sin(azimuth_rad[b]) * cos_elevation
             ver += weight * math.sin(elevation_rad[b])
     f_lon, f_lat, f_ver = k[K_GAIN_LON] * lon, k[K_GAIN_LAT] * lat, k[K_GAIN_VER] * ver
-    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
     force = np.empty(HOLD_SIZE)
     force[0] = c * f_lon - s * f_lat  # varsigma_i = R(psi_i) FF_i
     force[1] = s * f_lon + c * f_lat

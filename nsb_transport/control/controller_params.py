@@ -163,6 +163,13 @@ class ControllerParams:
     obstacle see only its surface beyond D_min, a few beams at -20..-30 deg elevation (|F_ver|
     ~0.05-0.2 with k_ver = -0.01 over a wall 4-6 m below); 10 makes the offset ~2.5-4 m then.
     Laterally a 1.5 m tower ~5 m beside the formation gives |F_lat| ~0.5-0.8."""
+    teammate_filter_radius_m: float = 1.5
+    """Returns within this distance [m] of another vehicle's position or of the payload are the
+    fleet itself and dropped before (9) (``avoidance.teammate_returns``): a formation wider than
+    D_min (8 vehicles on a 5 m polygon span 13 m) otherwise pushes its own vehicles apart and the
+    path aside. The LiDAR sees a vehicle as a 0.8 m sphere; 0.7 m more covers the scan's age (up to
+    one controller period) and the state's error. 0: every return counts (the paper's D_min
+    alone)."""
     force_hold_s: float = 5.0
     """Hold of each fictitious-force component after the scan that set it, released linearly to 0
     over this time [s] (IV-E leaves it open; ``avoidance.ForceHold``); 0: until the next scan.
@@ -236,5 +243,9 @@ class ControllerParams:
         for name in ("pinv_damping", "load_stiffness_n_m"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"ControllerParams.{name} must be >= 0, got {getattr(self, name)}")
+        if self.teammate_filter_radius_m < 0.0:
+            raise ValueError(
+                f"ControllerParams.teammate_filter_radius_m must be >= 0, got {self.teammate_filter_radius_m}"
+            )
         if self.flex_gain_m < 0.0:
             raise ValueError(f"ControllerParams.flex_gain_m must be >= 0, got {self.flex_gain_m}")
