@@ -49,6 +49,12 @@ CABLE_CHECK_SAMPLES = 20
 TRANSITION_CHECK_SAMPLES = 50
 """Instants per formation blend at which the inter-vehicle distance is checked."""
 
+CABLE_ANGLE_MAX_DEG = 50.0
+"""Largest angle [deg] of a cable from the vertical in the formation (payload under the centroid).
+Steeper cables pull their vehicle inward by more than 1.2x their share of the weight; the
+formation task (14) does not know the cable as a constraint, and a vehicle pulled inward and up
+along its taut cable cannot return outward (seen at 68 deg: 8 vehicles, 4.4 m from the centroid
+on 4.8 m cables, held 3 m inside the formation until they collided)."""
 THRUST_USABLE_FRACTION = 0.65
 """Share of the main rotor's thrust limit T_max a vehicle may need to hover with its load [-].
 T_max = C_T,max rho (Omega_nom R)^2 pi R^2 ([H] Eq. 15.7; xcell60-model.md 1.2: 2.5 m g; 200 N
@@ -865,11 +871,13 @@ def _load(file_path: FilePath) -> Scenario:
         float(np.max(np.linalg.norm(v, axis=1)))
         for v in (formation_timed.initial, *(c.value for c in formation_timed.changes))
     )
-    if reach_m >= cable.length_m:
+    reach_max_m = cable.length_m * math.sin(math.radians(CABLE_ANGLE_MAX_DEG))
+    if reach_m > reach_max_m:
         raise _InvalidError(
             "cable.length",
             f"{cable.length_m:g} m is too short for the formation: a vehicle is {reach_m:.3g} m from the "
-            f"centroid horizontally, and the cable must be longer than that",
+            f"centroid horizontally, so its cable would hang more than {CABLE_ANGLE_MAX_DEG:g} deg from "
+            f"the vertical (at most {reach_max_m:.3g} m for this cable)",
         )
     load_shares, rho_timed = _load_shares(top.get("rho"), n)
 
