@@ -281,7 +281,7 @@ def test_dask_local_cluster_gives_the_same_results(local_sweep, tmp_path):
     distributed = pytest.importorskip("distributed")
     out_local, _ = local_sweep
     with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
     ) as cluster:
         out = tmp_path / "dask"
         status = cli.main(

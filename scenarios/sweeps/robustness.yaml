@@ -2,7 +2,7 @@
 # payloads (the loader rejects loads beyond the fleet's thrust margin, and the sample is drawn
 # again), 3-10 m cables, load shares with max/min up to 2.5 that may change in flight, wind up to
 # 10 m/s from any direction with its onset anywhere in the run and gusts, 0-3 boxes and cylinders
-# near the path, every path type. Paths of 120-260 m (figure-eights of r = 28-36 m) at 1.5-2.5 m/s:
+# near the path, every path type. Paths of 100-220 m (figure-eights of r = 26-32 m) at 1.5-2.5 m/s:
 # 60-150 s of sim time a sample. Run: nsb-transport sweep scenarios/sweeps/robustness.yaml
 # Format: scenarios/sweeps/README.md.
 name: robustness
@@ -19,8 +19,8 @@ generate:
     position_jitter: 0.25                       # m, start positions off the polygon
   path:
     type: {choice: [figure_eight, line, circle, helix, waypoints, hover]}
-    length: {uniform: [120.0, 260.0]}           # m (circle: one lap)
-    figure_eight_r: {uniform: [28.0, 36.0]}     # m: 265-340 m, turns of r / 8 >= 3.5 m
+    length: {uniform: [100.0, 220.0]}           # m (circle: one lap)
+    figure_eight_r: {uniform: [26.0, 32.0]}     # m: 247-304 m, turns of r / 8 >= 3.2 m
     height: {uniform: [8.0, 15.0]}              # m, payload start height
     heading: {uniform: [0.0, 360.0]}            # deg
     nu_max: {uniform: [1.5, 2.5]}               # m/s
@@ -29,7 +29,7 @@ generate:
     points: {integer: [3, 5]}                   # waypoints
     turn: 60.0                                  # deg, largest heading change at a waypoint
     rise: 3.0                                   # m, largest height change per leg
-    hover_duration: {uniform: [60.0, 120.0]}    # s
+    hover_duration: {uniform: [45.0, 100.0]}    # s
   shares:
     ratio_max: {uniform: [1.0, 2.5]}
     change_probability: 0.5
