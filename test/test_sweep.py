@@ -119,6 +119,18 @@ def test_bad_family_gives_one_line_naming_the_key_and_exit_2(tmp_path, capsys, f
     assert not (tmp_path / "out").exists()
 
 
+def test_duplicate_key_and_yaml_errors_give_the_line(tmp_path):
+    path = tmp_path / "dup.yaml"
+    path.write_text("base: {vehicles: {count: 2}}\nseed: 1\nseed: 2\n")
+    with pytest.raises(
+        FamilyError, match=r"dup.yaml: line 3, column 1: YAML syntax error: duplicate key 'seed'"
+    ):
+        load_family(path)
+    path.write_text("base: [\n")
+    with pytest.raises(FamilyError, match=r"dup.yaml: line \d+, column \d+: YAML syntax error"):
+        load_family(path)
+
+
 def test_existing_output_needs_resume_and_the_same_family(tmp_path, capsys):
     out = tmp_path / "out"
     out.mkdir()

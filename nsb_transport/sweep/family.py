@@ -142,7 +142,21 @@ class Family:
 
 
 class _FamilyLoader(yaml.SafeLoader):
-    """Safe loader that reads 1e4 as a float, as the scenario loader does."""
+    """Safe loader that rejects duplicate keys and reads 1e4 as a float, as the scenario loader
+    does (a repeated key would silently win)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if isinstance(key, list | dict):
+                continue  # unhashable: the base class reports it
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r}", key_node.start_mark
+                )
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
 
 
 _FamilyLoader.add_implicit_resolver(
