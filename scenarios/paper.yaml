@@ -18,9 +18,9 @@ formation:
 rho: [0.25, 0.25, 0.25, 0.25]
 
 controller:
-  # (7) as printed, with its fixed k_w2: on this scenario (4 vehicles, even shares, S_i ~ 85 N/m)
-  # its loop gain ~3 1/s keeps the shares within 5 pp in the windy lobes. The default,
-  # "scheduled", is stable for any fleet and load but slower here (7.6 pp at 185 s).
+  # (7) as printed, with its fixed k_w2: on this scenario (4 vehicles, even shares) it has more
+  # low-frequency gain than the default and keeps the shares within 5 pp in the windy lobes. The
+  # default, "scheduled", is stable for any fleet and load but slower here (6.5 pp at 180 s).
   load_law: paper
 
 payload:

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from nsb_transport.cables.cable import hanging_equilibrium
 from nsb_transport.cables.cable_params import CableParams, CableSystemParams, PayloadParams
 from nsb_transport.cables.load_stiffness import load_stiffness
 from nsb_transport.control import ControllerParams, Formation, LoadShares, NsbController
@@ -139,28 +138,23 @@ def test_saturation_keeps_every_direction_and_the_limit(kernel):
     assert np.all(np.abs(v_limited[:, 3]) <= 0.05 + 1e-12)
 
 
-def test_load_stiffness_matches_the_cable_model_statics():
-    """S_i against finite differences of the full hanging equilibrium (39 masses per cable):
-    vehicle 0 up by 1 cm, the others down by 1/(n-1) cm."""
-    n = 3
+def test_load_stiffness_is_the_held_payload_cable_stiffness():
+    """S_i = k_a cos^2 theta + (T / l) sin^2 theta for symmetric cables theta from the vertical,
+    with T from the weight they carry; k_a for vertical cables."""
+    n, radius_m = 3, 2.5
     angles = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
-    anchors = np.column_stack((2.0 * np.cos(angles), 2.0 * np.sin(angles), np.full(n, 20.0)))
+    anchors = np.column_stack((radius_m * np.cos(angles), radius_m * np.sin(angles), np.full(n, 20.0)))
     cable, payload = CableParams(length_m=4.0), PayloadParams(mass_kg=6.0)
-    estimate = load_stiffness(anchors, cable, payload)
-
-    def tension(shift_m: float) -> float:
-        moved = anchors.copy()
-        moved[:, 2] += np.where(np.arange(n) == 0, shift_m, -shift_m / (n - 1))
-        state = hanging_equilibrium(moved, cable, payload)
-        return float(
-            cable.spring_rate_n_m
-            * (np.linalg.norm(moved[0] - state.mass_pos_enu[0, 0]) - cable.rest_length_m)
-        )
-
-    measured = (tension(0.01) - tension(-0.01)) / 0.02
-    assert estimate[0] == pytest.approx(measured, rel=0.1)
-    vertical = np.column_stack((anchors[:, :2] * 1e-3, anchors[:, 2]))
     axial = cable.spring_rate_n_m / (cable.n_masses + 1)
+    weight_n = (payload.mass_kg + 0.5 * n * cable.mass_kg) * 9.7917
+    length_m = cable.length_m
+    for _ in range(50):  # the cable stretches by T / k_a (~11 cm here)
+        theta = math.asin(radius_m / length_m)
+        tension_n = weight_n / (n * math.cos(theta))
+        length_m = cable.length_m + tension_n / axial
+    expected = axial * math.cos(theta) ** 2 + tension_n / length_m * math.sin(theta) ** 2
+    assert np.allclose(load_stiffness(anchors, cable, payload), expected, rtol=5e-3)
+    vertical = np.column_stack((anchors[:, :2] * 1e-3, anchors[:, 2]))
     assert np.allclose(load_stiffness(vertical, cable, payload), axial, rtol=1e-3)
 
 
@@ -212,6 +206,7 @@ def _band_peak_to_peak(scenario_path: Path, load_law: str | None = None) -> tupl
     [
         (2, 4.0, 6.0, 4.0, [0.6, 0.4]),
         (3, 4.0, 8.0, 4.0, [0.45, 0.3, 0.25]),
+        (3, 4.0, 2.0, 6.0, [0.45, 0.3, 0.25]),  # light: the static stiffness 10x below S_i
         (8, 3.2, 10.0, 6.0, [0.2, 0.1, 0.1, 0.1, 0.15, 0.1, 0.1, 0.15]),
     ],
 )

@@ -69,23 +69,22 @@ class ControllerParams:
     6.7 N peak to peak at 1.75 Hz for five vehicles at rho = 0.15). "scheduled" schedules k_w,2
     per vehicle as k_w2,i = a rho_i / (K_r1 K_r2 k_w1 S_i), a = ``share_loop_gain_1_s`` and S_i the
     estimate of dF_i/dz_i (``load_stiffness_n_m``): the argument of (7) becomes
-    a (f_i - rho_i sum f) / (K_r1 K_r2 k_w1 S_i), so the altitude demand is a times the height
-    change that would remove the share error, and the loop gain is a (at most; less in modes
-    where the payload's coupling spreads the change) whatever the fleet, shares, payload and
-    cables."""
-    share_loop_gain_1_s: float = 1.0
-    """a [1/s] of the scheduled (7) (``load_law``): the share loop's crossover. With S_i
-    scheduled, what limits a is no longer the stiffness or the shares but the payload's bounce
-    and swing modes on the cables (1.2-1.8 Hz, lightly damped in hover), which a too fast share
-    loop drives into a limit cycle. Hover with the shares changed to max/min 1.5-2, band 0.5-5
-    Hz peak to peak over 30 s (test_controller_safety): 2 vehicles, 6 kg, 4 m cables (S_i
-    28 N/m, the fewest cables) 0.001 N at a = 1 and a 10 N limit cycle at 1.5; 2 / 7.5 kg / 3 m
-    0.000 N at 1; 3 / 8 kg / 4 m 0.003 N at 1.5; 5 / 7 kg / 7 m (S_i 118 N/m) 0.000 N at 1.5;
-    8 / 10 kg / 6 m 0.1-0.2 N at 1 and 1.5 (a mode the law does not drive). So a = 1 keeps a gain
-    margin of ~1.4 on the worst case found (two vehicles) and more on the rest; a share error
-    decays to 1/e in ~1 s (~4 s in the slow diagonal mode of a square). On the paper's scenario
-    it is slower than the printed law, whose fixed k_w2 happens to give ~3 1/s there: 7.5 pp
-    instead of 4.4 pp in the windy lobe (scenarios/paper.yaml keeps ``load_law: paper``)."""
+    a (f_i - rho_i sum f) / (K_r1 K_r2 k_w1 S_i), the altitude demand a times the height change
+    that would remove the share error, and the loop gain near the payload's modes is a whatever
+    the fleet, shares, payload and cables."""
+    share_loop_gain_1_s: float = 4.0
+    """a [1/s] of the scheduled (7) (``load_law``): the share loop's gain where it meets the
+    payload's swing and bounce modes on the cables (1-2 Hz, lightly damped in hover), since S_i
+    is the stiffness with the payload held (``cables.load_stiffness``); at lower frequencies,
+    where the payload moves, the loop is slower by the ratio of the static stiffness to S_i
+    (0.15-0.6). Hover with the shares changed to max/min 1.5-2, band 0.5-5 Hz peak to peak over
+    30 s (test_controller_safety): 2 vehicles / 6 kg / 4 m cables, 3 / 8 kg / 4 m and 3 / 2 kg /
+    6 m (the static stiffness 7-10x below S_i) <= 0.04 N up to a = 8; 5 / 7 kg / 7 m 0.000 N at
+    8; 8 / 10 kg / 6 m (S_i 133 N/m, cables 40 deg from the vertical, the stiffest case found)
+    0.005 N at 6 and a 9 N limit cycle at 8. a = 4 keeps a gain margin of 1.5-2 on that case and
+    more on the rest. On the paper's scenario the printed law's fixed k_w2 gives ~1.4x more
+    low-frequency gain than a = 4, and the shares in its windy lobe stay within 4.4 pp instead
+    of 6.5 pp (scenarios/paper.yaml keeps ``load_law: paper``)."""
     force_gain_1_n: float = 0.06
     """k_w,2 [1/N] of (7) with ``load_law: paper`` only. The Table I cables are stiff: on the
     testbed a vehicle 1 cm above the others takes ~3.3 N more (df_i/dz_i ~ 330 N/m), so the loop
@@ -95,11 +94,11 @@ class ControllerParams:
     the loop breaks into a ~1.3 Hz limit cycle; on the paper's scenario that starts near
     k_w2 = 0.1, so 0.06 keeps a gain margin of ~1.7 there, and less for smaller shares."""
     load_stiffness_n_m: float = 0.0
-    """S_i, the estimate of d|f_i|/dz_i [N/m] used by the scheduled (7) (vehicle i up, the others
-    down by 1/(n-1) of it: the formation task moves relative altitudes), the same for every
-    vehicle when > 0. 0 (default): the composition computes it per vehicle from the scenario's
-    cables, payload and start geometry (``cables.load_stiffness``: 85 N/m on the paper's
-    scenario); a controller built without that uses straight vertical Table I cables, k / (M + 1)."""
+    """S_i, the estimate of d|f_i|/dz_i [N/m] with the payload held used by the scheduled (7),
+    the same for every vehicle when > 0. 0 (default): the composition computes it per vehicle
+    from the scenario's cables, payload and start geometry (``cables.load_stiffness``: 196 N/m on
+    the paper's scenario); a controller built without that uses straight vertical Table I
+    cables, k / (M + 1) = 250 N/m."""
     force_filter_window: int = 4
     """Moving-average length for the cable force norms [samples] (IV-A): 1/15 s at 60 Hz. The
     force norms of the testbed carry little noise at 60 Hz; a short window keeps the phase lag
