@@ -91,11 +91,26 @@ def _flat(*parts) -> np.ndarray:
 # ----------------------------------------------------------------------------- probes
 
 
+def _with_return_past(
+    range_m: np.ndarray, azimuth_rad: np.ndarray, elevation_rad: np.ndarray, pos: np.ndarray, yaw, i: int
+) -> tuple:
+    """Vehicle i's scan plus one return 1.8 m beyond the vehicle across the formation (the
+    teammate filter's edge), in the gimbaled sensor frame."""
+    toward = pos[(i + 2) % len(pos)] - pos[i]
+    horizontal = math.hypot(toward[0], toward[1])
+    return (
+        np.append(range_m, np.linalg.norm(toward) + 1.8),
+        np.append(azimuth_rad, math.atan2(toward[1], toward[0]) - yaw[i]),
+        np.append(elevation_rad, math.atan2(toward[2], horizontal)),
+    )
+
+
 def controller_probe(scenario: Scenario) -> np.ndarray:
     """v_c and s(t) of the scenario's controller over eight updates on fixed inputs chosen so that
     every term acts: a pair inside d_min, altitudes and cable forces apart, the payload off the
     path 15 m before its end and jumping 6 m ahead (the tracker's window), scans with readings
-    inside and outside [D_min, D_max] ahead, aside and below (then held); and one update with two
+    inside and outside [D_min, D_max] ahead, aside and below and one just past a teammate (then
+    held); and one update with two
     vehicles 1.25 um apart (the coincident fallback)."""
     path = scenario.path
     n = scenario.n_vehicles
@@ -115,7 +130,7 @@ def controller_probe(scenario: Scenario) -> np.ndarray:
         forces = np.array([12.0, 14.5, 11.0, 13.5])[:n] + k * np.array([0.6, -0.4, 0.3, -0.1])[:n]
         scans = None
         if k in (0, 3):
-            scans = [(ranges + 0.7 * i, azimuth, elevation) for i in range(n)]
+            scans = [_with_return_past(ranges + 0.7 * i, azimuth, elevation, pos, yaw, i) for i in range(n)]
         v_c, status = controller.update(k / 60.0, pos, vel, yaw, payload, [0.5, 0.1, -0.1], forces, scans)
         out.append(_flat(v_c, status.s_m))
     coincident = scenario_controller(scenario)
