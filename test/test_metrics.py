@@ -443,14 +443,18 @@ def test_wind_from_the_first_seconds_leaves_the_shares_unjudged_not_failed():
 
 
 def test_path_completed_is_the_payload_distance_to_the_end_of_an_open_path():
-    def completed(payload_end: list[float] | None, progress: float = 1.0, acting: bool = False) -> dict:
+    def completed(
+        payload_end: list[float] | None, progress: float = 1.0, acting: bool = False, offset=None
+    ) -> dict:
         m = metrics(path=LINE)
-        m.on_controller(1.0, status(force=active_force(0) if acting else None))
+        m.on_controller(1.0, status(force=active_force(0) if acting else None, path_offset=offset))
         m.on_physics(0.0, SQUARE, None, np.array([0.0, 0.0, 10.0]) if payload_end else None)
         if payload_end is not None:
             m.on_physics(1.0, SQUARE, None, np.array(payload_end))
         out = summarise(m, 1.0, path_progress=progress)
-        assert out["path_end_distance_m"] == (None if payload_end is None else pytest.approx(out_value(out)))
+        if offset is None:  # the summary's distance is to the path's own end
+            expected = None if payload_end is None else pytest.approx(out_value(out))
+            assert out["path_end_distance_m"] == expected
         return out["checks"]["path_completed"] | {"time": out["time_to_complete_s"]}
 
     def out_value(out: dict) -> float:
@@ -464,6 +468,11 @@ def test_path_completed_is_the_payload_distance_to_the_end_of_an_open_path():
     assert off["status"] == "failed" and off["value"] == pytest.approx(math.hypot(0.5, 1.0))
     assert off["time"] is None and off["reason"] is None
     assert "avoidance still acts" in completed([23.5, 3.0, 10.0], acting=True)["reason"]
+    # An obstacle by the end: the controller holds the payload at the end moved by (10).
+    shifted = completed([24.0, 2.6, 10.0], acting=True, offset=np.array([0.0, 3.0, 0.0]))
+    assert shifted["status"] == "passed" and shifted["value"] == pytest.approx(0.4)
+    unshifted = completed([24.0, 2.6, 10.0], acting=False)
+    assert unshifted["status"] == "failed"
     assert completed(None)["status"] == "not_applicable"
     assert metrics().summary(True, 1.0, 1.0, 1.0)["checks"]["path_completed"]["status"] == "not_applicable"
 

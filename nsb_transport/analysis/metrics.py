@@ -419,6 +419,7 @@ class RunMetrics:
         self._shares: list[np.ndarray] = []
         self._rho: list[np.ndarray] = []
         self._avoidance_acts: list[bool] = []
+        self._offset_last = np.zeros(3)  # path offset (10) of the last controller update [m]
 
         # Commands (counted per vehicle): running per-vehicle maxima of the translational |v_c|.
         self._commands = 0
@@ -480,6 +481,7 @@ class RunMetrics:
         self._shares.append(self._vector(status.measured_shares, "status.measured_shares"))
         self._rho.append(self._vector(status.load_shares, "status.load_shares"))
         self._avoidance_acts.append(bool(force.any() or offset.any()))
+        self._offset_last = offset.copy()
         self._pair_distances(t_s, np.asarray(status.pair_distance_m, dtype=float).reshape(-1))
 
     def on_command(self, t_s: float, v_c: np.ndarray, vehicle: int | None = None) -> None:
@@ -693,12 +695,21 @@ class RunMetrics:
                 )  # fmt: skip
             else:
                 arrived = end_distance <= th.path_end_tolerance_m
-                # An obstacle by the end point keeps the reference offset (10) from it: say so.
+                # An obstacle by the end point keeps the reference offset (10) from it: the
+                # payload has arrived when it is at the offset end, where the controller holds it.
                 acting = not arrived and bool(self._avoidance_acts) and self._avoidance_acts[-1]
-                note = "the obstacle avoidance still acts at the end, its offset (10) moves the reference"
-                checks["path_completed"] = _check(
-                    arrived, end_distance, th.path_end_tolerance_m, note if acting else None
-                )
+                if acting:
+                    shifted = self.path.position(self.path.length_m) + self._offset_last
+                    shifted_distance = float(np.linalg.norm(self._payload_last - shifted))
+                    checks["path_completed"] = _check(
+                        shifted_distance <= th.path_end_tolerance_m,
+                        shifted_distance,
+                        th.path_end_tolerance_m,
+                        f"the obstacle avoidance still acts at the end: distance [m] to the end moved by "
+                        f"its offset (10), {end_distance:.3g} m from the path's own end",
+                    )
+                else:
+                    checks["path_completed"] = _check(arrived, end_distance, th.path_end_tolerance_m, None)
         completed = checks["path_completed"]["status"] == CHECK_PASSED
         if not self._physics_t:
             checks["zero_contacts"] = _not_applicable(th.contacts_max, "no physics sample was taken")
