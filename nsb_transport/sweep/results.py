@@ -33,6 +33,8 @@ RAN_STATUSES = (STATUS_PASSED, STATUS_FAILED, STATUS_DIVERGED, STATUS_ERROR)
 """Outcomes of a sample that was run (the success rate's denominator)."""
 PARAMETER_BINS = 5
 """Equal-width bins of a numeric parameter in the report (fewer distinct values: one row each)."""
+INTEGER_VALUES_MAX = 12
+"""An integer parameter with at most this many distinct values gets one report row per value."""
 WORST_CASES = 5
 """Samples listed per main metric in the report."""
 
@@ -172,7 +174,8 @@ def _bins(rows: list[dict[str, Any]], column: str) -> list[tuple[str, list[dict]
     values = [r[column] for r in present]
     numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
     distinct = sorted(set(values), key=lambda v: (str(type(v)), v))
-    if not numeric or len(distinct) <= PARAMETER_BINS:
+    few_integers = all(isinstance(v, int) for v in values) and len(distinct) <= INTEGER_VALUES_MAX
+    if not numeric or few_integers or len(distinct) <= PARAMETER_BINS:
         return [(_fmt(v), [r for r in present if r[column] == v]) for v in distinct]
     low, high = min(values), max(values)
     width = (high - low) / PARAMETER_BINS
