@@ -96,6 +96,7 @@ GENERATOR_FIELDS: dict[str, dict[str, tuple[str, Any]]] = {
         "kind": ("kind", "box"),
         "at": ("fraction", 0.5),
         "lateral": (_N, 8.0),
+        "gap": ("optional", None),
         "box_length": (_N, 4.0),
         "box_width": (_N, 4.0),
         "box_height": (_N, 15.0),

@@ -127,6 +127,7 @@ class _Placement:
     at_fraction: float
     lateral_m: float
     size_m: tuple[float, ...]  # box: length (x), width (y), height; cylinder: radius, height
+    gap_m: float | None = None  # near face beyond the fleet's half width [m]; None: lateral_m is the centre's
 
 
 @dataclass(frozen=True)
@@ -391,24 +392,42 @@ def _obstacle_draws(
             size = (float(v["box_length"]), float(v["box_width"]), float(v["box_height"]))
         else:
             size = (float(v["cylinder_radius"]), float(v["cylinder_height"]))
-        placements.append(_Placement(v["kind"], float(v["at"]), float(v["lateral"]), size))
+        gap = None if v["gap"] is None else float(v["gap"])
+        placements.append(_Placement(v["kind"], float(v["at"]), float(v["lateral"]), size, gap))
     params["obstacles.count"] = count
     params["obstacles.boxes"] = sum(p.kind == "box" for p in placements)
-    params["obstacles.nearest_lateral"] = min((abs(p.lateral_m) for p in placements), default=None)
+    gaps = [p.gap_m for p in placements if p.gap_m is not None]
+    if gaps:
+        params["obstacles.nearest_gap"] = min(gaps)
+    else:
+        params["obstacles.nearest_lateral"] = min((abs(p.lateral_m) for p in placements), default=None)
     return placements
 
 
 def _place_obstacles(placements: list[_Placement], loaded: Scenario, scenario: dict) -> None:
-    """Ground-standing obstacles at their arc-length fraction, offset sideways from the path."""
+    """Ground-standing obstacles at their arc-length fraction, offset sideways from the path: by
+    ``lateral_m`` (centre), or with ``gap_m`` by the fleet's half width (its start formation's
+    reach plus a vehicle's radius) plus the gap plus the obstacle's half extent across the path,
+    on the side of ``lateral_m``'s sign. A negative gap puts the face inside the fleet's swept
+    band: the avoidance must move the path by that much (at most K_xi,1 of (10))."""
     if not placements:
         return
     ground_m = loaded.world.ground_height_m
+    reach_m = float(np.max(np.linalg.norm(loaded.formation.offsets_m(0.0), axis=1)))
+    half_width_m = reach_m + loaded.lidar.vehicle_radius_m
     obstacles = list(scenario.get("obstacles") or [])
     for i, p in enumerate(placements):
         point, tangent = loaded.path.position_and_tangent(p.at_fraction * loaded.path.length_m)
         flat = math.hypot(tangent[0], tangent[1])
         side = np.array([-tangent[1], tangent[0]]) / flat if flat > FLAT_TANGENT else np.array([1.0, 0.0])
-        x, y = (point[:2] + p.lateral_m * side).tolist()
+        lateral_m = p.lateral_m
+        if p.gap_m is not None:
+            if p.kind == "box":
+                extent_m = 0.5 * (abs(side[0]) * p.size_m[0] + abs(side[1]) * p.size_m[1])
+            else:
+                extent_m = p.size_m[0]
+            lateral_m = math.copysign(half_width_m + p.gap_m + extent_m, p.lateral_m)
+        x, y = (point[:2] + lateral_m * side).tolist()
         if p.kind == "box":
             length, width, height = p.size_m
             box = {

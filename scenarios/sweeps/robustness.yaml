@@ -48,7 +48,10 @@ generate:
     count: {integer: [0, 3]}
     kind: {choice: [box, cylinder]}
     at: {uniform: [0.25, 0.85]}                 # fraction of the path length
-    lateral: {uniform: [-12.0, 12.0]}           # m, sideways from the path
+    lateral: {choice: [-1.0, 1.0]}              # the side of the path (sign)
+    # Near face 3 m inside to 6 m outside the band the fleet sweeps: a detour of up to 3 m, within
+    # the 4 m the path offset (10) can give (K_xi,1); nearer obstacles are not passable by design.
+    gap: {uniform: [-3.0, 6.0]}                 # m
     box_length: {uniform: [2.0, 8.0]}           # m (x)
     box_width: {uniform: [2.0, 8.0]}            # m (y)
     box_height: {uniform: [5.0, 25.0]}          # m
