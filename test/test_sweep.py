@@ -131,6 +131,14 @@ def test_duplicate_key_and_yaml_errors_give_the_line(tmp_path):
         load_family(path)
 
 
+def test_unreachable_scheduler_is_bad_input_and_writes_nothing(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr("nsb_transport.sweep.backends.DASK_CONNECT_TIMEOUT", "1s")
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(SMOKE), "--out", str(out), "--scheduler", "tcp://127.0.0.1:1"]) == 2
+    assert "cannot reach the Dask scheduler at tcp://127.0.0.1:1" in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_existing_output_needs_resume_and_the_same_family(tmp_path, capsys):
     out = tmp_path / "out"
     out.mkdir()

@@ -115,14 +115,20 @@ def dask_run_task(task: dict) -> dict[str, Any]:
         return error_result(task, str(exc))
 
 
-def run_dask(tasks: list[dict], address: str, on_result: ResultCallback, on_idle: Callable[[], None]) -> None:
-    """Run ``tasks`` on the Dask cluster whose scheduler is at ``address``."""
-    from distributed import Client, as_completed
+def connect(address: str) -> Any:
+    """A ``distributed.Client`` of the scheduler at ``address``; SchedulerError if unreachable."""
+    from distributed import Client
 
     try:
-        client = Client(address, timeout=DASK_CONNECT_TIMEOUT)
+        return Client(address, timeout=DASK_CONNECT_TIMEOUT)
     except (OSError, TimeoutError) as exc:
         raise SchedulerError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+
+
+def run_dask(tasks: list[dict], client: Any, on_result: ResultCallback, on_idle: Callable[[], None]) -> None:
+    """Run ``tasks`` on the Dask cluster of ``client`` (``connect``), then close it."""
+    from distributed import as_completed
+
     futures: list[Any] = []
     try:
         futures = [client.submit(dask_run_task, task, pure=False) for task in tasks]

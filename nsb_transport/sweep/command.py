@@ -140,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the sweep sub-command; returns the exit status."""
     import yaml
 
-    from nsb_transport.sweep.backends import SchedulerError, run_dask, run_local
+    from nsb_transport.sweep.backends import SchedulerError, connect, run_dask, run_local
     from nsb_transport.sweep.family import FamilyError, load_family
     from nsb_transport.sweep.results import results_table, table_rows, write_plots, write_report, write_table
     from nsb_transport.sweep.sampling import check_family, sample_name, scenario_yaml
@@ -174,6 +174,11 @@ def run(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
             return EXIT_BAD_INPUT
+    try:
+        client = connect(args.scheduler) if args.scheduler else None  # before anything is written
+    except SchedulerError as exc:
+        print(f"nsb-transport: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     for sub in ("summaries", "failed", "logs"):
         (out_dir / sub).mkdir(parents=True, exist_ok=True)
     workers = args.workers or os.cpu_count() or 1
@@ -222,16 +227,12 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     previous_sigterm = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
     try:
-        if tasks and args.scheduler:
-            run_dask(tasks, args.scheduler, on_result, progress.update)
+        if client is not None:
+            run_dask(tasks, client, on_result, progress.update)
         elif tasks:
             run_local(tasks, workers, on_result, out_dir / "logs", progress.update)
     except KeyboardInterrupt:
         interrupted = True
-    except SchedulerError as exc:
-        progress.close()
-        print(f"nsb-transport: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
     finally:
         signal.signal(signal.SIGTERM, previous_sigterm)
     progress.close()
