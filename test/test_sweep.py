@@ -400,3 +400,24 @@ def test_progress_line_shows_counts_and_eta_on_a_terminal_only():
     assert "1/4 samples" in lines[1] and "ETA --:--" in lines[1]  # nothing finished in this session yet
     assert "2/4 samples, 1 not passed" in lines[2] and "ETA 0:00" in lines[2]
     assert pipe.getvalue() == ""
+
+
+def test_obstacle_gap_places_the_near_face_beside_the_band_the_fleet_sweeps(tmp_path):
+    family = {
+        "base": BASE,
+        "generate": {
+            "path": {"type": "line", "length": 40.0, "heading": 0.0},
+            "obstacles": {"count": 1, "lateral": {"choice": [-1.0, 1.0]}, "gap": 2.0, "box_width": 3.0},
+        },
+    }
+    fam = load_family(write_family(tmp_path, family))
+    sides = set()
+    for k in range(6):
+        scenario = build_sample(fam, k).scenario
+        loaded = load_scenario(write_family(tmp_path, scenario, "s.yaml"))
+        reach = float(np.max(np.linalg.norm(loaded.formation.offsets_m(0.0), axis=1)))
+        box = scenario["obstacles"][0]["box"]
+        near_face = abs(box["center"][1]) - box["size"][1] / 2.0  # the line runs along +x at y = 0
+        assert near_face == pytest.approx(reach + loaded.lidar.vehicle_radius_m + 2.0)
+        sides.add(math.copysign(1.0, box["center"][1]))
+    assert sides == {-1.0, 1.0}
