@@ -16,7 +16,9 @@ generate:
   fleet:
     count: {integer: [2, 8]}
     side: {uniform: [3.0, 5.0]}                 # m, regular polygon
-    position_jitter: 0.25                       # m, start positions off the polygon
+    # No position_jitter: with explicit positions the loader hangs the payload as low as the
+    # cables allow, and for 6-8 vehicles the testbed's hanging equilibrium then failed to converge
+    # (3 of the first 200 samples).
   path:
     type: {choice: [figure_eight, line, circle, helix, waypoints, hover]}
     length: {uniform: [100.0, 220.0]}           # m (circle: one lap)
