@@ -38,7 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--samples", type=_positive_int, help="number of samples (default: the family's)")
     where = parser.add_mutually_exclusive_group()
     where.add_argument(
-        "--workers", type=_positive_int, help="local worker processes (default: the machine's cores)"
+        "--workers",
+        type=_positive_int,
+        help="local worker processes (default: the cores this process may use)",
     )
     where.add_argument("--scheduler", metavar="ADDRESS", help="run on the Dask cluster of this scheduler")
     parser.add_argument("--out", help="output directory (default: bags/sweep-<family>-<date>)")
@@ -125,13 +127,12 @@ def _write_atomic(path: Path, text: str) -> None:
 
 
 def load_records(out_dir: Path, planned: int) -> dict[int, dict]:
-    """The finished samples (index < planned) saved in ``out_dir/summaries``."""
-    from nsb_transport.sweep.worker import FINISHED_STATUSES
-
+    """The samples (index < planned) saved in ``out_dir/summaries``: the sweep's record of what
+    ran (a sample's summary is written last, after its failed/ file)."""
     records = {}
     for path in sorted((out_dir / "summaries").glob("sample-*.json")):
         record = json.loads(path.read_text())
-        if record["status"] in FINISHED_STATUSES and record["index"] < planned:
+        if record["index"] < planned:
             records[record["index"]] = record
     return records
 
@@ -144,7 +145,12 @@ def run(args: argparse.Namespace) -> int:
     from nsb_transport.sweep.family import FamilyError, load_family
     from nsb_transport.sweep.results import results_table, table_rows, write_plots, write_report, write_table
     from nsb_transport.sweep.sampling import check_family, sample_name, scenario_yaml
-    from nsb_transport.sweep.worker import STATUS_INTERRUPTED, STATUS_PASSED, STATUS_SKIPPED
+    from nsb_transport.sweep.worker import (
+        FINISHED_STATUSES,
+        STATUS_INTERRUPTED,
+        STATUS_PASSED,
+        STATUS_SKIPPED,
+    )
 
     try:
         family = load_family(args.family)
@@ -181,7 +187,7 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
     for sub in ("summaries", "failed", "logs"):
         (out_dir / sub).mkdir(parents=True, exist_ok=True)
-    workers = args.workers or os.cpu_count() or 1
+    workers = args.workers or len(os.sched_getaffinity(0))  # the cores this process may use
     backend = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{workers} local worker processes"
     meta = {
         "family": family.name,
@@ -195,7 +201,9 @@ def run(args: argparse.Namespace) -> int:
     _write_atomic(meta_path, json.dumps(meta, indent=2))
     _write_atomic(out_dir / "family.yaml", yaml.safe_dump(family.raw, sort_keys=False))
 
-    records = load_records(out_dir, planned)
+    done_before = {
+        k: r for k, r in load_records(out_dir, planned).items() if r["status"] in FINISHED_STATUSES
+    }
     tasks = [
         {
             "family": family.raw,
@@ -204,23 +212,25 @@ def run(args: argparse.Namespace) -> int:
             "run_dir": str((out_dir / "runs" / sample_name(k)).resolve()) if args.keep else None,
         }
         for k in range(planned)
-        if k not in records
+        if k not in done_before
     ]
-    progress = SweepProgress(sys.stderr, family.name, planned, len(records), False if args.quiet else None)
-    progress.not_passed = sum(r["status"] != STATUS_PASSED for r in records.values())
+    progress = SweepProgress(
+        sys.stderr, family.name, planned, len(done_before), False if args.quiet else None
+    )
+    progress.not_passed = sum(r["status"] != STATUS_PASSED for r in done_before.values())
 
     def on_result(result: dict[str, Any]) -> None:
         if result["status"] == STATUS_INTERRUPTED:
             return  # not finished: runs again on --resume
         name = sample_name(result["index"])
-        _write_atomic(out_dir / "summaries" / f"{name}.json", json.dumps(result, allow_nan=False))
         if result["status"] not in (STATUS_PASSED, STATUS_SKIPPED) and result["scenario"] is not None:
             header = (
                 f"Sample {result['index']} of sweep family {family.name} (seed {family.seed}, draw "
                 f"{result['attempt']}): {result['status']}.\nRe-run: nsb-transport run failed/{name}.yaml"
             )
             _write_atomic(out_dir / "failed" / f"{name}.yaml", scenario_yaml(result["scenario"], header))
-        records[result["index"]] = result
+        # Written last: a sample counts as run once its summary is there (Ctrl-C may come anywhere).
+        _write_atomic(out_dir / "summaries" / f"{name}.json", json.dumps(result, allow_nan=False))
         progress.finished(result["status"] == STATUS_PASSED)
 
     interrupted = False
@@ -238,7 +248,7 @@ def run(args: argparse.Namespace) -> int:
     progress.close()
     wall_s = time.perf_counter() - t0
 
-    finished = list(records.values())
+    finished = list(load_records(out_dir, planned).values())  # what is on disk, whenever Ctrl-C came
     write_table(results_table(table_rows(finished)), out_dir)
     report = write_report(finished, meta, out_dir, planned)
     if not args.no_plot:
