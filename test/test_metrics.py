@@ -79,6 +79,7 @@ def metrics(world: World = World(), **kwargs) -> RunMetrics:  # noqa: B008
         "obstacle_margin_before_s": 0.5,
         "obstacle_margin_after_s": 0.5,
         "steady_after_change_s": 2.0,
+        "start_settle_s": 2.0,
     }
     options.update(kwargs)
     return RunMetrics(N, 2.5, world, vehicle_radius_m=0.5, payload_edge_m=1.0, **options)
@@ -686,8 +687,10 @@ def test_the_node_graphs_status_messages_give_the_same_zones():
     assert a["distance"]["min_xy_m"] == b["distance"]["min_xy_m"] == 3.5
 
 
+# Issue 9's short open path (24 m there): the payload lags 0.5 m at the end. 40 m at 1.5 m/s
+# lasts past the metrics' 30 s start settle, so its end is also a steady segment.
 SHORT_LINE = """
-name: line_24m
+name: line_40m
 duration: end_of_path
 vehicles:
   count: 3
@@ -696,8 +699,8 @@ payload:
 path:
   type: line
   start: [0.0, 0.0, 10.0]
-  end: [24.0, 0.0, 10.0]
-  nu_max: 2.0
+  end: [40.0, 0.0, 10.0]
+  nu_max: 1.5
 record:
   states_hz: 50
   viewer_hz: 5
@@ -717,7 +720,7 @@ def line_run(tmp_path_factory):
     return code, json.loads((tmp / "out" / "summary.json").read_text())
 
 
-def test_a_24_m_line_completes_though_the_run_stops_half_a_metre_short(line_run):
+def test_a_short_line_completes_though_the_run_stops_half_a_metre_short(line_run):
     code, summary = line_run
     assert summary["complete"] is True
     assert summary["path_progress"] < 0.99  # what failed the old progress check
@@ -736,7 +739,7 @@ def test_the_embedded_runner_feeds_commands_forces_and_distances(line_run):
     assert checks["time_below_distance_min"] == {
         "status": "passed", "passed": True, "value": 0.0, "threshold": 0.5, "reason": None
     }  # fmt: skip
-    # The end of the line is steady (10 s after the start, no zone): the band is judged there.
+    # The end of the line is steady (30 s after the start, no zone): the band is judged there.
     oscillation = summary["cable_force_oscillation_n"]
     assert checks["cable_force_oscillation"]["status"] in ("passed", "failed")
     assert oscillation["segments"] == 1

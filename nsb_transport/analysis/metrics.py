@@ -329,8 +329,12 @@ class RunMetrics:
         (``on_controller``) are widened by these [s] before and after to form the obstacle zones
         (the errors build up as the reference moves and decay after it is back); default 5.0
         each.
-    steady_after_change_s: load shares count as steady this long [s] after each rho change (and
-        after the start); default 10.0 (about ten time constants of the altitude loop of (7)).
+    steady_after_change_s: load shares count as steady this long [s] after each rho change;
+        default 10.0 (about ten time constants of the altitude loop of (7)).
+    start_settle_s: nothing is steady in the first start_settle_s [s] of a run: the fleet
+        accelerates from hover to nu*_max and the payload, hanging at rest, swings behind it;
+        default 30.0 (a 9.5 kg payload on three 7.7 m cables: 13 N of 0.5-5 Hz cable-force
+        swing in the first 10 s, 5 N in the next, 2 N in the third, 0.1 N after).
     transitions_s: (start, end) [s] of the formation and load-share changes
         (``Scenario.transitions_s``): not steady from each start until steady_after_change_s
         after its end (a formation change moves the cables, and so the forces, without rho
@@ -363,6 +367,7 @@ class RunMetrics:
         obstacle_margin_before_s: float = 5.0,
         obstacle_margin_after_s: float = 5.0,
         steady_after_change_s: float = 10.0,
+        start_settle_s: float = 30.0,
         transitions_s: Sequence[tuple[float, float]] = (),
         path: Path | None = None,
         command_speed_limit_m_s: float | None = None,
@@ -391,6 +396,7 @@ class RunMetrics:
         self.steady_after_change_s = _positive(
             steady_after_change_s, "steady_after_change_s", allow_zero=True
         )
+        self.start_settle_s = _positive(start_settle_s, "start_settle_s", allow_zero=True)
         self.transitions_s = np.asarray(transitions_s, dtype=float).reshape(-1, 2)
         self.path = path
         self.command_speed_limit_m_s = (
@@ -660,6 +666,8 @@ class RunMetrics:
 
         changing = widen_and_merge(self.transitions_s, 0.0, self.steady_after_change_s)
         calm = outside & steady_mask(t, rho, self.steady_after_change_s) & ~in_intervals(t, changing)
+        if t.size:
+            calm &= t >= t[0] + self.start_settle_s
         steady = calm & (shares.sum(axis=1) > 0.0)
         share_error = share_error_pp(shares[steady], rho[steady])
         dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
@@ -749,8 +757,9 @@ class RunMetrics:
         no_steady = (
             "no cable force was measured on the steady segments"
             if calm.any()
-            else f"no steady segment: every controller update is inside a zone or within "
-            f"{self.steady_after_change_s:g} s of the start or of a formation or load-share change"
+            else f"no steady segment: every controller update is inside a zone, within "
+            f"{self.start_settle_s:g} s of the start or within {self.steady_after_change_s:g} s of a "
+            "formation or load-share change"
         )
         if share_error.size:
             checks["load_shares"] = _check(
