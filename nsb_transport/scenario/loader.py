@@ -152,7 +152,7 @@ class _InvalidError(Exception):
 # --------------------------------------------------------------------------- YAML reading
 
 
-class _Loader(yaml.SafeLoader):
+class StrictYamlLoader(yaml.SafeLoader):
     """Safe loader that rejects duplicate keys and reads 1e4 as a float (YAML 1.1 wants 1.0e+4)."""
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
@@ -169,7 +169,7 @@ class _Loader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
-_Loader.add_implicit_resolver(
+StrictYamlLoader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
     re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
     list("-+0123456789."),
@@ -184,7 +184,7 @@ def _read_yaml(path: FilePath) -> Any:
     except OSError as error:
         raise _InvalidError("", f"cannot read the file: {error.strerror}") from None
     try:
-        return yaml.load(text, Loader=_Loader)  # a SafeLoader subclass: no arbitrary objects
+        return yaml.load(text, Loader=StrictYamlLoader)  # a SafeLoader subclass: no arbitrary objects
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""

@@ -21,7 +21,7 @@ from nsb_transport.cables.cable_params import AirGroundParams
 from nsb_transport.control.controller_params import ControllerParams
 from nsb_transport.control.xcell_adaptation import XCellAdaptationParams
 from nsb_transport.scenario import ScenarioError, load_scenario
-from nsb_transport.scenario.loader import PATH_KEYS, TOP_LEVEL_KEYS
+from nsb_transport.scenario.loader import PATH_KEYS, TOP_LEVEL_KEYS, StrictYamlLoader
 from nsb_transport.sensors.lidar import LidarParams
 from nsb_transport.sim.testbed import TestbedParams
 from nsb_transport.sweep.distributions import (
@@ -142,38 +142,15 @@ class Family:
     raw: dict
 
 
-class _FamilyLoader(yaml.SafeLoader):
-    """Safe loader that rejects duplicate keys and reads 1e4 as a float, as the scenario loader
-    does (a repeated key would silently win)."""
-
-    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
-        seen: set[Any] = set()
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=deep)
-            if isinstance(key, list | dict):
-                continue  # unhashable: the base class reports it
-            if key in seen:
-                raise yaml.constructor.ConstructorError(
-                    None, None, f"duplicate key {key!r}", key_node.start_mark
-                )
-            seen.add(key)
-        return super().construct_mapping(node, deep=deep)
-
-
-_FamilyLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
-    list("-+0123456789."),
-)
-
-
 def load_family(path: str | Path) -> Family:
     """Read and check the family file ``path``; a base given as a path is read relative to it
     and must be a valid scenario. Raises ``FamilyError``."""
     file_path = Path(path)
     source = file_path.name
     try:
-        raw = yaml.load(file_path.read_text(encoding="utf-8"), Loader=_FamilyLoader)
+        raw = yaml.load(
+            file_path.read_text(encoding="utf-8"), Loader=StrictYamlLoader
+        )  # duplicate keys rejected, as in scenario files
     except FileNotFoundError:
         raise FamilyError(source, "", f"file not found: {file_path}") from None
     except OSError as exc:
