@@ -110,8 +110,12 @@ def test_killed_adaptation_node_in_real_time_falls_back_and_the_run_ends_cleanly
     events = summary["graph"]["fallback_events"]
     # The killed node's vehicle falls back for good; a live node starved of the CPU for longer
     # than the timeout (seen on this 2-core machine) falls back too, and recovers.
+    # Before the kill vehicle 2 may have been starved and recovered like the live ones.
     killed = [e for e in events if e["vehicle"] == 2]
-    assert [e["event"] for e in killed] == ["servo_timeout", "hover"]
+    kinds = [e["event"] for e in killed]
+    assert kinds[-2:] == ["servo_timeout", "hover"]
+    assert kinds[:-2] == ["servo_timeout", "servo_resumed"] * (len(kinds[:-2]) // 2)
+    killed = killed[-2:]
     for vehicle in (1, 3, 4):
         kinds = [e["event"] for e in events if e["vehicle"] == vehicle]
         assert kinds == ["servo_timeout", "servo_resumed"] * (len(kinds) // 2)
