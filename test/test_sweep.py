@@ -139,6 +139,13 @@ def test_unreachable_scheduler_is_bad_input_and_writes_nothing(tmp_path, capsys,
     assert not out.exists()
 
 
+def test_an_empty_scheduler_address_is_bad_input_not_a_local_sweep(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(SMOKE), "--out", str(out), "--scheduler", ""]) == 2
+    assert "--scheduler: an empty address" in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_existing_output_needs_resume_and_the_same_family(tmp_path, capsys):
     out = tmp_path / "out"
     out.mkdir()

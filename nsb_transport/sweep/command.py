@@ -180,6 +180,10 @@ def run(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
             return EXIT_BAD_INPUT
+    if args.scheduler is not None and not args.scheduler.strip():
+        print("nsb-transport: --scheduler: an empty address (give the scheduler's, e.g. tcp://host:8786)",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_BAD_INPUT
     try:
         client = connect(args.scheduler) if args.scheduler else None  # before anything is written
     except SchedulerError as exc:
