@@ -757,31 +757,16 @@ def _loop_rates(adaptation_hz: float, controller_hz: float, physics_step_s: floa
 def _check_sample_rates(record: RecordRates, lidar: LidarParams, rates: LoopRates) -> None:
     """Samples are taken at adaptation-period starts, so no rate may exceed the adaptation rate
     (a faster one would silently run at it)."""
-    if lidar.rate_hz > rates.adaptation_hz:
-        raise _InvalidError(
-            "lidar.rate_hz",
-            f"must not exceed adaptation.rate_hz ({rates.adaptation_hz:g} Hz), got {lidar.rate_hz:g}",
-        )
-    if record.scans_hz > lidar.rate_hz:
-        raise _InvalidError(
-            "record.scans_hz",
-            f"must not exceed lidar.rate_hz ({lidar.rate_hz:g} Hz), got {record.scans_hz:g}",
-        )
-    if record.viewer_hz > record.states_hz:
-        raise _InvalidError(
-            "record.viewer_hz",
-            f"must not exceed record.states_hz ({record.states_hz:g} Hz), got {record.viewer_hz:g}",
-        )
-    if record.states_hz > rates.adaptation_hz:
-        raise _InvalidError(
-            "record.states_hz",
-            f"must not exceed adaptation.rate_hz ({rates.adaptation_hz:g} Hz), got {record.states_hz:g}",
-        )
-    if record.markers_hz > rates.adaptation_hz:
-        raise _InvalidError(
-            "record.markers_hz",
-            f"must not exceed adaptation.rate_hz ({rates.adaptation_hz:g} Hz), got {record.markers_hz:g}",
-        )
+    limits = (
+        ("lidar.rate_hz", lidar.rate_hz, "adaptation.rate_hz", rates.adaptation_hz),
+        ("record.scans_hz", record.scans_hz, "lidar.rate_hz", lidar.rate_hz),
+        ("record.viewer_hz", record.viewer_hz, "record.states_hz", record.states_hz),
+        ("record.states_hz", record.states_hz, "adaptation.rate_hz", rates.adaptation_hz),
+        ("record.markers_hz", record.markers_hz, "adaptation.rate_hz", rates.adaptation_hz),
+    )
+    for key, value, limit_key, limit in limits:
+        if value > limit:
+            raise _InvalidError(key, f"must not exceed {limit_key} ({limit:g} Hz), got {value:g}")
 
 
 def main_rotor_thrust_max_n(heli: XCellParams) -> float:
