@@ -111,7 +111,8 @@ def share_force_gains(
     "paper": ``force_gain_1_n`` for all. "scheduled": a rho_i / (K_r1 K_r2 k_w1 S_i), with a
     ``share_loop_gain_1_s`` [1/s], K_r1 K_r2 ``formation_gain_1_s`` [1/s], k_w1
     ``altitude_gain_m`` [m] and S_i ``load_stiffness_n_m`` (n,) [N/m]: the small-signal altitude
-    rate becomes a (f_i - rho_i sum f) / S_i, a loop gain a (1 - rho_i) for any rho_i and S_i.
+    rate becomes a (f_i - rho_i sum f) / S_i, a loop gain of a wherever the cable acts with S_i
+    (the payload held, near its modes), whatever rho_i and S_i.
     """
     rho = np.asarray(load_shares, dtype=float)
     if load_law == "paper":
