@@ -8,6 +8,7 @@ package, and types the bag's type store lacks are registered from their installe
 Topics are discovered as they appear (graph poll on a steady-clock timer). A topic is
 subscribed once it has a publisher, with QoS matching its publishers: reliable unless one of them
 is best-effort, transient-local when all of them are (latched topics), keep-last ``qos_depth``.
+The bag records the QoS each publisher offers (``offered_qos``), as ``ros2 bag record`` does.
 
 Log (bag) time of a message, decided here: its header stamp when the type starts with a
 ``std_msgs/Header`` (every stamped message: the sim time it describes, as the embedded runner's
@@ -42,11 +43,20 @@ from pathlib import Path
 
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rosbags.interfaces import Nodetype
+from rosbags.interfaces import (
+    Nodetype,
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 from rosbags.typesys import TypesysError, get_types_from_msg
 from rosbags.typesys.store import Typestore
 
@@ -119,6 +129,26 @@ def ensure_type(store: Typestore, typename: str) -> None:
         store.register(types)
     except TypesysError as exc:
         raise BagError(f"cannot register {sorted(types)}: {exc}") from exc
+
+
+def offered_qos(profile: QoSProfile) -> Qos:
+    """rosbags' form of a publisher's QoS profile as the graph reports it (rclpy's policies
+    have rmw's values, as rosbags' enums)."""
+
+    def time(duration: Duration) -> QosTime:
+        return QosTime(*divmod(duration.nanoseconds, _NS_PER_S))
+
+    return Qos(
+        QosHistory(int(profile.history)),
+        profile.depth,
+        QosReliability(int(profile.reliability)),
+        QosDurability(int(profile.durability)),
+        time(profile.deadline),
+        time(profile.lifespan),
+        QosLiveliness(int(profile.liveliness)),
+        time(profile.liveliness_lease_duration),
+        profile.avoid_ros_namespace_conventions,
+    )
 
 
 def _stamped(store: Typestore, typename: str) -> bool:
@@ -209,6 +239,7 @@ class RecorderNode(Node):
             try:
                 ensure_type(self.store, typename)
                 msg_type = message_class(typename)
+                self.writer.declare_topic(topic, typename, [offered_qos(p.qos_profile) for p in publishers])
             except (BagError, ImportError, ValueError) as exc:
                 self.skipped[topic] = f"{typename}: {exc}"
                 self.get_logger().error(f"not recording {topic}: {self.skipped[topic]}")

@@ -98,12 +98,22 @@ class TopicSeries:
 
 
 class RunBag(Mapping[str, TopicSeries]):
-    """A read run: topic -> TopicSeries, plus the bag's metadata."""
+    """A read run: topic -> TopicSeries, plus the bag's metadata: custom_data, the time of its
+    first message ``start_ns`` and the span to its last ``duration_ns`` [ns] (bag time)."""
 
-    def __init__(self, path: Path, series: dict[str, TopicSeries], custom_data: dict[str, str]) -> None:
+    def __init__(
+        self,
+        path: Path,
+        series: dict[str, TopicSeries],
+        custom_data: dict[str, str],
+        start_ns: int = 0,
+        duration_ns: int = 0,
+    ) -> None:
         self.path = path
         self._series = series
         self.custom_data = custom_data
+        self.start_ns = start_ns
+        self.duration_ns = duration_ns
 
     def __getitem__(self, topic: str) -> TopicSeries:
         try:
@@ -262,7 +272,9 @@ def read_run(
             "rosbag2_bagfile_information"
         ]
         custom_data = {str(k): str(v) for k, v in (info.get("custom_data") or {}).items()}
-    except (yaml.YAMLError, KeyError, TypeError, AttributeError) as exc:
+        start_ns = int(info["starting_time"]["nanoseconds_since_epoch"])
+        duration_ns = int(info["duration"]["nanoseconds"])
+    except (yaml.YAMLError, KeyError, TypeError, AttributeError, ValueError) as exc:
         raise CorruptBagError(f"bag {path}: unreadable metadata.yaml: {exc}") from exc
     raws: dict[str, list[bytes]] = {}
     times: dict[str, list[int]] = {}
@@ -301,4 +313,4 @@ def read_run(
                 series[topic] = _message_series(store, topic, typename, raws[topic], log_ns)
         except SerdeError as exc:
             raise CorruptBagError(f"bag {path}: cannot decode topic {topic} ({typename}): {exc}") from exc
-    return RunBag(path, series, custom_data)
+    return RunBag(path, series, custom_data, start_ns, duration_ns)

@@ -21,6 +21,11 @@ topic                           type                                  method
 ==============================  ====================================  =========================
 
 A connection is added on the first message of its topic, so topics never written are absent.
+metadata.yaml and the MCAP channels hold what ``ros2 bag record`` (Jazzy) writes for the same
+messages: start, duration and counts over every message, the type hashes, and per topic the
+QoS its publishers offer as a recorder sees them (``GRAPH_OFFERED_QOS`` for the run's topics,
+the QoS of every topic of the node graph; ``declare_topic`` for others); the MCAP channels also
+carry ``topic_type_hash`` as rosbag2's MCAP plugin writes it.
 The fixed-size messages are not built as objects: their bytes come from a per-topic template
 with the changing fields packed in (``FixedLayout``), about ten times cheaper than rosbags'
 build-and-serialise. The bag is closed properly (chunk indexes, summary, metadata.yaml) also
@@ -32,12 +37,23 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from io import BytesIO
 from pathlib import Path
 from types import TracebackType
 
 import numpy as np
+from rosbags.interfaces import (
+    Connection,
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+from rosbags.rosbag2.storage_mcap import Channel, McapWriter, write_channel, write_string
 from rosbags.typesys.store import Typestore
 
 from nsb_transport.bag import markers as mk
@@ -87,6 +103,23 @@ STATUS_FIELDS = (
     "min_obstacle_distance_m",
 )
 _CHECKED_WRITES = 1  # messages per topic written through rosbags' fully checked Writer.write
+# rmw's infinite duration (RMW_DURATION_INFINITE), as rosbag2 writes an unset deadline etc.
+QOS_INFINITE = QosTime(9_223_372_036, 854_775_807)
+# What a recorder is offered by a publisher of nsb_ros.lockstep.graph_qos() (reliable, volatile,
+# keep-last 1000): the graph reports no history or depth of remote endpoints (rmw_fastrtps).
+GRAPH_OFFERED_QOS = (
+    Qos(
+        QosHistory.UNKNOWN,
+        0,
+        QosReliability.RELIABLE,
+        QosDurability.VOLATILE,
+        QOS_INFINITE,
+        QOS_INFINITE,
+        QosLiveliness.AUTOMATIC,
+        QOS_INFINITE,
+        False,
+    ),
+)
 
 
 class BagExistsError(BagError, FileExistsError):
@@ -114,14 +147,60 @@ class _Channel:
     """One topic: its type, its fixed layout (None for variable-size messages) and its rosbags
     connection once the first message has been written."""
 
-    __slots__ = ("connection", "layout", "topic", "typename", "written")
+    __slots__ = ("connection", "layout", "offered_qos", "topic", "typename", "written")
 
     def __init__(self, topic: str, typename: str, layout: FixedLayout | None = None) -> None:
         self.topic = topic
         self.typename = typename
         self.layout = layout
+        self.offered_qos: tuple[Qos, ...] = GRAPH_OFFERED_QOS
         self.connection = None
         self.written = 0
+
+
+class _Rosbag2McapWriter(McapWriter):
+    """rosbags' MCAP storage whose channels also hold ``topic_type_hash``, as rosbag2's MCAP
+    plugin writes them (rosbags writes only ``offered_qos_profiles``)."""
+
+    def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
+        metadata = BytesIO()
+        for key, value in (
+            ("offered_qos_profiles", offered_qos_profiles),
+            ("topic_type_hash", connection.digest),
+        ):
+            write_string(metadata, key)
+            write_string(metadata, value)
+        ext = connection.ext  # a ConnectionExtRosbag2: Writer.add_connection makes it
+        channel = Channel(
+            connection.id, connection.msgtype, connection.topic, ext.serialization_format, metadata.getvalue()
+        )
+        self.channels.append(channel)
+        self.channel_stats[connection.id] = 0
+        write_channel(self.chunk.bio, channel, self.schemas)
+
+
+class _Rosbag2Writer(Writer):
+    """rosbags' Writer with the storage above and ``append_many``: the short append path with
+    the Writer's own bookkeeping (counts, first and last message time for metadata.yaml)."""
+
+    STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: _Rosbag2McapWriter}
+
+    def open(self) -> None:
+        super().open()
+        self.appender = MessageAppender(self.storage)
+
+    def append_many(
+        self, connections: Sequence[Connection], times_ns: Sequence[int], datas: Sequence
+    ) -> None:
+        """``write`` of each (connection, time [ns], data) in order, for registered connections
+        (rosbags' per-message linear ``connection in self.connections`` check skipped: dataclass
+        equality against every connection, ~30 here) and no per-message compression."""
+        self.appender.write_many(connections, times_ns, datas)
+        counts = self.counts
+        for connection in connections:
+            counts[connection.id] += 1
+        self.min_timestamp = min(self.min_timestamp, *times_ns)
+        self.max_timestamp = max(self.max_timestamp, *times_ns)
 
 
 def _rotate_inverse(q_wxyz: list[float], v: list[float]) -> tuple[float, float, float]:
@@ -175,8 +254,7 @@ class RunBagWriter:
         self.n_vehicles = int(n_vehicles)
         self.compression = compression
         self.store = typestore or default_typestore()
-        self._bag: Writer | None = None
-        self._appender: MessageAppender | None = None
+        self._bag: _Rosbag2Writer | None = None
         self._topics: dict[str, _Channel] = {}
         self._marker_layouts: dict[tuple, FixedLayout] = {}
         self._status_layouts: dict[tuple[int, int], FixedLayout] = {}
@@ -228,7 +306,7 @@ class RunBagWriter:
         if self._bag is not None:
             raise BagError(f"bag {self.bag_dir} is already open")
         try:
-            bag = Writer(self.bag_dir, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+            bag = _Rosbag2Writer(self.bag_dir, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
         except WriterError as exc:
             raise BagExistsError(f"cannot write bag {self.bag_dir}: {exc}") from exc
         if self.compression == "zstd":
@@ -239,7 +317,6 @@ class RunBagWriter:
         except WriterError as exc:
             raise BagExistsError(f"cannot write bag {self.bag_dir}: {exc}") from exc
         self._bag = bag
-        self._appender = MessageAppender(bag.storage)
         set_zstd_level(bag.storage, ZSTD_LEVEL)
         return self
 
@@ -279,7 +356,7 @@ class RunBagWriter:
             c.topic: bag.counts[c.connection.id] for c in self._topics.values() if c.connection is not None
         }
 
-    def _open_bag(self) -> Writer:
+    def _open_bag(self) -> _Rosbag2Writer:
         if self._bag is None:
             raise BagError(f"bag {self.bag_dir} is not open")
         return self._bag
@@ -296,7 +373,12 @@ class RunBagWriter:
             return
         for channel, time_ns, data in zip(channels, times_ns, datas, strict=True):
             if channel.connection is None:
-                channel.connection = bag.add_connection(channel.topic, channel.typename, typestore=self.store)
+                channel.connection = bag.add_connection(
+                    channel.topic,
+                    channel.typename,
+                    typestore=self.store,
+                    offered_qos_profiles=channel.offered_qos,
+                )
             if channel.written < _CHECKED_WRITES:
                 bag.write(channel.connection, time_ns, data)
                 channel.written += 1
@@ -304,15 +386,8 @@ class RunBagWriter:
                 self._append((channel,), (time_ns,), (data,))
 
     def _append(self, channels: Sequence[_Channel], times_ns: Sequence[int], datas: Sequence) -> None:
-        # The connections are known to be registered: skip rosbags' per-message linear
-        # `connection in self.connections` check (dataclass equality against every
-        # connection, ~30 here). Same storage bytes and counts as Writer.write of the pinned
-        # rosbags 0.11.9 (no per-message compression used), by the appender's short path.
-        connections = [c.connection for c in channels]
-        self._appender.write_many(connections, times_ns, datas)
-        counts = self._bag.counts
-        for channel, connection in zip(channels, connections, strict=True):
-            counts[connection.id] += 1
+        self._bag.append_many([c.connection for c in channels], times_ns, datas)
+        for channel in channels:
             channel.written += 1
 
     def _vehicle(self, channels: list[_Channel], i: int) -> _Channel:
@@ -766,9 +841,22 @@ class RunBagWriter:
 
     # -- already serialised messages ------------------------------------------------------------
 
+    def declare_topic(self, topic: str, typename: str, offered_qos: Sequence[Qos]) -> None:
+        """Record ``topic`` of ``typename`` with the QoS profiles its publishers offer (one per
+        publisher, as a recorder discovers them), before its first message; without this a
+        topic gets ``GRAPH_OFFERED_QOS``. BagError for an unknown type, another type than the
+        topic has, or a topic already written."""
+        channel = self._channel(topic, typename)
+        if channel.connection is not None:
+            raise BagError(f"topic {topic}: QoS declared after its first message")
+        channel.offered_qos = tuple(offered_qos)
+
     def write_serialized(self, time_ns: int, topic: str, typename: str, data: bytes | memoryview) -> None:
         """Write a CDR message ``data`` of ``typename`` (e.g. ``'nav_msgs/msg/Odometry'``) on
         ``topic`` at bag time ``time_ns`` [ns], as a recorder receives it. A topic keeps one type."""
+        self._emit(self._channel(topic, typename), int(time_ns), data)
+
+    def _channel(self, topic: str, typename: str) -> _Channel:
         channel = self._topics.get(topic)
         if channel is None:
             if typename not in self.store.fielddefs:
@@ -776,4 +864,4 @@ class RunBagWriter:
             channel = self._variable(topic, typename)
         elif channel.typename != typename:
             raise BagError(f"topic {topic} has type {channel.typename}, not {typename}")
-        self._emit(channel, int(time_ns), data)
+        return channel
