@@ -18,6 +18,7 @@ from nsb_transport.runner import build_loop
 from nsb_transport.scenario import load_scenario
 from nsb_transport.sensors.lidar import LidarParams
 from nsb_transport.sim.testbed import Testbed
+from nsb_transport.world.obstacles import Cylinder, World
 
 PARAMS = ControllerParams()
 HANG_M = np.array([0.0, 0.0, 6.0])
@@ -255,3 +256,43 @@ def test_a_formation_wider_than_d_min_does_not_see_itself_as_an_obstacle(kernel)
         forces[radius] = np.abs(status.fictitious_force_world).max()
     assert forces[0.0] > 0.05
     assert forces[PARAMS.teammate_filter_radius_m] == 0.0
+
+
+@pytest.mark.parametrize("kernel", [True, False])
+def test_a_tower_inside_d_min_pushes_the_vehicle_beside_it_away(kernel):
+    """Four vehicles on the 4 m square with a tower 3 m south of the two southern ones (inside
+    D_min = 7 m) and nothing else within D_max but the ground far below. The paper's (9) ignores
+    readings closer than D_min, so only the far vehicles see the tower, beyond the formation;
+    with ``near_return_weight`` 1 the near ones see it at full weight and every vehicle's
+    fictitious force points north, away from it."""
+    n = 4
+    formation = Formation.regular_polygon(n, 4.0, math.pi / 4)
+    start = np.column_stack((formation.offsets_m(0.0), np.full(n, 30.0)))
+    tower = Cylinder((0.0, -2.0 - 0.8 - 3.0 - 1.0), 1.0, height_m=60.0)
+    testbed = Testbed.hovering(
+        start,
+        cables=CableSystemParams(cable=CableParams(length_m=6.0)),
+        world=World((tower,)),
+        lidar=LidarParams(),
+    )
+    scans = [(s.range_m, s.azimuth_rad, s.elevation_rad) for s in testbed.scan()]
+    inputs = (
+        0.0,
+        testbed.position_enu(),
+        np.zeros((n, 3)),
+        testbed.yaw_enu(),
+        testbed.payload_position_enu(),
+        np.zeros(3),
+        testbed.cable_force_norm_n(),
+        scans,
+    )
+    south = testbed.position_enu()[:, 1] < 0.0
+    north_force = {}
+    for weight in (1.0, 0.0):
+        params = dataclasses.replace(PARAMS, near_return_weight=weight)
+        controller = NsbController(params, n, _line(), formation, LoadShares.even(n), kernel=kernel)
+        _, status = controller.update(*inputs)
+        north_force[weight] = status.fictitious_force_world[:, 1]
+    assert np.all(north_force[1.0] > 0.0)  # away from the tower, for every vehicle
+    assert np.all(north_force[0.0][south] == 0.0)  # the near vehicles are blind to it in (9)
+    assert north_force[1.0][south].min() > 2.0 * north_force[1.0][~south].max()

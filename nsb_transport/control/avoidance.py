@@ -17,12 +17,16 @@ import math
 import numpy as np
 
 
-def beam_magnitudes(range_m: np.ndarray, range_min_m: float, range_max_m: float) -> np.ndarray:
-    """D_k = a - b d_k of (9) with a - b D_max = 0, a - b D_min = 1 (k,) [-]; readings outside
-    [D_min, D_max] give 0 (below D_min: the formation itself, footnote 1)."""
+def beam_magnitudes(
+    range_m: np.ndarray, range_min_m: float, range_max_m: float, near_weight: float = 0.0
+) -> np.ndarray:
+    """D_k = a - b d_k of (9) with a - b D_max = 0, a - b D_min = 1 (k,) [-]; readings beyond
+    D_max give 0, below D_min ``near_weight`` (the paper's 0: the formation itself, footnote 1;
+    ``ControllerParams.near_return_weight``)."""
     d = np.asarray(range_m, dtype=float)
-    inside = (d >= range_min_m) & (d <= range_max_m)
-    return np.where(inside, (range_max_m - d) / (range_max_m - range_min_m), 0.0)
+    with np.errstate(invalid="ignore"):
+        linear = np.where(d <= range_max_m, (range_max_m - d) / (range_max_m - range_min_m), 0.0)
+        return np.where(d < range_min_m, near_weight, linear)
 
 
 def fictitious_force(
@@ -34,11 +38,13 @@ def fictitious_force(
     gain_lon: float,
     gain_lat: float,
     gain_ver: float,
+    near_weight: float = 0.0,
 ) -> np.ndarray:
     """FF_i = [F_lon, F_lat, F_ver] (3,) of (9) in the gimbaled sensor frame, from one scan of k
     hits (range [m], azimuth [rad], elevation [rad], each (k,)); gains k_lon, k_lat, k_ver
-    normalise the force (unit: force per beam of magnitude 1)."""
-    weight = beam_magnitudes(range_m, range_min_m, range_max_m)
+    normalise the force (unit: force per beam of magnitude 1); ``near_weight`` is D_k below
+    D_min (``beam_magnitudes``)."""
+    weight = beam_magnitudes(range_m, range_min_m, range_max_m, near_weight)
     azimuth = np.asarray(azimuth_rad, dtype=float)
     elevation = np.asarray(elevation_rad, dtype=float)
     cos_elevation = np.cos(elevation)

@@ -107,6 +107,7 @@ def kernel_constants(params: ControllerParams, tracker: ClosestPointTracker) -> 
     k[ck.K_SPEED_LIMIT] = p.speed_limit_m_s
     k[ck.K_YAW_RATE_LIMIT] = p.yaw_rate_limit_rad_s
     k[ck.K_TEAMMATE_RADIUS] = p.teammate_filter_radius_m
+    k[ck.K_NEAR_WEIGHT] = p.near_return_weight
     return k
 
 
@@ -250,6 +251,7 @@ class NsbController:
                 p.force_gain_lon,
                 p.force_gain_lat,
                 p.force_gain_ver,
+                p.near_return_weight,
             )
             world = avoidance.rotate_by_heading(force_sensor, float(yaw_rad[i]))
             lateral_vertical = avoidance.lateral_vertical_world(force_sensor[None], yaw_rad[i : i + 1])[0]

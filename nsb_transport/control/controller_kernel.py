@@ -27,8 +27,8 @@ K_RANGE_MIN, K_RANGE_MAX, K_GAIN_LON, K_GAIN_LAT, K_GAIN_VER = 22, 23, 24, 25, 2
 K_OFFSET_GAIN, K_OFFSET_FORCE_GAIN = 27, 30  # 3 each
 K_HOLD, K_FLEX, K_REDUCTION_MAX, K_REDUCTION_SCALE = 33, 34, 35, 36
 K_TRACKER_WINDOW, K_TRACKER_STEP, K_TRACKER_ITERATIONS, K_TRACKER_TOLERANCE = 37, 38, 39, 40
-K_SPEED_LIMIT, K_YAW_RATE_LIMIT, K_TEAMMATE_RADIUS = 41, 42, 43
-CONSTANTS_SIZE = 44
+K_SPEED_LIMIT, K_YAW_RATE_LIMIT, K_TEAMMATE_RADIUS, K_NEAR_WEIGHT = 41, 42, 43, 44
+CONSTANTS_SIZE = 45
 
 # Singular values below this fraction of the largest are rank deficiency, not small gains.
 RANK_TOLERANCE = 1e-12
@@ -241,7 +241,7 @@ def ingest_scan(
     ver = 0.0
     for b in range(range_m.shape[0]):
         d = range_m[b]
-        if d >= range_min and d <= range_max:  # D_k of (9) is 0 outside [D_min, D_max]
+        if d <= range_max:  # D_k of (9) is 0 beyond D_max
             cos_elevation = math.cos(elevation_rad[b])
             if radius_sq > 0.0:
                 fx = d * cos_elevation * math.cos(azimuth_rad[b])
@@ -259,7 +259,8 @@ def ingest_scan(
                         ) ** 2 < radius_sq
                 if teammate:
                     continue
-            weight = (range_max - d) / (range_max - range_min)
+            # Closer than D_min: ControllerParams.near_return_weight (the paper's 0 hides close obstacles).
+            weight = (range_max - d) / (range_max - range_min) if d >= range_min else k[K_NEAR_WEIGHT]
             lon += weight * math.cos(azimuth_rad[b]) * cos_elevation
             lat += weight * math.sin(azimuth_rad[b]) * cos_elevation
             ver += weight * math.sin(elevation_rad[b])

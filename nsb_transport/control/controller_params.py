@@ -142,8 +142,16 @@ class ControllerParams:
 
     # --- Obstacle avoidance (9)-(11)
     lidar_range_min_m: float = 7.0
-    """D_min [m] (9): readings closer are ignored; above the formation's own span (the 5.7 m
-    diagonal of the 4 m square) so other vehicles are not obstacles."""
+    """D_min [m] (9): where a beam's magnitude D_k reaches 1; above the formation's own span (the
+    5.7 m diagonal of the 4 m square). Closer readings count as ``near_return_weight``."""
+    near_return_weight: float = 1.0
+    """D_k of (9) for readings closer than D_min [-]. The paper gives 0: D_min hides the formation
+    (footnote 1), and with it every obstacle within 7 m, so a vehicle beside a tower saw only
+    what lay beyond the formation and was pushed toward the close one (issue 9's sweep: 12 of
+    200 samples touched an obstacle, 5 of them hovering between two towers). The teammate filter
+    (``teammate_filter_radius_m``) now drops the fleet's returns, so a close reading is an
+    obstacle: 1 (default) counts it as at D_min, making D_k continuous and non-increasing in the
+    range. Needs the filter: with ``teammate_filter_radius_m`` 0 keep 0."""
     lidar_range_max_m: float = 20.0
     """D_max [m] (9): readings farther are ignored (within the paper's 40 m LiDAR range)."""
     force_gain_lon: float = -0.01
@@ -242,6 +250,10 @@ class ControllerParams:
         for name in ("pinv_damping", "load_stiffness_n_m"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"ControllerParams.{name} must be >= 0, got {getattr(self, name)}")
+        if not 0.0 <= self.near_return_weight <= 1.0:
+            raise ValueError(
+                f"ControllerParams.near_return_weight must be in [0, 1], got {self.near_return_weight}"
+            )
         if self.teammate_filter_radius_m < 0.0:
             raise ValueError(
                 f"ControllerParams.teammate_filter_radius_m must be >= 0, got {self.teammate_filter_radius_m}"
