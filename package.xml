@@ -8,7 +8,10 @@
   <maintainer email="nsb-transport@example.com">nsb_transport developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Every third-party module the package imports has its key here (test/test_package_xml.py).
+       Keys ending in -pip that rosdistro lacks are in rosdep/nsb_transport.yaml. -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -16,15 +19,24 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>nsb_transport_msgs</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- nsb-transport sweep: Dask clusters and the results table (pinned in requirements.lock) -->
-  <exec_depend>python3-dask</exec_depend>
-  <exec_depend>python3-distributed</exec_depend>
-  <exec_depend>python3-pyarrow</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>python3-backports-zstd-pip</exec_depend>
+  <!-- nsb-transport sweep: Dask clusters and the results table -->
+  <exec_depend>python3-distributed-pip</exec_depend>
+  <exec_depend>python3-pyarrow-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-mcap-pip</test_depend>
+  <test_depend>mcap-ros2-support</test_depend>
+  <test_depend>rcl_interfaces</test_depend>
+  <test_depend>rosidl_adapter</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
