@@ -12,6 +12,14 @@ import rclpy
 from rclpy.node import Node
 
 
+def error_message(program: str, exc: BaseException) -> str:
+    """``exc``'s message with ``program: `` once at the start of every line: the nodes' own
+    errors name their node already (they are raised in-process too), the loader's do not."""
+    prefix = f"{program}: "
+    lines = str(exc).splitlines() or [type(exc).__name__]
+    return "\n".join(line if line.startswith(prefix) else prefix + line for line in lines)
+
+
 def run_nodes(
     program: str,
     args: list[str] | None,
@@ -27,7 +35,7 @@ def run_nodes(
     try:
         nodes = list(make_nodes())
     except ValueError as exc:
-        print(f"{program}: {exc}", file=sys.stderr)
+        print(error_message(program, exc), file=sys.stderr)
         rclpy.try_shutdown()
         return 2
     executor = WaitSetExecutor()

@@ -60,6 +60,7 @@ from rosbags.interfaces import (
 from rosbags.typesys import TypesysError, get_types_from_msg
 from rosbags.typesys.store import Typestore
 
+from nsb_ros.node_main import error_message
 from nsb_transport.bag.types import BagError, make_typestore
 from nsb_transport.bag.writer import RunBagWriter
 
@@ -172,7 +173,7 @@ class RecorderNode(Node):
         )
         bag_dir = self.declare_parameter("bag_dir", "").value
         if not bag_dir:
-            raise ValueError("recorder: parameter bag_dir is required (the bag directory to create)")
+            raise ValueError("recorder_node: parameter bag_dir is required (the bag directory to create)")
         n_vehicles = self.declare_parameter("n_vehicles", 1).value
         topics = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY).value
         topic_regex = self.declare_parameter("topic_regex", "").value
@@ -184,13 +185,13 @@ class RecorderNode(Node):
         counts_file = self.declare_parameter("counts_file", "").value
         if self.log_time not in LOG_TIMES:
             raise ValueError(
-                f"recorder: parameter log_time must be one of {LOG_TIMES}, got {self.log_time!r}"
+                f"recorder_node: parameter log_time must be one of {LOG_TIMES}, got {self.log_time!r}"
             )
         if self.qos_depth < 1:
-            raise ValueError(f"recorder: parameter qos_depth must be >= 1, got {self.qos_depth}")
+            raise ValueError(f"recorder_node: parameter qos_depth must be >= 1, got {self.qos_depth}")
         if not discovery_period_s > 0.0:
             raise ValueError(
-                f"recorder: parameter discovery_period_s must be > 0 [s], got {discovery_period_s}"
+                f"recorder_node: parameter discovery_period_s must be > 0 [s], got {discovery_period_s}"
             )
         self.topics = set(topics) if topics else None
         try:
@@ -198,7 +199,7 @@ class RecorderNode(Node):
             self.exclude_regex = re.compile(exclude_regex) if exclude_regex else None
         except re.error as exc:
             raise ValueError(
-                f"recorder: parameter topic_regex / exclude_regex is not a regex: {exc}"
+                f"recorder_node: parameter topic_regex / exclude_regex is not a regex: {exc}"
             ) from exc
         self.bag_dir = Path(bag_dir)
         self.counts_file = Path(counts_file) if counts_file else counts_path(self.bag_dir)
@@ -319,7 +320,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         node = RecorderNode()
     except (ValueError, BagError, FileExistsError) as exc:
-        print(f"recorder_node: {exc}", file=sys.stderr)
+        print(error_message("recorder_node", exc), file=sys.stderr)
         rclpy.try_shutdown()
         return 2
     # The EventsExecutor, not the nodes' WaitSetExecutor: an rcl wait costs ~2 us per entity, and

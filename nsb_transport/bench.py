@@ -26,6 +26,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,6 +39,7 @@ from nsb_transport.sim.testbed import Testbed
 
 FORMATION_ALTITUDE_M = 15.0
 PAPER_SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "paper.yaml"
+DESCRIPTION = __doc__.split("\n\n")[0]
 TARGET_RTF = 20.0  # issue target for the paper's configuration, testbed and embedded runner
 FORMATION_RADIUS_M = 2.0 * math.sqrt(2.0)
 
@@ -198,44 +200,85 @@ def _runner_bench(scenario: Path, cold: bool, cpu: int) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the benchmark and print its table; exit status 0, or 1 if the paper's configuration
-    misses the 20x real-time target."""
-    parser = argparse.ArgumentParser(prog="nsb-transport-bench", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--sim-seconds", type=float, default=20.0, help="simulated time per row [s]")
-    parser.add_argument("--segment-seconds", type=float, default=5.0, help="restart from trim this often [s]")
+def _positive(kind: Callable[[str], float]) -> Callable[[str], float]:
+    """An argparse type: ``kind(text)``, which must be > 0."""
+
+    def parse(text: str) -> float:
+        value = kind(text)
+        if not value > 0:
+            raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in its "invalid ... value" error
+    return parse
+
+
+def _scenario_file(text: str) -> Path:
+    path = Path(text)
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(f"no scenario file {path}")
+    return path
+
+
+def _allowed_cpu(text: str) -> int:
+    try:
+        cpu = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a core number: {text!r}") from None
+    allowed = sorted(os.sched_getaffinity(0))
+    if cpu not in allowed:
+        raise argparse.ArgumentTypeError(f"core {cpu} is not one this process may use: {allowed}")
+    return cpu
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The benchmark's options, for ``nsb-transport-bench`` and ``nsb-transport bench``."""
+    parser.add_argument(
+        "--sim-seconds", type=_positive(float), default=20.0, help="simulated time per row [s]"
+    )
+    parser.add_argument(
+        "--segment-seconds", type=_positive(float), default=5.0, help="restart from trim this often [s]"
+    )
     parser.add_argument("--quick", action="store_true", help="only the paper's configuration")
     parser.add_argument(
         "--chunk-steps",
-        type=int,
+        type=_positive(int),
         default=2,
         help="physics steps per call: 2 as a 500 Hz Python adaptation stage drives it (default), "
         "larger as the embedded runner's fused segments do",
     )
-    parser.add_argument("--cpu", type=int, default=None, help="pin to this core (default: the first allowed)")
+    parser.add_argument(
+        "--cpu", type=_allowed_cpu, default=None, help="pin to this core (default: the first allowed)"
+    )
     parser.add_argument(
         "--runner",
         nargs="?",
         const=PAPER_SCENARIO,
-        type=Path,
+        type=_scenario_file,
         metavar="SCENARIO",
         help="time the embedded runner on SCENARIO (default: scenarios/paper.yaml) instead",
     )
     parser.add_argument(
         "--cold", action="store_true", help="with --runner: also a run from an empty numba cache"
     )
-    args = parser.parse_args(argv)
-    if args.sim_seconds <= 0 or args.segment_seconds <= 0:
-        parser.error("--sim-seconds and --segment-seconds must be > 0")
-    allowed = sorted(os.sched_getaffinity(0))
-    cpu = allowed[0] if args.cpu is None else args.cpu
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``nsb-transport-bench``: run the benchmark and print its table; exit status 0, or 1 if the
+    paper's configuration misses the 20x real-time target (2: bad arguments)."""
+    from nsb_transport.cli import run_command
+
+    parser = argparse.ArgumentParser(prog="nsb-transport-bench", description=DESCRIPTION)
+    add_arguments(parser)
+    return run_command(lambda: run(parser.parse_args(argv)))
+
+
+def run(args: argparse.Namespace) -> int:
+    """The benchmark of the parsed ``args`` (``add_arguments``)."""
+    cpu = min(os.sched_getaffinity(0)) if args.cpu is None else args.cpu
     os.sched_setaffinity(0, {cpu})
     if args.runner is not None:
-        if not args.runner.is_file():
-            parser.error(f"--runner: no scenario file {args.runner}")
         return _runner_bench(args.runner, args.cold, cpu)
-    if args.chunk_steps < 1:
-        parser.error("--chunk-steps must be >= 1")
     configs = [(4, 39)] if args.quick else [(4, 39), (2, 39), (8, 39), (4, 10), (4, 80)]
     print(
         f"nsb_transport testbed benchmark: hover at trim, LiDAR {LidarParams().rate_hz:g} Hz, "

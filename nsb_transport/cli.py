@@ -3,7 +3,7 @@
     nsb-transport run SCENARIO [--out RUN_DIR]   run a scenario in one process (embedded)
     nsb-transport plot RUN_DIR                   (re)draw Fig. 5 and Fig. 6 of a run
     nsb-transport info RUN_DIR                   what a run directory holds and its metrics
-    nsb-transport bench                          the physics-testbed benchmark
+    nsb-transport bench [--runner [SCENARIO]]    the testbed (or embedded-runner) benchmark
     nsb-transport launch SCENARIO                run it as a ROS 2 node graph (nsb_ros)
     nsb-transport replay RUN_DIR                 publish a recorded run's topics (nsb_ros)
     nsb-transport sweep FAMILY                   Monte-Carlo runs of a scenario family
@@ -11,7 +11,7 @@
 Exit status: 0 done (and, for ``run``, every applicable check passed; a check the run gives
 nothing to judge is "not applicable" and counts for nothing); 1 a run that completed but failed a
 check; 2 bad input (scenario file, run directory, arguments); 3 the simulation diverged; 130
-interrupted.
+interrupted; 141 the reader of stdout went away (``| head``), without a traceback.
 """
 
 from __future__ import annotations
@@ -19,7 +19,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import sys
+from collections.abc import Callable
 from datetime import datetime
 from pathlib import Path
 
@@ -28,6 +30,7 @@ EXIT_CHECKS_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
 EXIT_INTERRUPTED = 130
+EXIT_PIPE_CLOSED = 141  # 128 + SIGPIPE: what a shell reports for a tool its reader stopped
 
 
 def _default_run_dir(scenario_path: Path) -> Path:
@@ -141,18 +144,16 @@ def _cmd_info(args: argparse.Namespace) -> int:
         print(f"nsb-transport: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     _print_summary(summary, run_dir)
-    print(f"bag: {run_dir / 'bag'} ({'complete' if bag.complete else 'incomplete'})")
+    start_s, duration_s = bag.start_ns / 1e9, bag.duration_ns / 1e9
+    print(
+        f"bag: {run_dir / 'bag'} ({'complete' if bag.complete else 'incomplete'}),"
+        f" {duration_s:.3f} s of sim time, t = {start_s:.3f} .. {start_s + duration_s:.3f} s"
+    )
     for topic, count in sorted(summary.get("message_counts", {}).items()):
         print(f"  {topic}: {count} messages")
     if args.json:
         print(json.dumps(summary, indent=2))
     return EXIT_OK
-
-
-def _cmd_bench(args: argparse.Namespace) -> int:
-    from nsb_transport import bench
-
-    return bench.main(args.bench_args)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -197,16 +198,43 @@ def build_parser() -> argparse.ArgumentParser:
     sweep_command.add_arguments(sweep)
     sweep.set_defaults(func=sweep_command.run)
 
-    bench = sub.add_parser("bench", help="benchmark of the physics testbed", add_help=False)
-    bench.add_argument("bench_args", nargs=argparse.REMAINDER, help="arguments of nsb-transport-bench")
-    bench.set_defaults(func=_cmd_bench)
+    from nsb_transport import bench as bench_command
+
+    bench = sub.add_parser(
+        "bench",
+        help="benchmark of the physics testbed or the embedded runner",
+        description=bench_command.DESCRIPTION,
+    )
+    bench_command.add_arguments(bench)
+    bench.set_defaults(func=bench_command.run)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``nsb-transport``."""
-    args = build_parser().parse_args(argv)
-    return args.func(args)
+
+    def command() -> int:
+        args = build_parser().parse_args(argv)
+        return args.func(args)
+
+    return run_command(command)
+
+
+def run_command(command: Callable[[], int]) -> int:
+    """``command()`` (parsing included: ``--help`` prints too); if stdout's reader goes away
+    (``| head``), exit EXIT_PIPE_CLOSED with no traceback, as Python's documentation of SIGPIPE
+    recommends: stdout is then pointed at /dev/null, so the interpreter's final flush of the
+    unwritten rest raises no second BrokenPipeError."""
+    try:
+        try:
+            return command()
+        finally:
+            if sys.stdout is not None:  # None when started with fd 1 closed
+                sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+    except BrokenPipeError:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        sys.exit(EXIT_PIPE_CLOSED)
 
 
 if __name__ == "__main__":
