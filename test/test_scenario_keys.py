@@ -277,6 +277,9 @@ VALUES = {
     "controller.load_law": ["paper"],
     "controller.speed_limit_m_s": [1.0],
     "helicopter.inflow_max_iterations": [2],
+    # 1.5 x and 0.5 x leave no hover trim (the loader rejects them): 1.1 x.
+    "helicopter.nominal_rotor_speed_rad_s": [185.0],
+    "helicopter.main_rotor_radius_m": [0.85],
     "helicopter.rotor_speed_floor_rad_s": [40.0],
     "testbed.max_body_speed_m_s": [0.05],
     "testbed.max_body_rate_rad_s": [0.001],
@@ -321,7 +324,7 @@ def override_keys() -> list[tuple[str, str, object]]:
     return keys
 
 
-RESERVED = {"controller.speed_max_m_s": "path.nu_max"}
+RESERVED = {"controller.speed_max_m_s": "path.nu_max", "helicopter.aero_enabled": "hover trim"}
 """Override keys that the loader rejects, pointing to where they are set."""
 
 

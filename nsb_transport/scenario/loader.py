@@ -11,19 +11,58 @@ from __future__ import annotations
 import copy
 import dataclasses
 import difflib
+import functools
 import math
 import re
+import reprlib
+import stat
+from dataclasses import dataclass
 from pathlib import Path as FilePath
 from typing import Any
 
 import numpy as np
 import yaml
 
+from nsb_transport import frames
+from nsb_transport.cables.cable import hanging_equilibrium
 from nsb_transport.cables.cable_params import AirGroundParams, CableParams, CableSystemParams, PayloadParams
 from nsb_transport.control.controller_params import ControllerParams
 from nsb_transport.control.objectives import Formation, LoadShares
 from nsb_transport.control.xcell_adaptation import XCellAdaptationParams
 from nsb_transport.paths.paths import HelixPath, LinePath, Path, circle_path, figure_eight_path, waypoint_path
+from nsb_transport.scenario.limits import (
+    BYTES_PER_CABLE_MASS,
+    BYTES_PER_CONTROLLER_UPDATE,
+    BYTES_PER_LIDAR_BEAM,
+    BYTES_PER_PHYSICS_SAMPLE,
+    BYTES_PER_SAMPLE_VEHICLE,
+    BYTES_PER_UPDATE_VEHICLE,
+    MAX_CABLE_MASSES,
+    MAX_CABLE_SUBSTEPS,
+    MAX_CHANGES,
+    MAX_DURATION_S,
+    MAX_EXTENT_M,
+    MAX_FILE_BYTES,
+    MAX_FORCE_FILTER_WINDOW,
+    MAX_GUSTS,
+    MAX_INTEGER_DIGITS,
+    MAX_LIDAR_BEAMS,
+    MAX_MESSAGE_CHARS,
+    MAX_NAME_CHARS,
+    MAX_OBSTACLES,
+    MAX_PATH_LENGTH_M,
+    MAX_RUN_MEMORY_BYTES,
+    MAX_VEHICLES,
+    MAX_WAYPOINTS,
+    MAX_WIND_SPEED_M_S,
+    MAX_YAML_DEPTH,
+    MAX_YAML_NODES,
+    MIN_PATH_LENGTH_M,
+    MIN_PHYSICS_STEP_S,
+    MIN_RATE_HZ,
+    MIN_VEHICLES,
+    RUN_MEMORY_BASE_BYTES,
+)
 from nsb_transport.scenario.schema import (
     END_OF_PATH_MARGIN_S,
     END_OF_PATH_TIME_FACTOR,
@@ -38,6 +77,7 @@ from nsb_transport.scenario.schema import (
 from nsb_transport.sensors.lidar import LidarParams
 from nsb_transport.sim.closed_loop import LoopRates
 from nsb_transport.sim.testbed import TestbedParams
+from nsb_transport.vehicles.trim import hover_trim
 from nsb_transport.vehicles.xcell60_params import XCellParams
 from nsb_transport.wind.wind import ConstantWind, DiscreteGust, NoWind, WindSum
 from nsb_transport.world.obstacles import Box, Cylinder, World
@@ -136,7 +176,27 @@ class ScenarioError(ValueError):
         self.key = key
         self.problem = problem
         self.line = line
-        super().__init__(f"{source}: {key}: {problem}" if key else f"{source}: {problem}")
+        message = f"{source}: {key}: {problem}" if key else f"{source}: {problem}"
+        super().__init__(_one_line(message))
+
+
+_SHOWN = reprlib.Repr()
+_SHOWN.maxlevel, _SHOWN.maxlist, _SHOWN.maxdict, _SHOWN.maxstring, _SHOWN.maxother = 2, 4, 4, 40, 40
+
+
+def _shown(value: Any) -> str:
+    """``repr(value)`` shortened for a message: at most a few items and levels, even for an
+    alias bomb (reprlib stops there instead of expanding the rest)."""
+    return _SHOWN.repr(value)
+
+
+def _one_line(text: str) -> str:
+    """``text`` without line breaks or other control characters (key names may hold any), at
+    most MAX_MESSAGE_CHARS long."""
+    text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text[: MAX_MESSAGE_CHARS + 1])
+    if len(text) > MAX_MESSAGE_CHARS:
+        return text[: MAX_MESSAGE_CHARS - 3] + "..."
+    return text
 
 
 class _InvalidError(Exception):
@@ -152,8 +212,66 @@ class _InvalidError(Exception):
 # --------------------------------------------------------------------------- YAML reading
 
 
-class StrictYamlLoader(yaml.SafeLoader):
-    """Safe loader that rejects duplicate keys and reads 1e4 as a float (YAML 1.1 wants 1.0e+4)."""
+@dataclass(frozen=True)
+class OversizeInteger:
+    """An integer literal longer than ``MAX_INTEGER_DIGITS``, kept as its length only (Python
+    refuses to convert more than 4300 digits): no check accepts it, so the key's check names it."""
+
+    digits: int
+
+    def __repr__(self) -> str:
+        return f"an integer of {self.digits} digits"
+
+
+class YamlLimitError(yaml.MarkedYAMLError):
+    """A YAML file beyond ``MAX_YAML_DEPTH`` or ``MAX_YAML_NODES``, with where it got there."""
+
+
+def check_yaml_structure(text: str) -> None:
+    """Raise YamlLimitError if the document nests deeper than MAX_YAML_DEPTH or holds more than
+    MAX_YAML_NODES nodes with every alias expanded. Reads libyaml's event stream, which is not
+    recursive and stops at the first excess, so a 100k-deep file or an alias bomb costs
+    microseconds; libyaml's composer recurses in C and crashes the process at ~1e5 levels."""
+    depth = 0
+    nodes = 0
+    sizes: dict[str, int] = {}  # nodes under each anchor, aliases expanded
+    starts: list[tuple[str | None, int]] = []
+    for event in yaml.parse(text, Loader=yaml.CSafeLoader):
+        if isinstance(event, yaml.CollectionStartEvent):
+            nodes += 1
+            depth += 1
+            if depth > MAX_YAML_DEPTH:
+                raise YamlLimitError(
+                    problem=f"nested deeper than {MAX_YAML_DEPTH} levels (MAX_YAML_DEPTH)",
+                    problem_mark=event.start_mark,
+                )
+            starts.append((event.anchor, nodes))
+        elif isinstance(event, yaml.CollectionEndEvent):
+            anchor, start = starts.pop()
+            depth -= 1
+            if anchor is not None:
+                sizes[anchor] = nodes - start + 1
+        elif isinstance(event, yaml.ScalarEvent):
+            nodes += 1
+            if event.anchor is not None:
+                sizes[event.anchor] = 1
+        elif isinstance(event, yaml.AliasEvent):
+            nodes += sizes.get(event.anchor, 1)  # an unknown alias: the composer reports it
+        if nodes > MAX_YAML_NODES:
+            raise YamlLimitError(
+                problem=f"more than {MAX_YAML_NODES} values with aliases expanded (MAX_YAML_NODES)",
+                problem_mark=event.start_mark,
+            )
+
+
+class StrictYamlLoader(yaml.CSafeLoader):
+    """Safe loader (libyaml's parser) that rejects duplicate keys, reads 1e4 as a float (YAML 1.1
+    wants 1.0e+4), checks the nesting and node count first (``check_yaml_structure``) and keeps
+    integers of more than MAX_INTEGER_DIGITS digits as ``OversizeInteger``."""
+
+    def __init__(self, stream: str) -> None:
+        check_yaml_structure(stream)
+        super().__init__(stream)
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
         seen: dict[Any, yaml.Node] = {}
@@ -163,12 +281,19 @@ class StrictYamlLoader(yaml.SafeLoader):
                 continue  # unhashable: the base class reports it
             if key in seen:
                 raise yaml.constructor.ConstructorError(
-                    None, None, f"duplicate key {key!r}", key_node.start_mark
+                    None, None, f"duplicate key {_shown(key)}", key_node.start_mark
                 )
             seen[key] = key_node
         return super().construct_mapping(node, deep=deep)
 
+    def construct_yaml_int(self, node: yaml.ScalarNode) -> int | OversizeInteger:
+        digits = len(re.sub(r"[^0-9a-fA-F]", "", self.construct_scalar(node)))
+        if digits > MAX_INTEGER_DIGITS:
+            return OversizeInteger(digits)
+        return super().construct_yaml_int(node)
 
+
+StrictYamlLoader.add_constructor("tag:yaml.org,2002:int", StrictYamlLoader.construct_yaml_int)
 StrictYamlLoader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
     re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
@@ -176,15 +301,40 @@ StrictYamlLoader.add_implicit_resolver(
 )
 
 
-def _read_yaml(path: FilePath) -> Any:
+def _read_text(path: FilePath) -> str:
+    """The file's text: a regular file of at most MAX_FILE_BYTES of UTF-8 without NUL bytes."""
     try:
-        text = path.read_text(encoding="utf-8")
+        if not stat.S_ISREG(path.stat().st_mode):
+            raise _InvalidError("", f"not a regular file: {path}")
+        with path.open("rb") as stream:
+            data = stream.read(MAX_FILE_BYTES + 1)  # the size may change after the stat
     except FileNotFoundError:
         raise _InvalidError("", f"file not found: {path}") from None
     except OSError as error:
         raise _InvalidError("", f"cannot read the file: {error.strerror}") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise _InvalidError(
+            "", f"the file is larger than {MAX_FILE_BYTES} bytes (MAX_FILE_BYTES); a scenario is a few kB"
+        )
+    nul = data.find(b"\0")
+    if nul >= 0:
+        raise _InvalidError("", f"not a text file: NUL byte at offset {nul} (a scenario is UTF-8 YAML text)")
     try:
-        return yaml.load(text, Loader=StrictYamlLoader)  # a SafeLoader subclass: no arbitrary objects
+        return data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        line = data.count(b"\n", 0, error.start) + 1
+        raise _InvalidError(
+            "",
+            f"line {line}: not UTF-8 text: byte 0x{data[error.start]:02x} at offset {error.start} "
+            f"({error.reason})",
+            line,
+        ) from None
+
+
+def _read_yaml(path: FilePath) -> Any:
+    text = _read_text(path)
+    try:
+        return yaml.load(text, Loader=StrictYamlLoader)  # a safe loader: no arbitrary objects
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
@@ -192,7 +342,8 @@ def _read_yaml(path: FilePath) -> Any:
         context = getattr(error, "context", None)
         detail = f"{problem} ({context})" if context else problem
         line = mark.line + 1 if mark is not None else None
-        raise _InvalidError("", f"{where}YAML syntax error: {' '.join(str(detail).split())}", line) from None
+        kind = "YAML beyond a limit" if isinstance(error, YamlLimitError) else "YAML syntax error"
+        raise _InvalidError("", f"{where}{kind}: {' '.join(str(detail).split())}", line) from None
 
 
 # --------------------------------------------------------------------------- value checks
@@ -216,7 +367,7 @@ def _mapping(
     if value is None:
         value = {}
     if not isinstance(value, dict):
-        raise _InvalidError(key, f"must be a mapping of keys to values, got {value!r}")
+        raise _InvalidError(key, f"must be a mapping of keys to values, got {_shown(value)}")
     for name in value:
         if name not in known:
             raise _InvalidError(_join(key, str(name)), f"unknown key{_suggest(name, known)}")
@@ -230,62 +381,116 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool)
 
 
-def _number(value: Any, key: str, low: float | None = None, low_open: bool = False) -> float:
-    """A finite number, optionally > low (``low_open``) or >= low."""
+def _number(
+    value: Any,
+    key: str,
+    low: float | None = None,
+    low_open: bool = False,
+    high: float | None = None,
+    high_name: str = "",
+) -> float:
+    """A finite number, optionally > low (``low_open``) or >= low, and <= high (the limit
+    ``high_name``, named in the message)."""
     ok = _is_number(value) and math.isfinite(value)
     if ok and low is not None:
         ok = value > low if low_open else value >= low
+    if ok and high is not None:
+        ok = value <= high
     if not ok:
-        bound = "" if low is None else f" {'>' if low_open else '>='} {low:g}"
-        raise _InvalidError(key, f"must be a finite number{bound}, got {value!r}")
+        bounds = [] if low is None else [f"{'>' if low_open else '>='} {low:g}"]
+        if high is not None:
+            bounds.append(f"<= {high:g}" + (f" ({high_name})" if high_name else ""))
+        bound = f" {' and '.join(bounds)}" if bounds else ""
+        raise _InvalidError(key, f"must be a finite number{bound}, got {_shown(value)}")
     return float(value)
 
 
-def _integer(value: Any, key: str, low: int) -> int:
-    if not (isinstance(value, int) and not isinstance(value, bool) and value >= low):
-        raise _InvalidError(key, f"must be an integer >= {low}, got {value!r}")
+def _length(value: Any, key: str, low: float = 0.0, low_open: bool = True) -> float:
+    """A coordinate or length [m] within MAX_EXTENT_M (> 0 by default)."""
+    return _number(value, key, low, low_open, MAX_EXTENT_M, "MAX_EXTENT_M")
+
+
+def _coordinate(value: Any, key: str) -> float:
+    """A coordinate [m] within +-MAX_EXTENT_M."""
+    return _number(value, key, -MAX_EXTENT_M, False, MAX_EXTENT_M, "MAX_EXTENT_M")
+
+
+def _time(value: Any, key: str, low_open: bool = False) -> float:
+    """A time or time span [s] >= 0 (> 0 with ``low_open``) within MAX_DURATION_S."""
+    return _number(value, key, 0.0, low_open, MAX_DURATION_S, "MAX_DURATION_S")
+
+
+def _integer(value: Any, key: str, low: int, high: int | None = None, high_name: str = "") -> int:
+    """An integer >= low and, given ``high``, <= high (the limit ``high_name``)."""
+    ok = isinstance(value, int) and not isinstance(value, bool) and value >= low
+    if not (ok and (high is None or value <= high)):
+        bound = f">= {low}" if high is None else f"from {low} to {high} ({high_name})"
+        raise _InvalidError(key, f"must be an integer {bound}, got {_shown(value)}")
     return value
 
 
+def _count(value: Any, key: str, limit: int, limit_name: str) -> None:
+    """A list at ``key`` of at most ``limit`` entries (the limit ``limit_name``)."""
+    if isinstance(value, list) and len(value) > limit:
+        raise _InvalidError(key, f"{len(value)} entries, more than {limit} ({limit_name})")
+
+
 def _vector(value: Any, key: str, length: int) -> np.ndarray:
-    """A list of ``length`` finite numbers."""
+    """A list of ``length`` finite numbers, each within +-MAX_EXTENT_M."""
     if not (isinstance(value, list | tuple) and len(value) == length):
-        raise _InvalidError(key, f"must be a list of {length} numbers, got {value!r}")
-    return np.array([_number(v, _join(key, i)) for i, v in enumerate(value)])
+        raise _InvalidError(key, f"must be a list of {length} numbers, got {_shown(value)}")
+    return np.array(
+        [
+            _number(v, _join(key, i), -MAX_EXTENT_M, False, MAX_EXTENT_M, "MAX_EXTENT_M")
+            for i, v in enumerate(value)
+        ]
+    )
 
 
 def _points(value: Any, key: str, dim: int, min_count: int = 1) -> np.ndarray:
     """A list of points, each a list of ``dim`` numbers: (k, dim)."""
     if not (isinstance(value, list) and len(value) >= min_count):
         raise _InvalidError(
-            key, f"must be a list of at least {min_count} points [{dim} numbers each], got {value!r}"
+            key, f"must be a list of at least {min_count} points [{dim} numbers each], got {_shown(value)}"
         )
     return np.array([_vector(p, _join(key, i), dim) for i, p in enumerate(value)])
 
 
 def _string(value: Any, key: str) -> str:
     if not isinstance(value, str) or not value.strip():
-        raise _InvalidError(key, f"must be a non-empty string, got {value!r}")
+        raise _InvalidError(key, f"must be a non-empty string, got {_shown(value)}")
     return value
+
+
+def _name(value: Any) -> str:
+    """The run name: it names run directories and bags, so a file name's worth of characters."""
+    name = _string(value, "name")
+    if len(name) > MAX_NAME_CHARS or not name.isprintable() or any(c in name for c in "/\\"):
+        raise _InvalidError(
+            "name",
+            f"must be at most {MAX_NAME_CHARS} printable characters (MAX_NAME_CHARS) without / or \\, "
+            f"got {_shown(name)}",
+        )
+    return name
 
 
 def _coerce_like(default: Any, value: Any, key: str) -> Any:
     """``value`` checked against the type of a dataclass field's ``default``."""
     if isinstance(default, bool):
         if not isinstance(value, bool):
-            raise _InvalidError(key, f"must be true or false, got {value!r}")
+            raise _InvalidError(key, f"must be true or false, got {_shown(value)}")
         return value
     if isinstance(default, int):
         if not (isinstance(value, int) and not isinstance(value, bool)):
-            raise _InvalidError(key, f"must be an integer, got {value!r}")
+            raise _InvalidError(key, f"must be an integer, got {_shown(value)}")
         return value
     if isinstance(default, float):
         if not _is_number(value):
-            raise _InvalidError(key, f"must be a number, got {value!r}")
+            raise _InvalidError(key, f"must be a number, got {_shown(value)}")
         return float(value)
     if isinstance(default, tuple):
         if not (isinstance(value, list | tuple) and len(value) == len(default)):
-            raise _InvalidError(key, f"must be a list of {len(default)} values, got {value!r}")
+            raise _InvalidError(key, f"must be a list of {len(default)} values, got {_shown(value)}")
         return tuple(
             _coerce_like(d, v, _join(key, i)) for i, (d, v) in enumerate(zip(default, value, strict=True))
         )
@@ -342,15 +547,16 @@ def _timed_changes(
     if value is None:
         return []
     if not isinstance(value, list):
-        raise _InvalidError(key, f"must be a list of {{at: t, ...}} entries, got {value!r}")
+        raise _InvalidError(key, f"must be a list of {{at: t, ...}} entries, got {_shown(value)}")
+    _count(value, key, MAX_CHANGES, "MAX_CHANGES")
     out: list[tuple[dict, float, float]] = []
     for i, entry in enumerate(value):
         entry_key = _join(key, i)
         entry = _mapping(entry, entry_key, ("at", "ramp", *known), required=("at", *required))
         if not set(entry) & set(known):
             raise _InvalidError(entry_key, f"changes nothing; give one of {', '.join(known)}")
-        at_s = _number(entry["at"], _join(entry_key, "at"), 0.0)
-        ramp_s = _number(entry.get("ramp", default_ramp_s), _join(entry_key, "ramp"), 0.0)
+        at_s = _time(entry["at"], _join(entry_key, "at"))
+        ramp_s = _time(entry.get("ramp", default_ramp_s), _join(entry_key, "ramp"))
         if out:
             _, previous_at_s, previous_ramp_s = out[-1]
             if at_s <= previous_at_s or at_s < previous_at_s + previous_ramp_s:
@@ -369,12 +575,14 @@ def _timed_changes(
 def _path(value: Any) -> tuple[Path, str, float | None]:
     """The path, its type and the file's nu_max [m/s] (None: library default)."""
     if not isinstance(value, dict):
-        raise _InvalidError("path", f"must be a mapping with a 'type', got {value!r}")
+        raise _InvalidError("path", f"must be a mapping with a 'type', got {_shown(value)}")
     if "type" not in value:
         raise _InvalidError("path.type", f"missing required key (one of {', '.join(PATH_KEYS)})")
     kind = value["type"]
-    if kind not in PATH_KEYS:
-        raise _InvalidError("path.type", f"unknown path type {kind!r}{_suggest(kind, tuple(PATH_KEYS))}")
+    if not isinstance(kind, str) or kind not in PATH_KEYS:
+        raise _InvalidError(
+            "path.type", f"unknown path type {_shown(kind)}{_suggest(kind, tuple(PATH_KEYS))}"
+        )
     required = {
         "line": ("start", "end"),
         "circle": ("center", "radius"),
@@ -386,36 +594,60 @@ def _path(value: Any) -> tuple[Path, str, float | None]:
     nu_max = _number(spec["nu_max"], "path.nu_max", 0.0, low_open=True) if "nu_max" in spec else None
     start_angle = math.radians(_number(spec.get("start_angle", 0.0), "path.start_angle"))
     if kind == "figure_eight":
-        radius = _number(spec.get("r", 60.0), "path.r", 0.0, low_open=True)
+        radius = _length(spec.get("r", 60.0), "path.r")
+        _path_length(radius * _figure_eight_length_per_radius(), "path.r")
         return (
-            figure_eight_path(radius, _number(spec.get("base_height", 8.0), "path.base_height")),
+            figure_eight_path(radius, _coordinate(spec.get("base_height", 8.0), "path.base_height")),
             kind,
             nu_max,
         )
     if kind == "line":
         start, end = _vector(spec["start"], "path.start", 3), _vector(spec["end"], "path.end", 3)
-        if np.array_equal(start, end):
-            raise _InvalidError("path.end", "must differ from path.start")
+        _path_length(float(np.linalg.norm(end - start)), "path.end")
         return LinePath(start, end), kind, nu_max
     if kind == "circle":
         center = _vector(spec["center"], "path.center", 3)
-        radius = _number(spec["radius"], "path.radius", 0.0, low_open=True)
+        radius = _length(spec["radius"], "path.radius")
+        _path_length(2.0 * math.pi * radius, "path.radius")
         return circle_path(center, radius, start_angle), kind, nu_max
     if kind == "helix":
         center = _vector(spec["center"], "path.center", 3)
-        radius = _number(spec["radius"], "path.radius", 0.0, low_open=True)
-        climb = _number(spec.get("climb_per_turn", 0.0), "path.climb_per_turn")
+        radius = _length(spec["radius"], "path.radius")
+        climb = _coordinate(spec.get("climb_per_turn", 0.0), "path.climb_per_turn")
         turns = _number(spec.get("turns", 1.0), "path.turns", 0.0, low_open=True)
+        _path_length(turns * math.hypot(2.0 * math.pi * radius, climb), "path.turns")
         return HelixPath(center, radius, climb, turns, start_angle), kind, nu_max
     if kind == "waypoints":
+        _count(spec["points"], "path.points", MAX_WAYPOINTS, "MAX_WAYPOINTS")
         points = _points(spec["points"], "path.points", 3, min_count=2)
-        if np.any(np.all(np.diff(points, axis=0) == 0.0, axis=1)):
-            raise _InvalidError("path.points", "consecutive waypoints must differ")
+        gaps = np.linalg.norm(np.diff(points, axis=0), axis=1)
+        if np.any(gaps < MIN_PATH_LENGTH_M):
+            raise _InvalidError(
+                _join("path.points", int(np.argmax(gaps < MIN_PATH_LENGTH_M)) + 1),
+                f"consecutive waypoints must be at least {MIN_PATH_LENGTH_M:g} m apart (MIN_PATH_LENGTH_M)",
+            )
+        _path_length(float(gaps.sum()), "path.points")
         return waypoint_path(points), kind, nu_max
     point = _vector(spec["point"], "path.point", 3)
     heading = math.radians(_number(spec.get("heading", 0.0), "path.heading"))
     direction = np.array([math.cos(heading), math.sin(heading), 0.0])
     return LinePath(point, point + HOVER_LINE_LENGTH_M * direction), kind, nu_max
+
+
+@functools.cache
+def _figure_eight_length_per_radius() -> float:
+    """Length [m] of the figure-eight per metre of r: the curve is r times a fixed one."""
+    return figure_eight_path(1.0, 0.0).length_m
+
+
+def _path_length(length_m: float, key: str) -> None:
+    """A path of ``length_m`` [m] (known before it is built) within its limits."""
+    if not MIN_PATH_LENGTH_M <= length_m <= MAX_PATH_LENGTH_M:
+        raise _InvalidError(
+            key,
+            f"makes a path {length_m:.4g} m long; it must be {MIN_PATH_LENGTH_M:g} m (MIN_PATH_LENGTH_M) "
+            f"to {MAX_PATH_LENGTH_M:g} m (MAX_PATH_LENGTH_M)",
+        )
 
 
 def _polygon_or_offsets(entry: dict, key: str, n: int, polygon: dict[str, float]) -> np.ndarray:
@@ -435,7 +667,7 @@ def _polygon_or_offsets(entry: dict, key: str, n: int, polygon: dict[str, float]
             )
         return offsets
     if "side" in entry:
-        polygon["side"] = _number(entry["side"], _join(key, "side"), 0.0, low_open=True)
+        polygon["side"] = _length(entry["side"], _join(key, "side"))
     if "orientation" in entry:
         polygon["orientation"] = _number(entry["orientation"], _join(key, "orientation"))
     if n < 2:
@@ -489,7 +721,7 @@ def _shares(value: Any, key: str, n: int) -> np.ndarray:
     if value == "even":
         return np.full(n, 1.0 / n)
     if not isinstance(value, list):
-        raise _InvalidError(key, f"must be 'even' or a list of {n} shares, got {value!r}")
+        raise _InvalidError(key, f"must be 'even' or a list of {n} shares, got {_shown(value)}")
     if len(value) != n:
         raise _InvalidError(key, f"{len(value)} shares for {n} vehicles")
     rho = np.array([_number(v, _join(key, i)) for i, v in enumerate(value)])
@@ -568,7 +800,7 @@ def _vehicles_start(
         hang_m = math.sqrt(max(length**2 - horizontal_max**2, 0.0)) + joint
         if "height_above_payload" in value:
             key = "vehicles.height_above_payload"
-            height = _number(value["height_above_payload"], key, 0.0, low_open=True)
+            height = _length(value["height_above_payload"], key)
             if height > hang_m + 1e-9:
                 raise _InvalidError(
                     key,
@@ -591,7 +823,8 @@ def _vehicles_start(
         yaw = np.full(n, math.radians(_number(yaw_value, "vehicles.yaw")))
     else:
         raise _InvalidError(
-            "vehicles.yaw", f"must be 'path', a heading [deg] or a list of {n} headings, got {yaw_value!r}"
+            "vehicles.yaw",
+            f"must be 'path', a heading [deg] or a list of {n} headings, got {_shown(yaw_value)}",
         )
     return positions, yaw, payload, start_key
 
@@ -601,8 +834,9 @@ def _obstacles(value: Any, ground_m: float) -> tuple[list[Box | Cylinder], list[
         return [], []
     if not isinstance(value, list):
         raise _InvalidError(
-            "obstacles", f"must be a list of {{box: ...}} / {{cylinder: ...}} entries, got {value!r}"
+            "obstacles", f"must be a list of {{box: ...}} / {{cylinder: ...}} entries, got {_shown(value)}"
         )
+    _count(value, "obstacles", MAX_OBSTACLES, "MAX_OBSTACLES")
     obstacles: list[Box | Cylinder] = []
     names = []
     for i, entry in enumerate(value):
@@ -624,9 +858,9 @@ def _obstacles(value: Any, ground_m: float) -> tuple[list[Box | Cylinder], list[
             obstacles.append(
                 Cylinder(
                     tuple(_vector(spec["center"], _join(key, "center"), 2)),
-                    _number(spec["radius"], _join(key, "radius"), 0.0, low_open=True),
-                    height_m=_number(spec["height"], _join(key, "height"), 0.0, low_open=True),
-                    z_min_m=_number(spec.get("z_min", ground_m), _join(key, "z_min")),
+                    _length(spec["radius"], _join(key, "radius")),
+                    height_m=_length(spec["height"], _join(key, "height")),
+                    z_min_m=_coordinate(spec.get("z_min", ground_m), _join(key, "z_min")),
                 )
             )
         names.append(_string(spec["name"], _join(key, "name")) if "name" in spec else f"{kind} {i}")
@@ -672,10 +906,10 @@ def _wind(value: Any) -> tuple[Any, tuple[float, ...]]:
     section = _mapping(value, "wind", WIND_KEYS)
     parts = []
     onsets = []
-    start_s = _number(section.get("start", 0.0), "wind.start", 0.0)
+    start_s = _time(section.get("start", 0.0), "wind.start")
     end_s = math.inf
     if "end" in section:
-        end_s = _number(section["end"], "wind.end")
+        end_s = _time(section["end"], "wind.end")
         if end_s <= start_s:
             raise _InvalidError("wind.end", f"must be after wind.start ({start_s:g} s), got {end_s:g}")
     if "velocity" in section:
@@ -691,7 +925,7 @@ def _wind(value: Any) -> tuple[Any, tuple[float, ...]]:
         toward = _vector(section["toward"], "wind.toward", 3)
         if not np.any(toward):
             raise _InvalidError("wind.toward", "must not be the zero vector")
-        speed = _number(section["speed"], "wind.speed", 0.0)
+        speed = _number(section["speed"], "wind.speed", 0.0, False, MAX_WIND_SPEED_M_S, "MAX_WIND_SPEED_M_S")
         parts.append(ConstantWind.toward(tuple(toward), speed, start_s, end_s))
     elif "start" in section or "end" in section:
         raise _InvalidError("wind", "start/end given without velocity or toward + speed")
@@ -701,21 +935,32 @@ def _wind(value: Any) -> tuple[Any, tuple[float, ...]]:
     if gusts is not None:
         if not isinstance(gusts, list):
             raise _InvalidError(
-                "wind.gusts", f"must be a list of {{peak, start, duration}} entries, got {gusts!r}"
+                "wind.gusts", f"must be a list of {{peak, start, duration}} entries, got {_shown(gusts)}"
             )
+        _count(gusts, "wind.gusts", MAX_GUSTS, "MAX_GUSTS")
         for i, gust in enumerate(gusts):
             key = _join("wind.gusts", i)
             gust = _mapping(gust, key, GUST_KEYS, GUST_KEYS)
             parts.append(
                 DiscreteGust(
                     tuple(_vector(gust["peak"], _join(key, "peak"), 3)),
-                    _number(gust["start"], _join(key, "start"), 0.0),
-                    _number(gust["duration"], _join(key, "duration"), 0.0, low_open=True),
+                    _time(gust["start"], _join(key, "start")),
+                    _time(gust["duration"], _join(key, "duration"), low_open=True),
                 )
             )
             onsets.append(parts[-1].start_s)
     if not parts:
         return NoWind(), ()
+    # The largest air speed the gusts and the mean wind can add up to.
+    top_speed = sum(
+        float(np.linalg.norm(p.velocity_m_s if isinstance(p, ConstantWind) else p.peak_m_s)) for p in parts
+    )
+    if top_speed > MAX_WIND_SPEED_M_S:
+        raise _InvalidError(
+            "wind",
+            f"the mean wind and the gusts add up to {top_speed:.4g} m/s, more than "
+            f"{MAX_WIND_SPEED_M_S:g} m/s (MAX_WIND_SPEED_M_S)",
+        )
     return (parts[0] if len(parts) == 1 else WindSum(tuple(parts))), tuple(sorted(onsets))
 
 
@@ -729,15 +974,27 @@ def _duration(value: Any, path: Path, path_type: str, nu_max: float) -> tuple[fl
             raise _InvalidError(
                 "duration", f"end_of_path needs a path with an end; {path_type} has none, give seconds"
             )
-        return path.length_m / nu_max * END_OF_PATH_TIME_FACTOR + END_OF_PATH_MARGIN_S, True
+        duration_s = path.length_m / nu_max * END_OF_PATH_TIME_FACTOR + END_OF_PATH_MARGIN_S
+        if duration_s > MAX_DURATION_S:
+            raise _InvalidError(
+                "duration",
+                f"end_of_path would run up to {duration_s:.4g} s ({path.length_m:.4g} m at path.nu_max "
+                f"{nu_max:g} m/s), more than {MAX_DURATION_S:g} s (MAX_DURATION_S)",
+            )
+        return duration_s, True
     if isinstance(value, str):
-        raise _InvalidError("duration", f"must be a number of seconds > 0 or 'end_of_path', got {value!r}")
-    return _number(value, "duration", 0.0, low_open=True), False
+        raise _InvalidError(
+            "duration", f"must be a number of seconds > 0 or 'end_of_path', got {_shown(value)}"
+        )
+    return _time(value, "duration", low_open=True), False
 
 
 def _loop_rates(adaptation_hz: float, controller_hz: float, physics_step_s: float) -> LoopRates:
     """The loop's rates: adaptation periods of whole physics steps, the controller at most as
     fast as the adaptation stage (it runs at the start of an adaptation period)."""
+    for key, rate_hz in (("adaptation.rate_hz", adaptation_hz), ("controller.rate_hz", controller_hz)):
+        if rate_hz < MIN_RATE_HZ:
+            raise _InvalidError(key, f"must be at least {MIN_RATE_HZ:g} Hz (MIN_RATE_HZ), got {rate_hz:g}")
     physics_hz = 1.0 / physics_step_s
     steps = physics_hz / adaptation_hz
     if steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-9 * steps:
@@ -804,6 +1061,148 @@ def _check_thrust(
         )
 
 
+STIFFNESS_KEYS = (
+    ("cable.spring_rate", "cable", "spring_rate_n_m"),
+    ("cable.spring_damping", "cable", "spring_damping_n_s_m"),
+    ("cable.link_mass", "cable", "link_mass_kg"),
+    ("payload.mass", "payload", "mass_kg"),
+    ("environment.ground_repulsion_n_m", "env", "ground_repulsion_n_m"),
+    ("environment.ground_absorption_n_s_m", "env", "ground_absorption_n_s_m"),
+    ("environment.ground_friction_n_s_m", "env", "ground_friction_n_s_m"),
+    ("environment.air_friction_n_s_m", "env", "air_friction_n_s_m"),
+)
+"""The keys that set the cables' stable sub-step count: (YAML key, part of CableSystemParams,
+field)."""
+
+
+def _stiffest_key(cables: CableSystemParams, dt_s: float, n: int) -> str:
+    """The key whose default value would need the fewest cable sub-steps: the one to blame."""
+
+    def substeps_with_default(part: str, field: str) -> int:
+        section = getattr(cables, part)
+        default = dataclasses.replace(section, **{field: getattr(type(section)(), field)})
+        return dataclasses.replace(cables, **{part: default}).stable_substeps(dt_s, n_cables=n)
+
+    return min(STIFFNESS_KEYS, key=lambda entry: substeps_with_default(*entry[1:]))[0]
+
+
+def _check_costs(
+    cables: CableSystemParams,
+    testbed: TestbedParams,
+    lidar: LidarParams,
+    controller: ControllerParams,
+    n: int,
+) -> None:
+    """Counts that set the time per simulated second and the buffers of the set-up."""
+    _integer(testbed.cable_substeps, "testbed.cable_substeps", 0, MAX_CABLE_SUBSTEPS, "MAX_CABLE_SUBSTEPS")
+    substeps = testbed.cable_substeps or cables.stable_substeps(testbed.physics_step_s, n_cables=n)
+    if substeps > MAX_CABLE_SUBSTEPS:
+        raise _InvalidError(
+            _stiffest_key(cables, testbed.physics_step_s, n),
+            f"the cables need {substeps} sub-steps per physics step to be stable, more than "
+            f"{MAX_CABLE_SUBSTEPS} (MAX_CABLE_SUBSTEPS): their fastest mode or damping rate is too fast "
+            f"for testbed.physics_step_s {testbed.physics_step_s:g} s (softer or less damped links, "
+            "heavier masses, a heavier payload or softer ground)",
+        )
+    if testbed.physics_step_s < MIN_PHYSICS_STEP_S:
+        raise _InvalidError(
+            "testbed.physics_step_s",
+            f"must be >= {MIN_PHYSICS_STEP_S:g} s (MIN_PHYSICS_STEP_S), got {testbed.physics_step_s:g}",
+        )
+    beams = round(lidar.horizontal_fov_deg / lidar.horizontal_resolution_deg) * lidar.vertical_channels
+    if beams > MAX_LIDAR_BEAMS:
+        raise _InvalidError(
+            "lidar",
+            f"{beams} beams per scan (horizontal_fov_deg / horizontal_resolution_deg x vertical_channels), "
+            f"more than {MAX_LIDAR_BEAMS} (MAX_LIDAR_BEAMS)",
+        )
+    if controller.force_filter_window > MAX_FORCE_FILTER_WINDOW:
+        raise _InvalidError(
+            "controller.force_filter_window",
+            f"must be at most {MAX_FORCE_FILTER_WINDOW} updates (MAX_FORCE_FILTER_WINDOW), got "
+            f"{controller.force_filter_window}",
+        )
+
+
+def run_memory_bytes(
+    duration_s: float, n: int, cable: CableParams, lidar: LidarParams, rates: LoopRates, record: RecordRates
+) -> dict[str, tuple[float, str]]:
+    """Memory [bytes] a run of the embedded runner is estimated to need, by the key each part
+    grows with, with what it is for: the controller updates and physics samples the metrics keep
+    for the whole run, the cable point masses, the LiDAR beams (constants in ``limits``), and the
+    process itself (key "")."""
+    beams = round(lidar.horizontal_fov_deg / lidar.horizontal_resolution_deg) * lidar.vertical_channels
+    per_second = rates.controller_hz * (BYTES_PER_CONTROLLER_UPDATE + n * BYTES_PER_UPDATE_VEHICLE)
+    per_second += record.states_hz * (BYTES_PER_PHYSICS_SAMPLE + n * BYTES_PER_SAMPLE_VEHICLE)
+    return {
+        "duration": (
+            duration_s * per_second,
+            f"{duration_s:g} s of controller updates at {rates.controller_hz:g} Hz and physics samples "
+            f"at record.states_hz {record.states_hz:g} Hz for {n} vehicles",
+        ),
+        "cable.masses": (
+            n * (cable.n_masses + 1) * BYTES_PER_CABLE_MASS,
+            f"{n} cables of {cable.n_masses} masses",
+        ),
+        "lidar": (n * beams * BYTES_PER_LIDAR_BEAM, f"{n} LiDARs of {beams} beams"),
+        "": (RUN_MEMORY_BASE_BYTES, "the process"),
+    }
+
+
+def _check_memory(memory: dict[str, tuple[float, str]]) -> None:
+    total = sum(size for size, _ in memory.values())
+    if total > MAX_RUN_MEMORY_BYTES:
+        key = max((k for k in memory if k), key=lambda k: memory[k][0])
+        size, what = memory[key]
+        raise _InvalidError(
+            key,
+            f"the run would need ~{total / 2**30:.3g} GiB of memory, {size / 2**30:.3g} GiB of it for "
+            f"{what}; more than {MAX_RUN_MEMORY_BYTES / 2**30:g} GiB (MAX_RUN_MEMORY_BYTES)",
+        )
+
+
+def _check_setup(
+    heli: XCellParams,
+    cables: CableSystemParams,
+    vehicle_pos: np.ndarray,
+    vehicle_yaw: np.ndarray,
+    start_key: str,
+) -> None:
+    """What the runner's set-up solves first, solved here so that it cannot fail there: the
+    payload's hanging equilibrium under the start joints and, for a helicopter other than the
+    default (whose trim the thrust check covers), each vehicle's hover trim under its cable force
+    (``Testbed.hovering`` iterates both with the trim attitude, millimetres away)."""
+    joints = vehicle_pos - np.array([0.0, 0.0, heli.joint_offset_m])
+    cable = cables.cable
+    try:
+        state = hanging_equilibrium(joints, cable, cables.payload, cables.env)
+    except (ValueError, RuntimeError) as error:
+        raise _InvalidError(
+            "cable", f"no hanging equilibrium under the start ({start_key}): {error}"
+        ) from None
+    if heli == XCellParams():
+        return
+    # The first link's pull on each joint (at rest: the spring alone).
+    link = state.mass_pos_enu[:, 0] - joints
+    stretch = np.linalg.norm(link, axis=1)
+    forces = (cable.spring_rate_n_m * np.maximum(stretch - cable.rest_length_m, 0.0) / stretch)[
+        :, None
+    ] * link
+    for i, force_enu in enumerate(forces):
+        try:
+            hover_trim(
+                heli,
+                load_force_ned=frames.enu_to_ned(force_enu),
+                yaw_ned_rad=frames.yaw_enu_to_ned(vehicle_yaw[i]),
+            )
+        except (ValueError, RuntimeError) as error:
+            raise _InvalidError(
+                "helicopter",
+                f"vehicle {i} cannot hover under its cable force of {np.linalg.norm(force_enu):.4g} N with "
+                f"these helicopter and environment parameters: {error}",
+            ) from None
+
+
 # --------------------------------------------------------------------------- entry point
 
 
@@ -828,12 +1227,20 @@ def _load(file_path: FilePath) -> Scenario:
     for key, reason in REJECTED_KEYS.items():
         if key in top:
             raise _InvalidError(key, reason)
-    name = _string(top["name"], "name") if "name" in top else file_path.stem
+    name = _name(top["name"]) if "name" in top else file_path.stem
 
     env = _dataclass_section(AirGroundParams, top.get("environment"), "environment")
     # Air and gravity are one environment: the helicopter takes the environment's unless overridden.
     shared = {"air_density_kg_m3": env.air_density_kg_m3, "gravity_m_s2": env.gravity_m_s2}
-    heli = _dataclass_section(XCellParams, top.get("helicopter"), "helicopter", extra=shared)
+    heli = _dataclass_section(
+        XCellParams,
+        top.get("helicopter"),
+        "helicopter",
+        reserved={
+            "aero_enabled": "cannot be set: every run starts from a hover trim, which needs the aerodynamics"
+        },
+        extra=shared,
+    )
 
     path, path_type, nu_max = _path(top["path"])
     controller = _dataclass_section(
@@ -846,12 +1253,16 @@ def _load(file_path: FilePath) -> Scenario:
         controller = dataclasses.replace(controller, speed_max_m_s=nu_max)
 
     vehicles = _mapping(top["vehicles"], "vehicles", VEHICLES_KEYS, ("count",))
-    n = _integer(vehicles["count"], "vehicles.count", 1)
+    n = _integer(
+        vehicles["count"], "vehicles.count", MIN_VEHICLES, MAX_VEHICLES, "MIN_VEHICLES, MAX_VEHICLES"
+    )
     formation, formation_timed = _formation(
         top.get("formation"), n, controller.distance_min_m + controller.distance_band_m
     )
     cable = _dataclass_section(CableParams, top.get("cable"), "cable", names=CABLE_FIELDS)
+    _integer(cable.n_masses, "cable.masses", 1, MAX_CABLE_MASSES, "MAX_CABLE_MASSES")
     payload = _dataclass_section(PayloadParams, top.get("payload"), "payload", names=PAYLOAD_FIELDS)
+    _length(payload.edge_m, "payload.edge")  # the metrics and the ground contact need a body
     reach_m = max(
         float(np.max(np.linalg.norm(v, axis=1)))
         for v in (formation_timed.initial, *(c.value for c in formation_timed.changes))
@@ -888,7 +1299,11 @@ def _load(file_path: FilePath) -> Scenario:
     record = _dataclass_section(RecordRates, top.get("record"), "record", names=RECORD_FIELDS)
     _check_sample_rates(record, lidar, rates)
     _check_thrust(heli, cable, payload, env, rho_timed, n)
+    cables = CableSystemParams(cable, payload, env)
+    _check_costs(cables, testbed, lidar, controller, n)
     duration_s, ends_at_path_end = _duration(top.get("duration"), path, path_type, controller.speed_max_m_s)
+    _check_memory(run_memory_bytes(duration_s, n, cable, lidar, rates, record))
+    _check_setup(heli, cables, vehicle_pos, vehicle_yaw, start_key)
 
     return Scenario(
         name=name,
@@ -898,7 +1313,7 @@ def _load(file_path: FilePath) -> Scenario:
         vehicle_pos_enu=vehicle_pos,
         vehicle_yaw_enu_rad=vehicle_yaw,
         payload_start_enu=payload_start,
-        cables=CableSystemParams(cable, payload, env),
+        cables=cables,
         heli=heli,
         world=world,
         obstacle_names=tuple(obstacle_names),

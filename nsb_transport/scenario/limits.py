@@ -1,0 +1,120 @@
+"""Limits on scenario files: what the loader refuses before anything runs (``scenarios/README.md``,
+"Limits"). Each bounds a cost (time to read, memory, time per simulated second) or keeps a value
+where the later stages (trim, hanging equilibrium, kernels) are known to work, so that a hostile
+or mistaken file fails in the loader with one line naming its key instead of hanging, exhausting
+memory or crashing in set-up.
+"""
+
+from __future__ import annotations
+
+# --------------------------------------------------------------------------- the file
+
+MAX_FILE_BYTES = 256 * 1024
+"""Largest scenario file [bytes]. paper.yaml is 2.6 kB; 256 KiB holds ~6000 waypoints and is read,
+parsed and checked in ~0.3 s (libyaml parses ~1 MB/s into Python objects here), so even a bad file
+at the limit fails in well under a second. 50 MB of waypoints took over 300 s before."""
+MAX_YAML_DEPTH = 32
+"""Deepest nesting of YAML collections. A valid scenario nests at most 5 deep
+(``formation.changes[i].offsets[j][k]``); libyaml's composer recurses in C and kills the process
+(SIGSEGV) at ~1e5 levels, and its parser is quadratic in the depth."""
+MAX_YAML_NODES = 100_000
+"""Most YAML values (scalars and collections) with every alias expanded. Aliases are allowed (a
+shared vector is handy) but a 400-byte alias bomb expands to 9^8 values: it took 10 s and gave a
+351 MB error line before. 100 000 is 4x the largest file (MAX_WAYPOINTS points are 4 values each)
+and is checked in milliseconds."""
+MAX_INTEGER_DIGITS = 20
+"""Longest integer literal [digits] (int64 has 19). Python refuses to convert more than 4300
+digits (a traceback before); longer literals are kept as ``OversizeInteger`` and rejected at
+their key."""
+MAX_NAME_CHARS = 100
+"""Longest scenario ``name`` [characters]: it names the run directory of ``launch`` and the bag's
+metadata, and must not hold a path separator."""
+MAX_MESSAGE_CHARS = 400
+"""Longest error line [characters]; values are quoted shortened (``reprlib``) well within it."""
+
+# --------------------------------------------------------------------------- counts
+
+MIN_VEHICLES = 2
+"""Fewest vehicles: the null-space controller's formation and load-share tasks need two
+(``NsbController`` refuses one, after the run directory existed, before)."""
+MAX_VEHICLES = 16
+"""Most vehicles. The testbed costs ~5 us per vehicle and physics step and task 1 has n (n - 1) / 2
+rows: 16 run at ~5x real time here (8: ~10x); the sweeps draw at most 8."""
+MAX_CABLE_MASSES = 400
+"""Most point masses per cable (Table I: 39). The cables cost ~0.05 us per mass and step for four
+cables: 1000 masses make the paper's run ~25x slower; 1e8 asked for 8.9 GiB before."""
+MAX_WAYPOINTS = 5000
+"""Most points of a ``waypoints`` path; the cubic spline and its arc-length table are built in
+~0.1 s at the limit."""
+MAX_OBSTACLES = 100
+"""Most obstacles: every LiDAR beam and every clearance sample is tested against each (a scan
+costs ~0.3 us per beam and obstacle)."""
+MAX_GUSTS = 100
+"""Most wind gusts (the wind is summed over them at every physics step)."""
+MAX_CHANGES = 100
+"""Most formation changes and most load-share changes (each formation blend is checked at
+50 instants for the inter-vehicle distance, and the shares are evaluated through the list)."""
+MAX_LIDAR_BEAMS = 20_000
+"""Most LiDAR beams per scan and vehicle (horizontal_fov_deg / horizontal_resolution_deg x
+vertical_channels; default 180 x 16 = 2880). A scan costs ~0.3 us per beam and obstacle and its
+points go into the bag."""
+MAX_FORCE_FILTER_WINDOW = 10_000
+"""Longest force moving average of the controller [updates] (default 10; 10 000 is ~170 s at
+60 Hz). The window is a buffer allocated at start."""
+MAX_CABLE_SUBSTEPS = 100
+"""Most cable sub-steps per physics step, given (``testbed.cable_substeps``) or computed for
+stability (``CableSystemParams.stable_substeps``: 3 for Table I at 1 ms). The stable count grows
+with sqrt(spring_rate / link_mass): spring_rate 1e12 N/m needed ~28 000, a run ~10 000x slower."""
+
+# --------------------------------------------------------------------------- magnitudes
+
+MAX_DURATION_S = 6 * 3600.0
+"""Longest run [s], given or from ``end_of_path`` (the paper's run is 284 s; at its ~20x real time
+6 h of flight take ~18 min of wall time). ``duration: 1e300`` was accepted before. Times in the
+file (changes, wind, gusts) are bounded by it too."""
+MAX_EXTENT_M = 100_000.0
+"""Largest coordinate or length [m] (positions, path sizes, obstacles, cable length, ground
+height). The world is local (flat ground, uniform gravity); 100 km keeps float64 positions
+finer than 1e-11 m, and path and equilibrium solvers fail on values like 1e300."""
+MAX_PATH_LENGTH_M = 10_000.0
+"""Longest path [m] (the paper's figure-eight: 569 m). Curved paths keep a position and tangent
+table every 5 cm (10 km: 200 000 points, 10 MB, ~0.2 s to build) and the tracker samples the
+whole path once; a helix of 1e9 turns asked for 1.8 TiB before."""
+MIN_PATH_LENGTH_M = 0.01
+"""Shortest path [m] (the hover path's 1 cm line): the tracker divides by the length."""
+MIN_PHYSICS_STEP_S = 1e-5
+"""Shortest physics step [s] (the paper's 1 ms / 100): finer steps only cost time, 1e-9 s made a
+2 s run last ~20 h."""
+MIN_RATE_HZ = 1.0
+"""Slowest adaptation and controller rate [Hz]: a period is the loop's time step, and the run
+overshoots its end by up to a period (0.001 Hz ran a 2 s scenario for 3 s)."""
+MAX_WIND_SPEED_M_S = 50.0
+"""Largest wind speed, mean plus gusts [m/s] (the paper's 8.5 m/s; 50 m/s is a hurricane's). The
+cable drag grows with its square and a 1e300 m/s wind overflowed the kernels."""
+
+# --------------------------------------------------------------------------- memory
+
+MAX_RUN_MEMORY_BYTES = 2 * 1024**3
+"""Largest memory a run may be estimated to need [bytes] (``run_memory_bytes``): 2 GiB, a tenth
+of this 23 GB machine, so two sweep workers and the node graph still fit."""
+BYTES_PER_CONTROLLER_UPDATE = 800
+"""Memory per controller update kept by the run metrics for the whole run [bytes], plus
+BYTES_PER_UPDATE_VEHICLE per vehicle: measured with tracemalloc 750 + 24 n (a time, the path
+error and three per-vehicle arrays in Python lists), plus the arrays the summary makes of them."""
+BYTES_PER_UPDATE_VEHICLE = 48
+"""Per vehicle and controller update [bytes] (formation error, measured and desired shares)."""
+BYTES_PER_PHYSICS_SAMPLE = 200
+"""Memory per physics sample (``record.states_hz``) kept by the run metrics [bytes], plus
+BYTES_PER_SAMPLE_VEHICLE per vehicle: measured 190 + 8 n (a time and the cable-force norms, kept
+for the band-pass at the end, which makes filtered copies of them)."""
+BYTES_PER_SAMPLE_VEHICLE = 40
+"""Per vehicle and physics sample [bytes]."""
+BYTES_PER_CABLE_MASS = 400
+"""Testbed and recorder memory per cable point mass [bytes] (state, forces, kernel work arrays,
+the recorder's cable chains of a block)."""
+BYTES_PER_LIDAR_BEAM = 200
+"""Memory per LiDAR beam of one vehicle's scan [bytes] (directions, hit points, the scan message
+of a recorded block)."""
+RUN_MEMORY_BASE_BYTES = 400 * 1024**2
+"""What any run needs before the terms above [bytes]: the interpreter, numpy, scipy, numba and
+the compiled kernels (~400 MB resident for a short run)."""
