@@ -22,6 +22,9 @@ controller:
   # low-frequency gain than the default and keeps the shares within 5 pp in the windy lobes. The
   # default, "scheduled", is stable for any fleet and load but slower here (6.5 pp at 180 s).
   load_law: paper
+  # (8) as printed: nu* does not slow for turns (the default caps the turns' centripetal
+  # acceleration at 0.3 m/s^2; this path's r / 8 = 7.5 m lobes take 0.83 m/s^2 at 2.5 m/s).
+  turn_acceleration_max_m_s2: 0.0
 
 payload:
   mass: 4.5                    # kg

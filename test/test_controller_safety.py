@@ -13,7 +13,7 @@ import scipy.signal
 from nsb_transport.cables.cable_params import CableParams, CableSystemParams, PayloadParams
 from nsb_transport.cables.load_stiffness import load_stiffness
 from nsb_transport.control import ControllerParams, Formation, LoadShares, NsbController
-from nsb_transport.paths import LinePath
+from nsb_transport.paths import LinePath, figure_eight_path
 from nsb_transport.runner import build_loop
 from nsb_transport.scenario import load_scenario
 from nsb_transport.sensors.lidar import LidarParams
@@ -296,3 +296,45 @@ def test_a_tower_inside_d_min_pushes_the_vehicle_beside_it_away(kernel):
     assert np.all(north_force[1.0] > 0.0)  # away from the tower, for every vehicle
     assert np.all(north_force[0.0][south] == 0.0)  # the near vehicles are blind to it in (9)
     assert north_force[1.0][south].min() > 2.0 * north_force[1.0][~south].max()
+
+
+@pytest.mark.parametrize("kernel", [True, False])
+def test_the_payload_slows_before_tight_turns_and_keeps_its_centripetal_acceleration(kernel):
+    """Kinematic vehicles (q' = v_c) and a payload 6 m under their mean on a figure-eight of
+    r = 28 m (turns of 3.3 m radius; the sweep's), nu*_max 2.5 m/s. Without the limit the turns
+    are taken at 2.5 m/s (1.9 m/s^2); with a = 0.3 m/s^2 nu*^2 kappa stays within a wherever the
+    path bends, the speed falls before the tightest turn, and on the straighter parts it is
+    nu*_max again."""
+    n, hang_m, dt = 4, 6.0, 1.0 / 60.0
+    path = figure_eight_path(28.0, 10.0)
+    formation = Formation.regular_polygon(n, 4.0, math.pi / 4)
+    s_ahead = np.linspace(0.0, path.length_m, 4001)
+    _, tangents = path.position_and_tangent(s_ahead)
+    heading = np.unwrap(np.arctan2(tangents[:, 1], tangents[:, 0]))
+    curvature = np.abs(np.gradient(heading, s_ahead)) * np.hypot(tangents[:, 0], tangents[:, 1])
+    tightest_s = s_ahead[np.argmax(curvature[s_ahead < 0.5 * path.length_m])]
+    peak = {}
+    for accel in (0.0, 0.3):
+        params = dataclasses.replace(PARAMS, turn_acceleration_max_m_s2=accel, speed_max_m_s=2.5)
+        controller = NsbController(params, n, path, formation, LoadShares.even(n), kernel=kernel)
+        pos = np.column_stack((formation.offsets_m(0.0), np.zeros(n))) + path.position(0.0) + [0, 0, hang_m]
+        arcs, speeds = [], []
+        for k in range(int(120.0 / dt)):
+            payload = pos.mean(axis=0) - np.array([0.0, 0.0, hang_m])
+            v_c, status = controller.update(
+                k * dt, pos, np.zeros((n, 3)), np.zeros(n), payload, np.zeros(3), np.full(n, 12.3), None
+            )
+            pos = pos + dt * v_c[:, :3]
+            arcs.append(status.s_m)
+            speeds.append(status.speed_m_s)
+            if status.s_m > tightest_s + 5.0:
+                break
+        arcs, speeds = np.array(arcs), np.array(speeds)
+        kappa = np.interp(arcs, s_ahead, curvature)
+        peak[accel] = float(np.max(speeds**2 * kappa))
+        if accel > 0.0:
+            assert peak[accel] < accel * 1.05
+            assert np.interp(tightest_s - 5.0, arcs, speeds) < 0.8 * 2.5  # braking before the turn
+            straight = kappa < 0.3 / 2.5**2 / 2.0
+            assert speeds[straight & (arcs > 5.0)].max() > 0.95 * 2.5
+    assert peak[0.0] > 1.5  # the turns at full speed

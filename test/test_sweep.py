@@ -428,3 +428,40 @@ def test_obstacle_gap_places_the_near_face_beside_the_band_the_fleet_sweeps(tmp_
         assert near_face == pytest.approx(reach + loaded.lidar.vehicle_radius_m + 2.0)
         sides.add(math.copysign(1.0, box["center"][1]))
     assert sides == {-1.0, 1.0}
+
+
+def test_obstacles_facing_each_other_across_the_path_go_to_one_side(tmp_path):
+    """Three towers drawn at the same station on random sides would leave a slot narrower than
+    the fleet's band; the family puts them on one side, and leaves apart ones on their sides."""
+    family = {
+        "base": BASE,
+        "generate": {
+            "path": {"type": "line", "length": 100.0, "heading": 0.0},
+            "obstacles": {
+                "count": 3,
+                "kind": "cylinder",
+                "lateral": {"choice": [-1.0, 1.0]},
+                "gap": -1.0,
+                "at": {"uniform": [0.5, 0.52]},
+                "cylinder_radius": 1.0,
+            },
+        },
+    }
+    fam = load_family(write_family(tmp_path, family))
+    mixed = 0
+    for k in range(8):
+        scenario = build_sample(fam, k).scenario
+        sides = {math.copysign(1.0, o["cylinder"]["center"][1]) for o in scenario["obstacles"]}
+        assert len(sides) == 1
+    spread = json.loads(json.dumps(family))
+    spread["generate"]["obstacles"]["at"] = {"choice": [0.1, 0.9]}
+    fam = load_family(write_family(tmp_path, spread, "spread.yaml"))
+    for k in range(8):
+        scenario = build_sample(fam, k).scenario
+        by_station: dict[float, set[float]] = {}
+        for o in scenario["obstacles"]:
+            x, y = o["cylinder"]["center"]
+            by_station.setdefault(round(x), set()).add(math.copysign(1.0, y))
+        assert all(len(s) == 1 for s in by_station.values())
+        mixed += len({next(iter(s)) for s in by_station.values()}) > 1
+    assert mixed > 0  # stations 80 m apart keep their own sides

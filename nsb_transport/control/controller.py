@@ -108,6 +108,8 @@ def kernel_constants(params: ControllerParams, tracker: ClosestPointTracker) -> 
     k[ck.K_YAW_RATE_LIMIT] = p.yaw_rate_limit_rad_s
     k[ck.K_TEAMMATE_RADIUS] = p.teammate_filter_radius_m
     k[ck.K_NEAR_WEIGHT] = p.near_return_weight
+    k[ck.K_TURN_ACCELERATION] = p.turn_acceleration_max_m_s2
+    k[ck.K_TURN_LOOKAHEAD] = p.turn_lookahead_m
     return k
 
 
@@ -333,8 +335,8 @@ class NsbController:
         else:
             # First update (global search) or a path without array form: s(t) and the path in Python.
             mode, s = ck.GIVEN, self._tracker.update(payload)
-            ds = self.params.heading_rate_step_m
-            points, tangents = self.path.position_and_tangent(np.array([s, s - ds, s + ds]))
+            arcs = ck.path_arcs(s, self.params.heading_rate_step_m, self.params.turn_lookahead_m)
+            points, tangents = self.path.position_and_tangent(arcs)
             points, tangents = np.ascontiguousarray(points), np.ascontiguousarray(tangents)
         kind, values, grid_pos, grid_tan = self._path_arrays
 
@@ -436,7 +438,8 @@ class NsbController:
         # Path following (IV-C, eq. 8) and headings (IV-D).
         s = self._tracker.update(payload)
         ds = p.heading_rate_step_m
-        points, tangents = self.path.position_and_tangent(np.array([s, s - ds, s + ds]))
+        arcs = objectives.path_arcs(s, ds, p.turn_lookahead_m, ck.TURN_SAMPLES)
+        points, tangents = self.path.position_and_tangent(arcs)
         path_point = points[0]
         heading_ref, climb_ref = objectives.path_angles(tangents[0])
         heading_change = objectives.wrap_angles(
@@ -450,6 +453,15 @@ class NsbController:
         )
         if not self.path.closed:
             speed *= min(1.0, max(0.0, (self.path.length_m - s) / p.end_slowdown_distance_m))
+        speed = min(
+            speed,
+            objectives.turn_speed_limit(
+                tangents[3:],
+                2.0 * ds,
+                objectives.turn_sample_distances(p.turn_lookahead_m, ck.TURN_SAMPLES),
+                p.turn_acceleration_max_m_s2,
+            ),
+        )
         offset = avoidance.path_offset_from_world(
             force_lateral_vertical, p.path_offset_gain_m, p.path_offset_force_gain
         )

@@ -28,7 +28,11 @@ K_OFFSET_GAIN, K_OFFSET_FORCE_GAIN = 27, 30  # 3 each
 K_HOLD, K_FLEX, K_REDUCTION_MAX, K_REDUCTION_SCALE = 33, 34, 35, 36
 K_TRACKER_WINDOW, K_TRACKER_STEP, K_TRACKER_ITERATIONS, K_TRACKER_TOLERANCE = 37, 38, 39, 40
 K_SPEED_LIMIT, K_YAW_RATE_LIMIT, K_TEAMMATE_RADIUS, K_NEAR_WEIGHT = 41, 42, 43, 44
-CONSTANTS_SIZE = 45
+K_TURN_ACCELERATION, K_TURN_LOOKAHEAD = 45, 46
+CONSTANTS_SIZE = 47
+
+# Points of the path the turn limit samples, from s to s + turn_lookahead_m (ControllerParams).
+TURN_SAMPLES = 6
 
 # Singular values below this fraction of the largest are rank deficiency, not small gains.
 RANK_TOLERANCE = 1e-12
@@ -133,6 +137,38 @@ def path_points(
         for j in range(s_m.shape[0]):
             arcs[j] = _arc(values, s_m[j])
         arc_table_kernel.evaluate(grid_pos, grid_tan, values[d], arcs, pos_out, tan_out)
+
+
+@njit(cache=True)
+def path_arcs(s_m: float, ds_m: float, lookahead_m: float) -> np.ndarray:
+    """Arc lengths (3 + 2 TURN_SAMPLES,) [m] the update evaluates: s, s -+ ds (heading and its
+    rate), then s + d_j -+ ds at each turn-limit sample d_j (``turn_speed_limit``)."""
+    arcs = np.empty(3 + 2 * TURN_SAMPLES)
+    arcs[0], arcs[1], arcs[2] = s_m, s_m - ds_m, s_m + ds_m
+    step = lookahead_m / (TURN_SAMPLES - 1)
+    for j in range(TURN_SAMPLES):
+        ahead = s_m + j * step
+        arcs[3 + 2 * j] = ahead - ds_m
+        arcs[4 + 2 * j] = ahead + ds_m
+    return arcs
+
+
+@njit(cache=True)
+def turn_speed_limit(tangents: np.ndarray, ds_m: float, lookahead_m: float, accel_m_s2: float) -> float:
+    """Cap on nu* [m/s] from the unit tangents at ``path_arcs`` (``objectives.turn_speed_limit``,
+    ``ControllerParams.turn_acceleration_max_m_s2``); inf when off or on straight paths."""
+    limit = math.inf
+    if accel_m_s2 <= 0.0:
+        return limit
+    step = lookahead_m / (TURN_SAMPLES - 1)
+    for j in range(TURN_SAMPLES):
+        t1, t2 = tangents[3 + 2 * j], tangents[4 + 2 * j]
+        turn = abs(_wrap(math.atan2(t2[1], t2[0]) - math.atan2(t1[1], t1[0])))
+        level = 0.5 * (math.hypot(t1[0], t1[1]) + math.hypot(t2[0], t2[1]))
+        curvature = level * turn / (2.0 * ds_m)
+        if curvature > 0.0:
+            limit = min(limit, math.sqrt(accel_m_s2 * (1.0 / curvature + 2.0 * j * step)))
+    return limit
 
 
 @njit(cache=True)
@@ -424,9 +460,9 @@ def update(
     ds = k[K_HEADING_STEP]
     if mode == TRACK:
         s_m = track(kind, values, grid_pos, grid_tan, payload, s_m, k)
-        arcs = np.array([s_m, s_m - ds, s_m + ds])
-        points = np.empty((3, 3))
-        tangents = np.empty((3, 3))
+        arcs = path_arcs(s_m, ds, k[K_TURN_LOOKAHEAD])
+        points = np.empty((arcs.shape[0], 3))
+        tangents = np.empty((arcs.shape[0], 3))
         path_points(kind, values, grid_pos, grid_tan, arcs, points, tangents)
     else:
         points, tangents = given_pos, given_tan
@@ -443,6 +479,7 @@ def update(
     speed *= 1.0 - k[K_REDUCTION_MAX] * math.tanh(k[K_REDUCTION_SCALE] * max(0.0, -(frontal / n)))
     if values[PV_CLOSED] == 0.0:
         speed *= min(1.0, max(0.0, (values[PV_LENGTH] - s_m) / k[K_END_SLOWDOWN]))
+    speed = min(speed, turn_speed_limit(tangents, ds, k[K_TURN_LOOKAHEAD], k[K_TURN_ACCELERATION]))
     c_climb = math.cos(climb_ref)
     direction = (c_climb * math.cos(heading_ref), c_climb * math.sin(heading_ref), math.sin(climb_ref))
     demand = np.empty(4 * n + 3)

@@ -47,6 +47,19 @@ class ControllerParams:
     """On open paths nu* is scaled by min(1, (L - s) / this) so the payload stops at the end [m]
     (not in the paper). The entry deceleration is nu*_max^2 / this (0.5 m/s^2 at 2.5 m/s); at
     5 m the payload's 1.25 m/s^2 stop swung it into a 6-percentage-point load-share excursion."""
+    turn_acceleration_max_m_s2: float = 0.3
+    """Largest centripetal acceleration nu*^2 kappa of the payload in turns [m/s^2] (not in the
+    paper; 0: off, as ``scenarios/paper.yaml`` keeps it). nu* is capped at
+    sqrt(a (1 / kappa_j + 2 d_j)) over the curvatures kappa_j of the path's horizontal projection
+    at d_j = 0 .. ``turn_lookahead_m`` ahead, so the payload slows before a turn, braking at a
+    too. A turn tilts the payload's apparent weight by atan(a / g) and moves the load between
+    the cables faster than (7) follows: issue 9's sweep flew figure-eights with turns of 3-4 m
+    radius at up to 2.5 m/s (1.6-2 m/s^2; the paper's r = 60 m turns take 0.83 m/s^2), and the
+    shares left their targets by 10-20 pp in each turn, the path error by ~1 m. 0.3 m/s^2 is
+    1.7 deg of swing: 1 m/s through a 3.3 m turn, unchanged on turns of over 21 m at 2.5 m/s."""
+    turn_lookahead_m: float = 15.0
+    """How far ahead on the path the turn limit looks [m] (``turn_acceleration_max_m_s2``),
+    sampled at ``TURN_SAMPLES`` points: braking from 2.5 m/s to 1 m/s at 0.3 m/s^2 takes 8.75 m."""
     tracker_window_m: float = 5.0
     """Arc length searched each side of the previous s(t) [m] (IV-C, local closest point)."""
     tracker_step_m: float = 0.25
@@ -250,6 +263,13 @@ class ControllerParams:
         for name in ("pinv_damping", "load_stiffness_n_m"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"ControllerParams.{name} must be >= 0, got {getattr(self, name)}")
+        if not self.turn_acceleration_max_m_s2 >= 0.0:
+            raise ValueError(
+                "ControllerParams.turn_acceleration_max_m_s2 must be >= 0, got "
+                f"{self.turn_acceleration_max_m_s2}"
+            )
+        if not self.turn_lookahead_m >= 0.0:
+            raise ValueError(f"ControllerParams.turn_lookahead_m must be >= 0, got {self.turn_lookahead_m}")
         if not 0.0 <= self.near_return_weight <= 1.0:
             raise ValueError(
                 f"ControllerParams.near_return_weight must be in [0, 1], got {self.near_return_weight}"

@@ -195,6 +195,39 @@ def desired_speed(speed_max_m_s: float, gain_1: float, gain_2_1_m: float, path_e
     return speed_max_m_s / (1.0 + gain_1 * math.tanh(gain_2_1_m * path_error_m))
 
 
+def turn_sample_distances(lookahead_m: float, samples: int) -> np.ndarray:
+    """d_j (samples,) [m]: where the turn limit looks, from 0 to ``lookahead_m`` ahead."""
+    return np.linspace(0.0, lookahead_m, samples)
+
+
+def path_arcs(s_m: float, ds_m: float, lookahead_m: float, samples: int) -> np.ndarray:
+    """Arc lengths (3 + 2 samples,) [m] an update evaluates: s, s -+ ds, then s + d_j -+ ds."""
+    ahead = s_m + turn_sample_distances(lookahead_m, samples)
+    pairs = np.column_stack((ahead - ds_m, ahead + ds_m)).ravel()
+    return np.concatenate(([s_m, s_m - ds_m, s_m + ds_m], pairs))
+
+
+def turn_speed_limit(
+    tangent_pairs: np.ndarray, span_m: float, distances_m: np.ndarray, accel_m_s2: float
+) -> float:
+    """Cap on nu* [m/s] (``ControllerParams.turn_acceleration_max_m_s2``): min over j of
+    sqrt(a (1 / kappa_j + 2 d_j)), kappa_j the curvature [1/m] of the path's horizontal
+    projection at d_j ahead, from unit tangents (2 J, 3) taken ``span_m`` apart around it (the
+    heading change over the span, times the tangents' level part cos theta: the horizontal
+    turn rate per metre of path). inf when off (a = 0) or where the path is straight."""
+    if accel_m_s2 <= 0.0:
+        return math.inf
+    before, after = tangent_pairs[0::2], tangent_pairs[1::2]
+    turn = np.abs(wrap_angles(np.arctan2(after[:, 1], after[:, 0]) - np.arctan2(before[:, 1], before[:, 0])))
+    level = 0.5 * (np.hypot(before[:, 0], before[:, 1]) + np.hypot(after[:, 0], after[:, 1]))
+    curvature = level * turn / span_m
+    bends = curvature > 0.0
+    if not bends.any():
+        return math.inf
+    braking_m = 2.0 * np.asarray(distances_m)[bends]
+    return float(np.min(np.sqrt(accel_m_s2 * (1.0 / curvature[bends] + braking_m))))
+
+
 def path_angles(tangent: np.ndarray) -> tuple[float, float]:
     """(psi*, theta*) [rad] of Section IV-C from the unit tangent d xi*/ds (3,)."""
     # Paper-notes: "d xi*/d y*" etc. in the definitions of psi*, theta* mean dy*/ds, dx*/ds, dz*/ds.

@@ -409,24 +409,37 @@ def _place_obstacles(placements: list[_Placement], loaded: Scenario, scenario: d
     ``lateral_m`` (centre), or with ``gap_m`` by the fleet's half width (its start formation's
     reach plus a vehicle's radius) plus the gap plus the obstacle's half extent across the path,
     on the side of ``lateral_m``'s sign. A negative gap puts the face inside the fleet's swept
-    band: the avoidance must move the path by that much (at most K_xi,1 of (10))."""
+    band: the avoidance must move the path by that much (at most K_xi,1 of (10)). An obstacle
+    whose stretch of path (its extent along the path plus the fleet's width) overlaps that of
+    one already placed on the other side goes to that one's side: two faces within the band
+    from both sides would leave no detour (the first sweep hovered fleets between two towers)."""
     if not placements:
         return
     ground_m = loaded.world.ground_height_m
     reach_m = float(np.max(np.linalg.norm(loaded.formation.offsets_m(0.0), axis=1)))
     half_width_m = reach_m + loaded.lidar.vehicle_radius_m
     obstacles = list(scenario.get("obstacles") or [])
+    placed: list[tuple[float, float, float]] = []  # (arc length, half stretch along the path, side sign)
     for i, p in enumerate(placements):
-        point, tangent = loaded.path.position_and_tangent(p.at_fraction * loaded.path.length_m)
+        arc_m = p.at_fraction * loaded.path.length_m
+        point, tangent = loaded.path.position_and_tangent(arc_m)
         flat = math.hypot(tangent[0], tangent[1])
         side = np.array([-tangent[1], tangent[0]]) / flat if flat > FLAT_TANGENT else np.array([1.0, 0.0])
+        along = np.array([side[1], -side[0]])
         lateral_m = p.lateral_m
         if p.gap_m is not None:
             if p.kind == "box":
                 extent_m = 0.5 * (abs(side[0]) * p.size_m[0] + abs(side[1]) * p.size_m[1])
+                along_m = 0.5 * (abs(along[0]) * p.size_m[0] + abs(along[1]) * p.size_m[1])
             else:
-                extent_m = p.size_m[0]
-            lateral_m = math.copysign(half_width_m + p.gap_m + extent_m, p.lateral_m)
+                extent_m = along_m = p.size_m[0]
+            stretch_m = along_m + half_width_m
+            sign = math.copysign(1.0, p.lateral_m)
+            for other_arc_m, other_stretch_m, other_sign in placed:
+                if abs(arc_m - other_arc_m) < stretch_m + other_stretch_m:
+                    sign = other_sign
+            placed.append((arc_m, stretch_m, sign))
+            lateral_m = sign * (half_width_m + p.gap_m + extent_m)
         x, y = (point[:2] + lateral_m * side).tolist()
         if p.kind == "box":
             length, width, height = p.size_m
