@@ -146,6 +146,11 @@ def test_metadata_equals_the_mcap_statistics_and_what_was_written(bags):
     } == by_topic
     assert by_topic["/uav1/lidar/points"] == 12 and by_topic["/uav2/state_compact"] == 5
     assert summary.statistics.chunk_count > 1
+    # The copy of metadata.yaml inside the MCAP file (what ros2 bag reindex falls back on).
+    (path,) = ours.glob("*.mcap")
+    with path.open("rb") as stream:
+        (record,) = [m for m in make_reader(stream).iter_metadata() if m.name == "rosbag2"]
+    assert yaml.safe_load(record.metadata["serialized_metadata"]) == meta
     # rosbags' own reader (and so AnyReader) takes its time range from metadata.yaml.
     run = read_run(ours, topics=["/clock"])
     assert (run.start_ns, run.duration_ns) == (first, last - first)
