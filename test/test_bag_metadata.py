@@ -17,7 +17,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.rosbag2.metadata import dump_qos_v9
 
-from nsb_transport.bag import RunBagWriter, default_typestore, read_run
+from nsb_transport.bag import BagError, RunBagWriter, default_typestore, read_run
 from nsb_transport.bag.writer import MODE_ROTOR_SPEED
 
 N = 2
@@ -284,3 +284,14 @@ def test_the_recorder_writes_the_qos_its_publishers_offer(tmp_path):
     stats = _mcap(tmp_path / "bag")[0].statistics
     assert meta["duration"]["nanoseconds"] == stats.message_end_time - stats.message_start_time > 0
     assert meta["starting_time"]["nanoseconds_since_epoch"] == stats.message_start_time
+
+
+def test_declared_qos_must_come_before_the_first_message_and_keep_the_type(tmp_path):
+    with RunBagWriter(tmp_path / "bag", 1) as writer:
+        writer.write_clock(0.0)
+        with pytest.raises(BagError, match="/clock: QoS declared after its first message"):
+            writer.declare_topic("/clock", "rosgraph_msgs/msg/Clock", [LATCHED])
+        with pytest.raises(BagError, match="/uav1/state has type nav_msgs/msg/Odometry"):
+            writer.declare_topic("/uav1/state", "std_msgs/msg/String", [LATCHED])
+        with pytest.raises(BagError, match="unknown message type"):
+            writer.declare_topic("/x", "no_msgs/msg/Nothing", [LATCHED])

@@ -160,7 +160,8 @@ class _Channel:
 
 class _Rosbag2McapWriter(McapWriter):
     """rosbags' MCAP storage whose channels also hold ``topic_type_hash``, as rosbag2's MCAP
-    plugin writes them (rosbags writes only ``offered_qos_profiles``)."""
+    plugin writes them (rosbags writes only ``offered_qos_profiles``). ``add_connection`` is
+    rosbags 0.11.9's (``SUPPORTED_ROSBAGS``, pinned) with that key added."""
 
     def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
         metadata = BytesIO()
