@@ -202,6 +202,21 @@ CASES: list[tuple[str, bytes | Callable[[], bytes], str, str]] = [
         "duration",
         "MAX_RUN_MEMORY_BYTES",
     ),
+    (
+        "tracker_step_tiny",
+        scenario(controller={"tracker_step_m": 1e-300}),
+        "controller.tracker_step_m",
+        "MAX_TRACKER_SAMPLES",
+    ),
+    (
+        "tracker_window_huge_on_a_circle",
+        scenario(
+            path={"type": "circle", "center": [0, 0, 10], "radius": 10},
+            controller={"tracker_window_m": 1e300},
+        ),
+        "controller.tracker_step_m",
+        "MAX_TRACKER_SAMPLES",
+    ),
     # -- paths
     ("line_end_1e300", scenario(path={"end": [1e300, 0.0, 10.0]}), "path.end[0]", "MAX_EXTENT_M"),
     (
@@ -346,28 +361,42 @@ def test_hostile_file_is_refused_in_one_line_naming_its_key(tmp_path, name, text
     assert words in message, message
 
 
-@pytest.mark.parametrize("name", CLI_CASES)
-def test_cli_exits_2_with_one_line_and_leaves_no_run_directory(tmp_path, name):
-    _, text, key, words = next(case for case in CASES if case[0] == name)
-    file = tmp_path / f"{name}.yaml"
-    file.write_bytes(content(text))
-    out = tmp_path / "run"
+def run_cli(file: Path, out: Path, cwd: Path) -> tuple[subprocess.CompletedProcess, float]:
     start = time.perf_counter()
     result = subprocess.run(
         [NSB, "run", str(file), "--out", str(out), "--quiet", "--no-plot"],
         capture_output=True,
         timeout=120,
-        cwd=tmp_path,
+        cwd=cwd,
         env={**os.environ, "PYTHONWARNINGS": "ignore"},
     )
-    elapsed = time.perf_counter() - start
+    return result, time.perf_counter() - start
+
+
+@pytest.fixture(scope="module")
+def cli_start_s(tmp_path_factory) -> float:
+    """Wall time of `run` on a missing file: the CLI's start (imports), which the guard allows
+    on top of the loader's time (it is 1-5 s here, with the machine's load)."""
+    where = tmp_path_factory.mktemp("start")
+    result, elapsed = run_cli(where / "nowhere.yaml", where / "run", where)
+    assert result.returncode == EXIT_BAD_INPUT and b"file not found" in result.stderr
+    return elapsed
+
+
+@pytest.mark.parametrize("name", CLI_CASES)
+def test_cli_exits_2_with_one_line_and_leaves_no_run_directory(tmp_path, name, cli_start_s):
+    _, text, key, words = next(case for case in CASES if case[0] == name)
+    file = tmp_path / f"{name}.yaml"
+    file.write_bytes(content(text))
+    out = tmp_path / "run"
+    result, elapsed = run_cli(file, out, tmp_path)
     stderr = result.stderr.decode("utf-8", "replace")
     assert result.returncode == EXIT_BAD_INPUT, stderr
     assert len(stderr.splitlines()) == 1 and stderr.startswith(f"nsb-transport: {file.name}: "), stderr
     assert refused_as(stderr.strip().removeprefix("nsb-transport: "), file, key) and words in stderr, stderr
     assert result.stdout == b""
     assert not out.exists() and not (tmp_path / "bags").exists()
-    assert elapsed < GUARD_S, f"{elapsed:.1f} s"  # with the CLI's ~1 s of imports
+    assert elapsed - cli_start_s < GUARD_S, f"{elapsed:.1f} s, the CLI's start {cli_start_s:.1f} s"
 
 
 # ----------------------------------------------------------------------------- within the limits

@@ -61,6 +61,11 @@ points go into the bag."""
 MAX_FORCE_FILTER_WINDOW = 10_000
 """Longest force moving average of the controller [updates] (default 10; 10 000 is ~170 s at
 60 Hz). The window is a buffer allocated at start."""
+MAX_TRACKER_SAMPLES = 1_000_000
+"""Most points the controller's closest-point tracker samples in one search: the first searches the
+whole path, later ones 2 x tracker_window_m, every tracker_step_m (default 0.25 m: 2277 on the
+paper's path). A million is ~100 MB of temporaries and ~0.2 s; tracker_step_m 1e-300 asked numpy
+for an impossible array after validation before."""
 MAX_CABLE_SUBSTEPS = 100
 """Most cable sub-steps per physics step, given (``testbed.cable_substeps``) or computed for
 stability (``CableSystemParams.stable_substeps``: 3 for Table I at 1 ms). The stable count grows
@@ -116,5 +121,6 @@ BYTES_PER_LIDAR_BEAM = 200
 """Memory per LiDAR beam of one vehicle's scan [bytes] (directions, hit points, the scan message
 of a recorded block)."""
 RUN_MEMORY_BASE_BYTES = 400 * 1024**2
-"""What any run needs before the terms above [bytes]: the interpreter, numpy, scipy, numba and
-the compiled kernels (~400 MB resident for a short run)."""
+"""What any run needs before the terms above [bytes]: the interpreter, numpy, scipy, numba, the
+compiled kernels, the bag writer and the figures (a 60 s two-vehicle run with its bag peaked at
+220 MB resident here; 400 MB leaves room for matplotlib and the writer's buffers)."""

@@ -52,6 +52,7 @@ from nsb_transport.scenario.limits import (
     MAX_OBSTACLES,
     MAX_PATH_LENGTH_M,
     MAX_RUN_MEMORY_BYTES,
+    MAX_TRACKER_SAMPLES,
     MAX_VEHICLES,
     MAX_WAYPOINTS,
     MAX_WIND_SPEED_M_S,
@@ -1091,6 +1092,7 @@ def _check_costs(
     testbed: TestbedParams,
     lidar: LidarParams,
     controller: ControllerParams,
+    path: Path,
     n: int,
 ) -> None:
     """Counts that set the time per simulated second and the buffers of the set-up."""
@@ -1115,6 +1117,17 @@ def _check_costs(
             "lidar",
             f"{beams} beams per scan (horizontal_fov_deg / horizontal_resolution_deg x vertical_channels), "
             f"more than {MAX_LIDAR_BEAMS} (MAX_LIDAR_BEAMS)",
+        )
+    # The tracker's first search samples the whole path, later ones its window (open paths: within
+    # the path) every tracker_step_m.
+    window_m = 2.0 * controller.tracker_window_m
+    searched_m = max(path.length_m, window_m if path.closed else min(window_m, path.length_m))
+    samples = searched_m / controller.tracker_step_m
+    if samples > MAX_TRACKER_SAMPLES:
+        raise _InvalidError(
+            "controller.tracker_step_m",
+            f"the path tracker would sample {samples:.3g} points per search ({searched_m:.4g} m every "
+            f"{controller.tracker_step_m:g} m), more than {MAX_TRACKER_SAMPLES} (MAX_TRACKER_SAMPLES)",
         )
     if controller.force_filter_window > MAX_FORCE_FILTER_WINDOW:
         raise _InvalidError(
@@ -1300,7 +1313,7 @@ def _load(file_path: FilePath) -> Scenario:
     _check_sample_rates(record, lidar, rates)
     _check_thrust(heli, cable, payload, env, rho_timed, n)
     cables = CableSystemParams(cable, payload, env)
-    _check_costs(cables, testbed, lidar, controller, n)
+    _check_costs(cables, testbed, lidar, controller, path, n)
     duration_s, ends_at_path_end = _duration(top.get("duration"), path, path_type, controller.speed_max_m_s)
     _check_memory(run_memory_bytes(duration_s, n, cable, lidar, rates, record))
     _check_setup(heli, cables, vehicle_pos, vehicle_yaw, start_key)
