@@ -43,6 +43,9 @@ rows: 16 run at ~5x real time here (8: ~10x); the sweeps draw at most 8."""
 MAX_CABLE_MASSES = 400
 """Most point masses per cable (Table I: 39). The cables cost ~0.05 us per mass and step for four
 cables: 1000 masses make the paper's run ~25x slower; 1e8 asked for 8.9 GiB before."""
+MAX_CABLE_LENGTH_M = 100.0
+"""Longest cable [m] (Table I: 6 m; the sweeps draw 3-10 m). The start's hanging equilibrium is
+solved by Newton's method: 1000 m still converges, 5000 m of 400 masses failed after 10 s."""
 MAX_WAYPOINTS = 5000
 """Most points of a ``waypoints`` path; the cubic spline and its arc-length table are built in
 ~0.1 s at the limit."""
@@ -96,6 +99,15 @@ overshoots its end by up to a period (0.001 Hz ran a 2 s scenario for 3 s)."""
 MAX_WIND_SPEED_M_S = 50.0
 """Largest wind speed, mean plus gusts [m/s] (the paper's 8.5 m/s; 50 m/s is a hurricane's). The
 cable drag grows with its square and a 1e300 m/s wind overflowed the kernels."""
+
+MAX_PARAMETER_MAGNITUDE = 1e9
+"""Largest magnitude of a number in the parameter sections (``controller``, ``adaptation``,
+``helicopter``, ``environment``, ``lidar``, ``testbed``, ``cable``, ``payload``, ``record``).
+The largest default is 1e4 (``cable.spring_rate``); 1e300 overflowed the thrust check
+(``main_rotor_radius_m``) before anything was checked."""
+MIN_PARAMETER_MAGNITUDE = 1e-12
+"""Smallest magnitude of a non-zero number in the parameter sections (the smallest default is
+``helicopter.inflow_tolerance``, 1e-10); 1e-300 squared is 0, a division by zero in the model."""
 
 # --------------------------------------------------------------------------- memory
 

@@ -37,6 +37,7 @@ from nsb_transport.scenario.limits import (
     BYTES_PER_PHYSICS_SAMPLE,
     BYTES_PER_SAMPLE_VEHICLE,
     BYTES_PER_UPDATE_VEHICLE,
+    MAX_CABLE_LENGTH_M,
     MAX_CABLE_MASSES,
     MAX_CABLE_SUBSTEPS,
     MAX_CHANGES,
@@ -50,6 +51,7 @@ from nsb_transport.scenario.limits import (
     MAX_MESSAGE_CHARS,
     MAX_NAME_CHARS,
     MAX_OBSTACLES,
+    MAX_PARAMETER_MAGNITUDE,
     MAX_PATH_LENGTH_M,
     MAX_RUN_MEMORY_BYTES,
     MAX_TRACKER_SAMPLES,
@@ -58,6 +60,7 @@ from nsb_transport.scenario.limits import (
     MAX_WIND_SPEED_M_S,
     MAX_YAML_DEPTH,
     MAX_YAML_NODES,
+    MIN_PARAMETER_MAGNITUDE,
     MIN_PATH_LENGTH_M,
     MIN_PHYSICS_STEP_S,
     MIN_RATE_HZ,
@@ -475,6 +478,22 @@ def _name(value: Any) -> str:
     return name
 
 
+def _parameter_magnitude(value: float, key: str) -> float:
+    """A parameter-set number: finite, and 0 or of a magnitude within the parameter limits."""
+    magnitude = abs(value)
+    if not (
+        math.isfinite(value)
+        and (magnitude == 0 or MIN_PARAMETER_MAGNITUDE <= magnitude <= MAX_PARAMETER_MAGNITUDE)
+    ):
+        raise _InvalidError(
+            key,
+            f"must be a finite number, 0 or of magnitude {MIN_PARAMETER_MAGNITUDE:g} to "
+            f"{MAX_PARAMETER_MAGNITUDE:g} (MIN_PARAMETER_MAGNITUDE, MAX_PARAMETER_MAGNITUDE), "
+            f"got {_shown(value)}",
+        )
+    return value
+
+
 def _coerce_like(default: Any, value: Any, key: str) -> Any:
     """``value`` checked against the type of a dataclass field's ``default``."""
     if isinstance(default, bool):
@@ -484,11 +503,11 @@ def _coerce_like(default: Any, value: Any, key: str) -> Any:
     if isinstance(default, int):
         if not (isinstance(value, int) and not isinstance(value, bool)):
             raise _InvalidError(key, f"must be an integer, got {_shown(value)}")
-        return value
+        return _parameter_magnitude(value, key)
     if isinstance(default, float):
         if not _is_number(value):
             raise _InvalidError(key, f"must be a number, got {_shown(value)}")
-        return float(value)
+        return float(_parameter_magnitude(value, key))
     if isinstance(default, tuple):
         if not (isinstance(value, list | tuple) and len(value) == len(default)):
             raise _InvalidError(key, f"must be a list of {len(default)} values, got {_shown(value)}")
@@ -1208,7 +1227,7 @@ def _check_setup(
                 load_force_ned=frames.enu_to_ned(force_enu),
                 yaw_ned_rad=frames.yaw_enu_to_ned(vehicle_yaw[i]),
             )
-        except (ValueError, RuntimeError) as error:
+        except (ValueError, RuntimeError, ArithmeticError) as error:
             raise _InvalidError(
                 "helicopter",
                 f"vehicle {i} cannot hover under its cable force of {np.linalg.norm(force_enu):.4g} N with "
@@ -1274,6 +1293,7 @@ def _load(file_path: FilePath) -> Scenario:
     )
     cable = _dataclass_section(CableParams, top.get("cable"), "cable", names=CABLE_FIELDS)
     _integer(cable.n_masses, "cable.masses", 1, MAX_CABLE_MASSES, "MAX_CABLE_MASSES")
+    _number(cable.length_m, "cable.length", 0.0, True, MAX_CABLE_LENGTH_M, "MAX_CABLE_LENGTH_M")
     payload = _dataclass_section(PayloadParams, top.get("payload"), "payload", names=PAYLOAD_FIELDS)
     _length(payload.edge_m, "payload.edge")  # the metrics and the ground contact need a body
     reach_m = max(
