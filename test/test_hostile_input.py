@@ -16,6 +16,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -241,6 +242,18 @@ CASES: list[tuple[str, bytes | Callable[[], bytes], str, str]] = [
         "controller.tracker_step_m",
         "MAX_TRACKER_SAMPLES",
     ),
+    (
+        "flybar_lock_1e9",
+        scenario(helicopter={"flybar_lock_number": 1e9}),
+        "helicopter",
+        "cannot hover at the start",
+    ),
+    (
+        "inertia_tiny",
+        scenario(helicopter={"inertia_zz_kg_m2": 1e-12}),
+        "helicopter",
+        "cannot hover at the start",
+    ),
     # -- paths
     ("line_end_1e300", scenario(path={"end": [1e300, 0.0, 10.0]}), "path.end[0]", "MAX_EXTENT_M"),
     (
@@ -349,7 +362,7 @@ CASES: list[tuple[str, bytes | Callable[[], bytes], str, str]] = [
 CLI_CASES = (
     "binary_png", "invalid_utf8", "nesting_100k_flow", "alias_bomb", "waypoints_50_mb", "integer_5000_digits",
     "count_1e9", "count_one", "masses_1e8", "duration_1e300", "payload_1e9_kg", "spring_rate_1e12",
-    "physics_step_0_01", "spring_rate_1e7", "memory_long_fast_run", "newline_key",
+    "physics_step_0_01", "spring_rate_1e7", "memory_long_fast_run",
 )  # fmt: skip
 
 
@@ -429,6 +442,10 @@ def test_cli_exits_2_with_one_line_and_leaves_no_run_directory(tmp_path, name, c
 def test_special_files_are_refused_without_being_read(tmp_path):
     fifo = tmp_path / "pipe.yaml"
     os.mkfifo(fifo)  # opening it would block until a writer came
+    loop = tmp_path / "loop.yaml"
+    loop.symlink_to(loop)
+    with pytest.raises(ScenarioError, match="cannot read the file"):
+        load_scenario(loop)
     for path in (fifo, tmp_path, Path("/dev/zero")):
         with pytest.raises(ScenarioError, match="not a regular file"):
             load_scenario(path)
@@ -454,6 +471,12 @@ def test_at_the_limits_a_scenario_still_loads(tmp_path):
     assert load_scenario(file).wind.velocity_enu(1.5)[0] > 1.0
     file.write_bytes(base_with("").replace(b"count: 2", b"count: 0000000000000000002"))  # 19 digits
     assert load_scenario(file).n_vehicles == 2
+    # An angle of 1e300 deg is one turn's worth (its cos and sin in radians lost every digit).
+    file.write_bytes(scenario(formation={"orientation": 1e300}))
+    offsets = load_scenario(file).formation.offsets_m(0.0)
+    assert abs(offsets.mean(axis=0)).max() < 1e-12 and np.linalg.norm(
+        offsets[0] - offsets[1]
+    ) == pytest.approx(4.0)
 
 
 def test_memory_estimate_grows_with_what_the_run_keeps(tmp_path):

@@ -80,7 +80,7 @@ from nsb_transport.scenario.schema import (
 )
 from nsb_transport.sensors.lidar import LidarParams
 from nsb_transport.sim.closed_loop import LoopRates
-from nsb_transport.sim.testbed import TestbedParams
+from nsb_transport.sim.testbed import Testbed, TestbedParams
 from nsb_transport.vehicles.trim import hover_trim
 from nsb_transport.vehicles.xcell60_params import XCellParams
 from nsb_transport.wind.wind import ConstantWind, DiscreteGust, NoWind, WindSum
@@ -424,6 +424,12 @@ def _time(value: Any, key: str, low_open: bool = False) -> float:
     return _number(value, key, 0.0, low_open, MAX_DURATION_S, "MAX_DURATION_S")
 
 
+def _angle_rad(value: Any, key: str) -> float:
+    """An angle given in degrees, any finite number, in radians within one turn (cos and sin of
+    1e300 rad lose every digit: a polygon of them had no zero mean)."""
+    return math.radians(math.fmod(_number(value, key), 360.0))
+
+
 def _integer(value: Any, key: str, low: int, high: int | None = None, high_name: str = "") -> int:
     """An integer >= low and, given ``high``, <= high (the limit ``high_name``)."""
     ok = isinstance(value, int) and not isinstance(value, bool) and value >= low
@@ -612,7 +618,7 @@ def _path(value: Any) -> tuple[Path, str, float | None]:
     }.get(kind, ())
     spec = _mapping(value, "path", ("type", "nu_max", *PATH_KEYS[kind]), required)
     nu_max = _number(spec["nu_max"], "path.nu_max", 0.0, low_open=True) if "nu_max" in spec else None
-    start_angle = math.radians(_number(spec.get("start_angle", 0.0), "path.start_angle"))
+    start_angle = _angle_rad(spec.get("start_angle", 0.0), "path.start_angle")
     if kind == "figure_eight":
         radius = _length(spec.get("r", 60.0), "path.r")
         _path_length(radius * _figure_eight_length_per_radius(), "path.r")
@@ -649,7 +655,7 @@ def _path(value: Any) -> tuple[Path, str, float | None]:
         _path_length(float(gaps.sum()), "path.points")
         return waypoint_path(points), kind, nu_max
     point = _vector(spec["point"], "path.point", 3)
-    heading = math.radians(_number(spec.get("heading", 0.0), "path.heading"))
+    heading = _angle_rad(spec.get("heading", 0.0), "path.heading")
     direction = np.array([math.cos(heading), math.sin(heading), 0.0])
     return LinePath(point, point + HOVER_LINE_LENGTH_M * direction), kind, nu_max
 
@@ -672,7 +678,7 @@ def _path_length(length_m: float, key: str) -> None:
 
 def _polygon_or_offsets(entry: dict, key: str, n: int, polygon: dict[str, float]) -> np.ndarray:
     """Offsets (n, 2) [m] of one formation entry; ``polygon`` holds the side [m] and orientation
-    [deg] in force, updated in place when the entry gives them."""
+    [rad] in force, updated in place when the entry gives them."""
     if "offsets" in entry:
         if "side" in entry or "orientation" in entry:
             raise _InvalidError(key, "give either offsets or side/orientation, not both")
@@ -689,10 +695,10 @@ def _polygon_or_offsets(entry: dict, key: str, n: int, polygon: dict[str, float]
     if "side" in entry:
         polygon["side"] = _length(entry["side"], _join(key, "side"))
     if "orientation" in entry:
-        polygon["orientation"] = _number(entry["orientation"], _join(key, "orientation"))
+        polygon["orientation"] = _angle_rad(entry["orientation"], _join(key, "orientation"))
     if n < 2:
         raise _InvalidError(key, f"a regular polygon needs at least 2 vehicles, got {n}; give offsets")
-    shape = Formation.regular_polygon(n, polygon["side"], math.radians(polygon["orientation"]))
+    shape = Formation.regular_polygon(n, polygon["side"], polygon["orientation"])
     return shape.offsets_m(0.0)
 
 
@@ -706,7 +712,7 @@ def _closest_pair(offsets: np.ndarray) -> tuple[float, int, int]:
 
 def _formation(value: Any, n: int, d_min_m: float) -> tuple[Formation, TimedValue]:
     section = _mapping(value, "formation", FORMATION_KEYS)
-    polygon = {"side": 4.0, "orientation": 180.0 / max(n, 1)}
+    polygon = {"side": 4.0, "orientation": math.pi / max(n, 1)}
     initial = _polygon_or_offsets(section, "formation", n, polygon)
     keys = ["formation"]
     changes = []
@@ -838,9 +844,9 @@ def _vehicles_start(
     elif isinstance(yaw_value, list):
         if len(yaw_value) != n:
             raise _InvalidError("vehicles.yaw", f"{len(yaw_value)} headings for count {n}")
-        yaw = np.radians([_number(v, _join("vehicles.yaw", i)) for i, v in enumerate(yaw_value)])
+        yaw = np.array([_angle_rad(v, _join("vehicles.yaw", i)) for i, v in enumerate(yaw_value)])
     elif _is_number(yaw_value):
-        yaw = np.full(n, math.radians(_number(yaw_value, "vehicles.yaw")))
+        yaw = np.full(n, _angle_rad(yaw_value, "vehicles.yaw"))
     else:
         raise _InvalidError(
             "vehicles.yaw",
@@ -1196,43 +1202,41 @@ def _check_memory(memory: dict[str, tuple[float, str]]) -> None:
 def _check_setup(
     heli: XCellParams,
     cables: CableSystemParams,
+    testbed: TestbedParams,
     vehicle_pos: np.ndarray,
     vehicle_yaw: np.ndarray,
     start_key: str,
 ) -> None:
     """What the runner's set-up solves first, solved here so that it cannot fail there: the
-    payload's hanging equilibrium under the start joints and, for a helicopter other than the
-    default (whose trim the thrust check covers), each vehicle's hover trim under its cable force
-    (``Testbed.hovering`` iterates both with the trim attitude, millimetres away)."""
+    payload's hanging equilibrium under the start joints (taken under the c.g.) and, for a
+    helicopter other than the default (whose trims the thrust check covers), the set-up itself:
+    ``Testbed.hovering`` iterating the hover trims and the equilibrium, then the trim of each
+    adaptation stage's feed-forward under the final cable force, as ``runner.build_loop`` does
+    (~0.2 s, and ~1 s to load the kernels in a new process; only the runner's own sequence is
+    exact: such a trim can fail by 1e-8 at the force of the next iterate)."""
     joints = vehicle_pos - np.array([0.0, 0.0, heli.joint_offset_m])
-    cable = cables.cable
     try:
-        state = hanging_equilibrium(joints, cable, cables.payload, cables.env)
+        hanging_equilibrium(joints, cables.cable, cables.payload, cables.env)
     except (ValueError, RuntimeError) as error:
         raise _InvalidError(
             "cable", f"no hanging equilibrium under the start ({start_key}): {error}"
         ) from None
     if heli == XCellParams():
         return
-    # The first link's pull on each joint (at rest: the spring alone).
-    link = state.mass_pos_enu[:, 0] - joints
-    stretch = np.linalg.norm(link, axis=1)
-    forces = (cable.spring_rate_n_m * np.maximum(stretch - cable.rest_length_m, 0.0) / stretch)[
-        :, None
-    ] * link
-    for i, force_enu in enumerate(forces):
-        try:
+    try:
+        start = Testbed.hovering(vehicle_pos, vehicle_yaw, heli=heli, cables=cables, params=testbed)
+        for i, force_enu in enumerate(start.cable_force_enu):  # the adaptation stages' feed-forward
             hover_trim(
                 heli,
                 load_force_ned=frames.enu_to_ned(force_enu),
                 yaw_ned_rad=frames.yaw_enu_to_ned(vehicle_yaw[i]),
             )
-        except (ValueError, RuntimeError, ArithmeticError) as error:
-            raise _InvalidError(
-                "helicopter",
-                f"vehicle {i} cannot hover under its cable force of {np.linalg.norm(force_enu):.4g} N with "
-                f"these helicopter and environment parameters: {error}",
-            ) from None
+    except (ValueError, RuntimeError, ArithmeticError) as error:
+        raise _InvalidError(
+            "helicopter",
+            f"the vehicles cannot hover at the start with these helicopter and environment parameters: "
+            f"{error}",
+        ) from None
 
 
 # --------------------------------------------------------------------------- entry point
@@ -1336,7 +1340,7 @@ def _load(file_path: FilePath) -> Scenario:
     _check_costs(cables, testbed, lidar, controller, path, n)
     duration_s, ends_at_path_end = _duration(top.get("duration"), path, path_type, controller.speed_max_m_s)
     _check_memory(run_memory_bytes(duration_s, n, cable, lidar, rates, record))
-    _check_setup(heli, cables, vehicle_pos, vehicle_yaw, start_key)
+    _check_setup(heli, cables, testbed, vehicle_pos, vehicle_yaw, start_key)
 
     return Scenario(
         name=name,
