@@ -3,7 +3,9 @@
 ``load_scenario(path)`` reads the file, checks every key and value, and builds the ``Scenario``
 the runner needs. Every problem raises one ``ScenarioError`` (a ``ValueError``) whose message
 is a single line naming the file, the key path and what is wrong, e.g.
-``paper.yaml: path.r: must be a number > 0, got 'abc'``.
+``paper.yaml: path.r: must be a number > 0, got 'abc'``. The file's size, nesting and aliases,
+every count and magnitude, the memory the run would need and the runner's set-up are checked
+against the named limits of ``limits.py``, so that a file that loads can be run.
 """
 
 from __future__ import annotations
@@ -409,9 +411,9 @@ def _number(
     return float(value)
 
 
-def _length(value: Any, key: str, low: float = 0.0, low_open: bool = True) -> float:
-    """A coordinate or length [m] within MAX_EXTENT_M (> 0 by default)."""
-    return _number(value, key, low, low_open, MAX_EXTENT_M, "MAX_EXTENT_M")
+def _length(value: Any, key: str) -> float:
+    """A length [m] > 0 within MAX_EXTENT_M."""
+    return _number(value, key, 0.0, True, MAX_EXTENT_M, "MAX_EXTENT_M")
 
 
 def _coordinate(value: Any, key: str) -> float:
@@ -449,12 +451,7 @@ def _vector(value: Any, key: str, length: int) -> np.ndarray:
     """A list of ``length`` finite numbers, each within +-MAX_EXTENT_M."""
     if not (isinstance(value, list | tuple) and len(value) == length):
         raise _InvalidError(key, f"must be a list of {length} numbers, got {_shown(value)}")
-    return np.array(
-        [
-            _number(v, _join(key, i), -MAX_EXTENT_M, False, MAX_EXTENT_M, "MAX_EXTENT_M")
-            for i, v in enumerate(value)
-        ]
-    )
+    return np.array([_coordinate(v, _join(key, i)) for i, v in enumerate(value)])
 
 
 def _points(value: Any, key: str, dim: int, min_count: int = 1) -> np.ndarray:
