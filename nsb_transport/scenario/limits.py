@@ -10,17 +10,17 @@ from __future__ import annotations
 # --------------------------------------------------------------------------- the file
 
 MAX_FILE_BYTES = 256 * 1024
-"""Largest scenario file [bytes]. paper.yaml is 2.6 kB; 256 KiB holds ~6000 waypoints and is read,
-parsed and checked in ~0.3 s (libyaml parses ~1 MB/s into Python objects here), so even a bad file
-at the limit fails in well under a second. 50 MB of waypoints took over 300 s before."""
+"""Largest scenario file [bytes]. paper.yaml is 2.6 kB; MAX_WAYPOINTS waypoints are ~130 kB and
+load in ~0.5 s (libyaml builds ~1 MB/s of Python objects here), so a bad file at the limit still
+fails within about a second. 50 MB of waypoints parsed for over 150 s (killed) before."""
 MAX_YAML_DEPTH = 32
 """Deepest nesting of YAML collections. A valid scenario nests at most 5 deep
 (``formation.changes[i].offsets[j][k]``); libyaml's composer recurses in C and kills the process
 (SIGSEGV) at ~1e5 levels, and its parser is quadratic in the depth."""
 MAX_YAML_NODES = 100_000
 """Most YAML values (scalars and collections) with every alias expanded. Aliases are allowed (a
-shared vector is handy) but a 400-byte alias bomb expands to 9^8 values: it took 10 s and gave a
-351 MB error line before. 100 000 is 4x the largest file (MAX_WAYPOINTS points are 4 values each)
+shared vector is handy) but a 400-byte alias bomb expands to 9^8 values: it took 10-13 s and gave
+a 351 MB error line before. 100 000 is 4x the largest file (MAX_WAYPOINTS points are 4 values each)
 and is checked in milliseconds."""
 MAX_INTEGER_DIGITS = 20
 """Longest integer literal [digits] (int64 has 19). Python refuses to convert more than 4300
@@ -39,10 +39,13 @@ MIN_VEHICLES = 2
 (``NsbController`` refuses one, after the run directory existed, before)."""
 MAX_VEHICLES = 16
 """Most vehicles. The testbed costs ~5 us per vehicle and physics step and task 1 has n (n - 1) / 2
-rows: 16 run at ~5x real time here (8: ~10x); the sweeps draw at most 8."""
-MAX_CABLE_MASSES = 400
-"""Most point masses per cable (Table I: 39). The cables cost ~0.05 us per mass and step for four
-cables: 1000 masses make the paper's run ~25x slower; 1e8 asked for 8.9 GiB before."""
+rows: 16 run at about half the speed of 8 (the bench: 8 vehicles 10-22x real time); the sweeps
+draw at most 8."""
+MAX_CABLE_MASSES = 200
+"""Most point masses per cable (Table I: 39). Four cables cost ~0.44 us per mass and physics step
+(the bench: 4 x 80 masses 52 us per step, 4 x 39 35 us), so 200 make the paper's run ~3x slower;
+the start's hanging equilibrium of 16 cables of 200 masses is solved in ~0.2 s (of 400: 1 s).
+1e8 masses asked for 8.9 GiB before."""
 MAX_CABLE_LENGTH_M = 100.0
 """Longest cable [m] (Table I: 6 m; the sweeps draw 3-10 m). The start's hanging equilibrium is
 solved by Newton's method: 1000 m still converges, 5000 m of 400 masses failed after 10 s."""
@@ -62,13 +65,13 @@ MAX_LIDAR_BEAMS = 20_000
 vertical_channels; default 180 x 16 = 2880). A scan costs ~0.3 us per beam and obstacle and its
 points go into the bag."""
 MAX_FORCE_FILTER_WINDOW = 10_000
-"""Longest force moving average of the controller [updates] (default 10; 10 000 is ~170 s at
+"""Longest force moving average of the controller [updates] (default 4; 10 000 is ~170 s at
 60 Hz). The window is a buffer allocated at start."""
 MAX_TRACKER_SAMPLES = 1_000_000
 """Most points the controller's closest-point tracker samples in one search: the first searches the
 whole path, later ones 2 x tracker_window_m, every tracker_step_m (default 0.25 m: 2277 on the
-paper's path). A million is ~100 MB of temporaries and ~0.2 s; tracker_step_m 1e-300 asked numpy
-for an impossible array after validation before."""
+paper's path). A million positions take ~0.15 s and 64 MB; tracker_step_m 1e-300 asked numpy for
+an impossible array after validation before."""
 MAX_CABLE_SUBSTEPS = 100
 """Most cable sub-steps per physics step, given (``testbed.cable_substeps``) or computed for
 stability (``CableSystemParams.stable_substeps``: 3 for Table I at 1 ms). The stable count grows
@@ -81,13 +84,13 @@ MAX_DURATION_S = 6 * 3600.0
 6 h of flight take ~18 min of wall time). ``duration: 1e300`` was accepted before. Times in the
 file (changes, wind, gusts) are bounded by it too."""
 MAX_EXTENT_M = 100_000.0
-"""Largest coordinate or length [m] (positions, path sizes, obstacles, cable length, ground
-height). The world is local (flat ground, uniform gravity); 100 km keeps float64 positions
+"""Largest coordinate or length [m] (positions, path sizes, obstacles, formation offsets and side,
+the payload's edge). The world is local (flat ground, uniform gravity); 100 km keeps float64 positions
 finer than 1e-11 m, and path and equilibrium solvers fail on values like 1e300."""
 MAX_PATH_LENGTH_M = 10_000.0
 """Longest path [m] (the paper's figure-eight: 569 m). Curved paths keep a position and tangent
-table every 5 cm (10 km: 200 000 points, 10 MB, ~0.2 s to build) and the tracker samples the
-whole path once; a helix of 1e9 turns asked for 1.8 TiB before."""
+table every 5 cm (a 10 km figure-eight: 200 000 points, 10 MB, built in 0.15 s) and the tracker
+samples the whole path once; a helix of 1e9 turns asked for 1.8 TiB before."""
 MIN_PATH_LENGTH_M = 0.01
 """Shortest path [m] (the hover path's 1 cm line): the tracker divides by the length."""
 MIN_PHYSICS_STEP_S = 1e-5
