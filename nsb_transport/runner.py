@@ -158,15 +158,19 @@ def build_loop(scenario: Scenario) -> ClosedLoop:
 
 def scenario_controller(scenario: Scenario) -> NsbController:
     """The NSB controller of ``scenario`` (embedded, in the controller node, in replay checks),
-    its load stiffness S_i of (7) from the cables under the start positions."""
+    its load stiffness S_i of (7) from the cables under the start positions and the mass they
+    hold (the payload and a third of each cable, as a spring's own mass counts in its mode)."""
     cables = scenario.cables
+    n = len(scenario.vehicle_pos_enu)
+    cable_mass_kg = cables.cable.n_masses * cables.cable.link_mass_kg
     return NsbController(
         scenario.controller,
-        len(scenario.vehicle_pos_enu),
+        n,
         scenario.path,
         scenario.formation,
         scenario.load_shares,
         load_stiffness_n_m=load_stiffness(scenario.vehicle_pos_enu, cables.cable, cables.payload, cables.env),
+        load_mass_kg=cables.payload.mass_kg + n * cable_mass_kg / 3.0,
     )
 
 

@@ -25,6 +25,9 @@ controller:
   # (8) as printed: nu* does not slow for turns (the default caps the turns' centripetal
   # acceleration at 0.3 m/s^2; this path's r / 8 = 7.5 m lobes take 0.83 m/s^2 at 2.5 m/s).
   turn_acceleration_max_m_s2: 0.0
+  # (14) as printed: no swing damping (it is for pendulum-like loads, two vehicles; here it
+  # costs path accuracy: RMS outside the zones 0.38 m instead of 0.35 m, shares 2.8 pp not 4.3).
+  swing_damping_gain_1_s: 0.0
 
 payload:
   mass: 4.5                    # kg

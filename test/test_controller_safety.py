@@ -338,3 +338,43 @@ def test_the_payload_slows_before_tight_turns_and_keeps_its_centripetal_accelera
             straight = kappa < 0.3 / 2.5**2 / 2.0
             assert speeds[straight & (arcs > 5.0)].max() > 0.95 * 2.5
     assert peak[0.0] > 1.5  # the turns at full speed
+
+
+def _two_vehicle_swing(tmp_path: Path, damping_gain_1_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Path error [m] over 0-70 s of two helicopters carrying 4.7 kg on 7.4 m cables along a
+    calm line (issue 9's sweep sample 62 without its wind), and its times [s]."""
+    text = f"""
+name: two_vehicle_swing
+duration: 70.0
+vehicles: {{count: 2, yaw: path}}
+formation: {{side: 3.56}}
+rho: [0.566, 0.434]
+payload: {{mass: 4.67}}
+cable: {{length: 7.42}}
+path: {{type: line, start: [0.0, 0.0, 14.3], end: [-73.3, 139.3, 18.8], nu_max: 1.93}}
+controller: {{swing_damping_gain_1_s: {damping_gain_1_s}}}
+"""
+    scenario_path = tmp_path / f"swing_{damping_gain_1_s}.yaml"
+    scenario_path.write_text(text)
+    loop = build_loop(load_scenario(scenario_path))
+    rows = []
+
+    def observe(tick) -> None:
+        if tick.status is not None:
+            rows.append((tick.time_s, tick.status.path_error_m))
+
+    loop.run(70.0, observer=observe)
+    table = np.array(rows)
+    return table[:, 0], table[:, 1]
+
+
+def test_two_vehicles_damp_the_payload_swing_that_the_printed_payload_task_pumps(tmp_path):
+    """Two vehicles hold the payload as a pendulum about the line through their joints. Without
+    the swing damping the payload task pumps it (the swing grows every period, ~5.5 s); with
+    it the path error settles within a few periods."""
+    t, undamped = _two_vehicle_swing(tmp_path, 0.0)
+    t_damped, damped = _two_vehicle_swing(tmp_path, 1.0)
+    early, late = (t > 10.0) & (t < 25.0), t > 55.0
+    assert undamped[late].max() > 2.0 * undamped[early].max()  # growing
+    assert undamped[late].max() > 1.0
+    assert damped[t_damped > 55.0].max() < 0.25

@@ -122,8 +122,9 @@ def controller_probe(scenario: Scenario) -> np.ndarray:
     elevation = np.array([0.0, -0.3, 0.2, -0.4, 0.0, 0.0, -0.45, 0.1])
     for k in range(8):
         s = path.length_m - 15.0 + (6.0 if k >= 4 else 0.0) + 0.2 * k
-        payload = np.asarray(path.position(s), dtype=float) + [0.3, -0.4, 0.2]
-        pos = np.column_stack((payload[:2] + offsets, payload[2] + 5.5 + 0.1 * np.arange(n)))
+        below = np.asarray(path.position(s), dtype=float) + [0.3, -0.4, 0.2]
+        payload = below + [0.05 * k, 0.0, 0.0]  # swinging under the vehicles: h changes
+        pos = np.column_stack((below[:2] + offsets, below[2] + 5.5 + 0.1 * np.arange(n)))
         pos[1, :2] = pos[0, :2] + 2.2 * (offsets[1] - offsets[0]) / np.linalg.norm(offsets[1] - offsets[0])
         vel = np.tile([0.8, -0.3, 0.1], (n, 1)) + 0.05 * k
         yaw = np.array([0.1, 0.5, -0.3, 1.0])[:n] + 0.02 * k
@@ -264,6 +265,14 @@ PROBES: dict[str, Callable[[Scenario], np.ndarray]] = {
 CONTEXT = {
     # Keys that act only together with another setting: both runs of the case get it.
     "controller.force_gain_1_n": {"controller": {"load_law": "paper"}},
+    "controller.share_loop_gain_1_s": {"controller": {"share_loop_bounce_fraction": 0.0}},
+    "controller.turn_lookahead_m": {  # a bend ahead of where the probe flies, the limit acting
+        "controller": {"turn_acceleration_max_m_s2": 0.05},
+        "path": Replace(
+            type="waypoints",
+            points=[[0.0, 0.0, 10.0], [30.0, 0.0, 10.0], [33.0, 1.0, 10.0], [34.0, 4.0, 10.0]],
+        ),
+    },
 }
 PROBE_OF = {
     "controller.rate_hz": loop_probe,

@@ -110,6 +110,8 @@ def kernel_constants(params: ControllerParams, tracker: ClosestPointTracker) -> 
     k[ck.K_NEAR_WEIGHT] = p.near_return_weight
     k[ck.K_TURN_ACCELERATION] = p.turn_acceleration_max_m_s2
     k[ck.K_TURN_LOOKAHEAD] = p.turn_lookahead_m
+    k[ck.K_SWING_DAMPING] = p.swing_damping_gain_1_s
+    k[ck.K_SWING_WASHOUT] = p.swing_washout_s
     return k
 
 
@@ -120,6 +122,9 @@ class NsbController:
     ``load_stiffness_n_m`` (n,) [N/m]: S_i of the scheduled (7) (``ControllerParams.load_law``),
     from the composition (``cables.load_stiffness``); ``params.load_stiffness_n_m`` > 0
     overrides it, and without either straight vertical Table I cables' k / (M + 1) is used.
+    ``load_mass_kg`` [kg]: the mass the cables hold (payload and a third of the cables' own), for
+    the bounce frequency that sets a (``ControllerParams.share_loop_bounce_fraction``); without
+    it a is ``share_loop_gain_1_s``. The a in use is ``share_loop_gain_1_s`` (attribute).
 
     ``kernel`` True runs each update in ``controller_kernel``; False in the plain numpy form
     (tasks, objectives, nullspace, avoidance), kept as its reference. Both give the same numbers.
@@ -134,6 +139,7 @@ class NsbController:
         rho: LoadShares,
         kernel: bool = True,
         load_stiffness_n_m: np.ndarray | None = None,
+        load_mass_kg: float | None = None,
     ) -> None:
         if n_vehicles < 2:
             raise ValueError(f"NsbController: n_vehicles must be >= 2, got {n_vehicles}")
@@ -160,6 +166,13 @@ class NsbController:
         else:
             stiffness = np.full(n_vehicles, TABLE_I_CABLE_STIFFNESS_N_M)
         self.load_stiffness_n_m = stiffness
+        self.share_loop_gain_1_s = params.share_loop_gain_1_s
+        if load_mass_kg is not None:
+            if not (np.isfinite(load_mass_kg) and load_mass_kg > 0.0):
+                raise ValueError(f"NsbController: load_mass_kg must be > 0, got {load_mass_kg}")
+            bounce_rad_s = float(np.sqrt(stiffness.sum() / load_mass_kg))
+            raised = max(params.share_loop_gain_1_s, params.share_loop_bounce_fraction * bounce_rad_s)
+            self.share_loop_gain_1_s = min(params.share_loop_gain_max_1_s, raised)
         if formation.constant:
             offsets = formation.offsets_m(0.0)
             closest = np.min(np.linalg.norm(offsets[self._pairs[:, 0]] - offsets[self._pairs[:, 1]], axis=1))
@@ -192,10 +205,12 @@ class NsbController:
             self._hold_stamp_s = np.zeros((n_vehicles, ck.HOLD_SIZE))
             self._zero_rates = np.zeros((n_vehicles, 2))
             self._no_points = np.zeros((3, 3))
+            self._swing_state = np.zeros(ck.SWING_STATE_SIZE)
         else:
             self._force_filter = objectives.MovingAverage(n_vehicles, params.force_filter_window)
             # Held per vehicle: varsigma_i (ENU, 3), varsigma_i without F_lon (ENU, 3), F_lon (1).
             self._force_hold = avoidance.ForceHold(n_vehicles, ck.HOLD_SIZE, params.force_hold_s)
+            self._swing_low_pass = objectives.SwingLowPass(params.swing_washout_s)
             self._path_gain = np.asarray(params.path_gain_m_s)
             self._path_gain_2 = np.asarray(params.path_gain_2_1_m)
 
@@ -206,7 +221,7 @@ class NsbController:
             rho,
             p.load_law,
             p.force_gain_1_n,
-            p.share_loop_gain_1_s,
+            self.share_loop_gain_1_s,
             p.altitude_gain_m,
             p.formation_gain_m_s * p.formation_gain_2_1_m,
             self.load_stiffness_n_m,
@@ -373,6 +388,7 @@ class NsbController:
             self._filter_counters,
             self._hold_peak,
             self._hold_stamp_s,
+            self._swing_state,
             v_c,
             result,
             force_world,
@@ -428,6 +444,8 @@ class NsbController:
         relative = pos - pos.mean(axis=0)
         # h = mean - payload (III-B); h-dot from the velocities.
         h_rate = vel.mean(axis=0) - np.asarray(payload_vel, dtype=float).reshape(3)
+        swing = np.zeros(3)
+        swing[:2] = self._swing_low_pass.update(t_s, pos.mean(axis=0)[:2] - payload[:2])
 
         force = self._force_filter.update(np.asarray(cable_force_norm_n, dtype=float).reshape(n))
         rho = self.rho.at(t_s)
@@ -470,6 +488,7 @@ class NsbController:
             objectives.path_velocity(speed, heading_ref, climb_ref)
             + self._path_gain * np.tanh(self._path_gain_2 * (reference - payload))
             + p.swing_rate_gain * h_rate
+            - p.swing_damping_gain_1_s * swing
         )
 
         # Formation (IV-B) with flex (11) and load distribution (7). The desired relative

@@ -28,8 +28,12 @@ K_OFFSET_GAIN, K_OFFSET_FORCE_GAIN = 27, 30  # 3 each
 K_HOLD, K_FLEX, K_REDUCTION_MAX, K_REDUCTION_SCALE = 33, 34, 35, 36
 K_TRACKER_WINDOW, K_TRACKER_STEP, K_TRACKER_ITERATIONS, K_TRACKER_TOLERANCE = 37, 38, 39, 40
 K_SPEED_LIMIT, K_YAW_RATE_LIMIT, K_TEAMMATE_RADIUS, K_NEAR_WEIGHT = 41, 42, 43, 44
-K_TURN_ACCELERATION, K_TURN_LOOKAHEAD = 45, 46
-CONSTANTS_SIZE = 47
+K_TURN_ACCELERATION, K_TURN_LOOKAHEAD, K_SWING_DAMPING, K_SWING_WASHOUT = 45, 46, 47, 48
+CONSTANTS_SIZE = 49
+
+# State of the swing damping's low-pass of h_xy (ControllerParams.swing_damping_gain_1_s):
+# the low-passed x, y [m], the time of the last update [s], 1.0 once it has started.
+SWING_STATE_SIZE = 4
 
 # Points of the path the turn limit samples, from s to s + turn_lookahead_m (ControllerParams).
 TURN_SAMPLES = 6
@@ -390,6 +394,7 @@ def update(
     filter_counters: np.ndarray,
     peak: np.ndarray,
     stamp_s: np.ndarray,
+    swing_state: np.ndarray,
     v_c: np.ndarray,
     result: np.ndarray,
     force_world: np.ndarray,
@@ -402,9 +407,9 @@ def update(
     [m] and (3,) [m/s], cable force norms (n,) [N]), rho (n,), k_w,2 of (7) per vehicle (n,)
     [1/N], formation offsets and their rates
     (n, 2) [m], [m/s] at t. ``mode`` TRACK: s from the tracker in the window around ``s_m``;
-    GIVEN: ``s_m`` and ``given_pos``, ``given_tan`` (3, 3) at [s, s - ds, s + ds]. Updates the
-    force filter (``filter_*``) in place; writes v_c (n, 4) (saturated), ``result``, varsigma_i
-    (n, 3) and the flex / active-pair masks.
+    GIVEN: ``s_m`` and ``given_pos``, ``given_tan`` at ``path_arcs``. Updates the force filter
+    (``filter_*``) and ``swing_state`` (SWING_STATE_SIZE,) in place; writes v_c (n, 4)
+    (saturated), ``result``, varsigma_i (n, 3) and the flex / active-pair masks.
     """
     n = pos.shape[0]
     n_pairs = pairs.shape[0]
@@ -423,6 +428,18 @@ def update(
         h_rate[a] = mean_vel[a] / n - payload_vel[a]
         for i in range(n):
             relative[i, a] = pos[i, a] - mean[a]
+    # Swing damping: h_xy less its low-pass (objectives.swing_low_pass).
+    swing = np.zeros(3)
+    for a in range(2):
+        h = mean[a] - payload[a]
+        if swing_state[3] == 0.0:
+            swing_state[a] = h
+        else:
+            step = 1.0 - math.exp(-(t_s - swing_state[2]) / k[K_SWING_WASHOUT])
+            swing_state[a] += step * (h - swing_state[a])
+        swing[a] = h - swing_state[a]
+    swing_state[2] = t_s
+    swing_state[3] = 1.0
 
     # Moving average of the cable force norms (IV-A), as objectives.MovingAverage.
     window = filter_buffer.shape[0]
@@ -495,6 +512,7 @@ def update(
             speed * direction[a]
             + k[K_PATH_GAIN + a] * math.tanh(k[K_PATH_GAIN_2 + a] * (reference - payload[a]))
             + k[K_SWING] * h_rate[a]
+            - k[K_SWING_DAMPING] * swing[a]
         )
 
     # Formation (IV-B) with flex (11) and load distribution (7). The desired relative altitude

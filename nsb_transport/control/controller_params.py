@@ -43,6 +43,21 @@ class ControllerParams:
     """Factor of h-dot in the payload demand of (14), h = mean position - payload position [-]. The
     paper prints -h-dot (default); inverting (3) exactly would give +h-dot, but with lagging vehicles
     and a swinging payload +1 is violently unstable and -1 the better choice. 0 drops the term."""
+    swing_damping_gain_1_s: float = 1.0
+    """g [1/s]: -g (h_xy - its low-pass) joins the payload demand of (14) (not in the paper; 0:
+    off, as ``scenarios/paper.yaml`` keeps it). Two vehicles hold the payload as a pendulum
+    about the line through their joints; steering the mean by the payload's position error
+    K through the pendulum gives (1 - c) s^3 + omega^2 s + omega^2 K = 0 with the h-dot factor
+    c of ``swing_rate_gain``, no s^2 term, unstable for every K and c: issue 9's two-vehicle
+    runs swung with a growing 5.5 s period, 2.8 m after 80 s on 7.4 m cables. Moving the mean
+    toward the payload's side adds g s^2, stable for g (1 + D) > K (D = 0 here): g = 1 is twice
+    K_l,1 K_l,2 = 0.5 1/s. Three or more vehicles hold the payload in place, so h_xy barely moves
+    and the term barely acts. The low-pass (``swing_washout_s``) keeps the steady trail of the
+    payload in wind or drag out of it."""
+    swing_washout_s: float = 8.0
+    """Time constant [s] of the low-pass taken from h_xy in ``swing_damping_gain_1_s``: the
+    steady part is removed, the pendulum's (3.5-6.3 s periods for 3-10 m cables) passes with
+    less than 25 deg of phase and 3 % of gain lost."""
     end_slowdown_distance_m: float = 12.0
     """On open paths nu* is scaled by min(1, (L - s) / this) so the payload stops at the end [m]
     (not in the paper). The entry deceleration is nu*_max^2 / this (0.5 m/s^2 at 2.5 m/s); at
@@ -98,6 +113,20 @@ class ControllerParams:
     more on the rest. On the paper's scenario the printed law's fixed k_w2 gives ~1.4x more
     low-frequency gain than a = 4, and the shares in its windy lobe stay within 4.4 pp instead
     of 6.5 pp (scenarios/paper.yaml keeps ``load_law: paper``)."""
+    share_loop_bounce_fraction: float = 0.4
+    """Where the payload's bounce on its cables is fast, a of the scheduled (7) is raised to
+    this fraction of the bounce frequency omega_b = sqrt(sum S_i / m) [-] (m the mass the
+    cables hold: ``NsbController``'s ``load_mass_kg``), within ``share_loop_gain_1_s`` ..
+    ``share_loop_gain_max_1_s``; 0: a = ``share_loop_gain_1_s`` always. The limit cycles of (7)
+    sit at the bounce mode (the stiffest case: omega_b = 10.1 rad/s, a cycle from a = 8, none at
+    6; the printed law's on five vehicles at 1.7 Hz, omega_b = 11.7 rad/s), so its margin scales
+    with omega_b: 0.4 gives that case a = 4.05. Light payloads bounce fast (2 kg on five 8 m
+    cables: 22.6 rad/s, a = 9.0) and at a = 4 their shares recovered from each turn over
+    10-20 s, 10-20 pp off (issue 9's sweep: 54 of 200 samples failed on the shares, most below
+    3 kg)."""
+    share_loop_gain_max_1_s: float = 12.0
+    """Upper bound of the raised a [1/s] (``share_loop_bounce_fraction``): the vehicles' own
+    vertical lag, not the bounce, limits a beyond it (tried up to 12 on 1.2-2 kg payloads)."""
     force_gain_1_n: float = 0.06
     """k_w,2 [1/N] of (7) with ``load_law: paper`` only. The Table I cables are stiff: on the
     testbed a vehicle 1 cm above the others takes ~3.3 N more (df_i/dz_i ~ 330 N/m), so the loop
@@ -263,6 +292,12 @@ class ControllerParams:
         for name in ("pinv_damping", "load_stiffness_n_m"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"ControllerParams.{name} must be >= 0, got {getattr(self, name)}")
+        if not self.swing_damping_gain_1_s >= 0.0:
+            raise ValueError(
+                f"ControllerParams.swing_damping_gain_1_s must be >= 0, got {self.swing_damping_gain_1_s}"
+            )
+        if not self.swing_washout_s > 0.0:
+            raise ValueError(f"ControllerParams.swing_washout_s must be > 0, got {self.swing_washout_s}")
         if not self.turn_acceleration_max_m_s2 >= 0.0:
             raise ValueError(
                 "ControllerParams.turn_acceleration_max_m_s2 must be >= 0, got "
@@ -270,6 +305,16 @@ class ControllerParams:
             )
         if not self.turn_lookahead_m >= 0.0:
             raise ValueError(f"ControllerParams.turn_lookahead_m must be >= 0, got {self.turn_lookahead_m}")
+        if not self.share_loop_bounce_fraction >= 0.0:
+            raise ValueError(
+                "ControllerParams.share_loop_bounce_fraction must be >= 0, got "
+                f"{self.share_loop_bounce_fraction}"
+            )
+        if not self.share_loop_gain_max_1_s >= self.share_loop_gain_1_s:
+            raise ValueError(
+                "ControllerParams.share_loop_gain_max_1_s must be >= share_loop_gain_1_s, got "
+                f"{self.share_loop_gain_max_1_s} < {self.share_loop_gain_1_s}"
+            )
         if not 0.0 <= self.near_return_weight <= 1.0:
             raise ValueError(
                 f"ControllerParams.near_return_weight must be in [0, 1], got {self.near_return_weight}"

@@ -195,6 +195,26 @@ def desired_speed(speed_max_m_s: float, gain_1: float, gain_2_1_m: float, path_e
     return speed_max_m_s / (1.0 + gain_1 * math.tanh(gain_2_1_m * path_error_m))
 
 
+class SwingLowPass:
+    """First-order low-pass of h_xy = (mean vehicle position - payload position)_xy [m] with
+    time constant ``washout_s`` [s], started at the first value
+    (``ControllerParams.swing_damping_gain_1_s``); ``update`` returns h_xy less it (2,)."""
+
+    def __init__(self, washout_s: float) -> None:
+        self.washout_s = washout_s
+        self._low: np.ndarray | None = None
+        self._t_s = 0.0
+
+    def update(self, t_s: float, h_xy_m: np.ndarray) -> np.ndarray:
+        h = np.asarray(h_xy_m, dtype=float)
+        if self._low is None:
+            self._low = h.copy()
+        else:
+            self._low = self._low + (1.0 - math.exp(-(t_s - self._t_s) / self.washout_s)) * (h - self._low)
+        self._t_s = t_s
+        return h - self._low
+
+
 def turn_sample_distances(lookahead_m: float, samples: int) -> np.ndarray:
     """d_j (samples,) [m]: where the turn limit looks, from 0 to ``lookahead_m`` ahead."""
     return np.linspace(0.0, lookahead_m, samples)
