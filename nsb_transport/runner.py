@@ -47,9 +47,19 @@ from nsb_transport.vehicles.trim import hover_trim
 
 PATH_MARKER_POINTS = 600  # samples of the desired path drawn in /markers
 PATH_SUMMARY_POINTS = 2000  # samples of the desired path kept in summary.json for the figures
-# The run has reached the end of an open path when s(t) is this close to its length [m]; the
-# controller slows nu* to zero over its last metres, so s approaches the end asymptotically.
+# The run has reached the end of an open path when s(t) is this close to its length and the
+# payload this close to the path [m] (``reached_path_end``); the controller slows nu* to zero
+# over its last metres, so s approaches the end asymptotically.
 END_OF_PATH_TOLERANCE_M = 0.5
+
+
+def reached_path_end(path_length_m: float, s_m: float, path_error_m: float) -> bool:
+    """The payload has arrived at an open path's end: its closest point s(t) [m] within
+    END_OF_PATH_TOLERANCE_M of the length and its path error [m] within it too. s alone ended
+    runs with the payload blown 1.5 m off the end by a gust that came as it arrived."""
+    return path_length_m - s_m < END_OF_PATH_TOLERANCE_M and path_error_m < END_OF_PATH_TOLERANCE_M
+
+
 # The recorder writes its samples in blocks of this much sim time [s] (``Recorder``).
 RECORD_BLOCK_S = 0.5
 INTERRUPTS = (signal.SIGINT, signal.SIGTERM)  # end a run early, its bag readable
@@ -441,7 +451,7 @@ def run_scenario(
     state = {"s_m": 0.0, "done": False}
 
     def at_path_end(status: ControllerStatus) -> bool:
-        return scenario.ends_at_path_end and path_length - status.s_m < END_OF_PATH_TOLERANCE_M
+        return scenario.ends_at_path_end and reached_path_end(path_length, status.s_m, status.path_error_m)
 
     recorder: Recorder | None = None
 

@@ -61,11 +61,11 @@ from nsb_transport.bag import markers as mk
 from nsb_transport.bag.types import default_typestore
 from nsb_transport.control.adaptation import vehicle_states
 from nsb_transport.runner import (
-    END_OF_PATH_TOLERANCE_M,
     PATH_MARKER_POINTS,
     RatedSample,
     build_loop,
     json_default,
+    reached_path_end,
     run_metrics,
     run_summary,
 )
@@ -167,6 +167,7 @@ class SimNode(Node):
         self.v_c = np.zeros((self.n, 4))
         self.status_ns = -1
         self.status_s_m = 0.0
+        self.status_path_error_m = float("inf")
         self.published_wall: dict[int, float] = {}
         self.latency = LatencyStats()
         self.missed_deadlines = [0] * self.n
@@ -236,6 +237,7 @@ class SimNode(Node):
             return
         self.status_ns = ns
         self.status_s_m = m.s_m
+        self.status_path_error_m = m.path_error_m
         self.metrics.on_controller(ns / cv.NS_PER_S, cv.status_metrics_view(m, self.n))
 
     # -- publishing ---------------------------------------------------------------------------
@@ -423,7 +425,7 @@ class SimNode(Node):
             self.busy_s["wait"] += t2 - t1
             self.busy_s["physics"] += t3 - t2
             k += 1
-            if ends_at_path_end and path_length - self.status_s_m < END_OF_PATH_TOLERANCE_M:
+            if ends_at_path_end and reached_path_end(path_length, self.status_s_m, self.status_path_error_m):
                 return True
         return not ends_at_path_end
 

@@ -195,3 +195,39 @@ def test_runner_benchmark_reports_the_run_it_timed(tmp_path):
     # The loop alone is faster than loop + warm-up, and the command takes longer than either.
     assert result.loop_rtf >= result.rtf_with_compile > 0.0
     assert result.command_wall_s > result.sim_s / result.rtf_with_compile
+
+
+def _line_run(tmp_path: Path, name: str, wind_at_s: float | None) -> dict:
+    """Summary of four helicopters carrying 9 kg on 9 m cables along a 25 m line, with an 8 m/s
+    crosswind from ``wind_at_s`` (issue 9's sweep sample 85, shortened)."""
+    from nsb_transport.runner import run_scenario
+    from nsb_transport.scenario import load_scenario
+
+    wind = f"wind: {{toward: [0, 1, 0], speed: 8.0, start: {wind_at_s}}}" if wind_at_s is not None else ""
+    scenario = tmp_path / f"{name}.yaml"
+    scenario.write_text(
+        f"""
+name: {name}
+vehicles: {{count: 4}}
+formation: {{side: 4.7}}
+payload: {{mass: 9.0}}
+cable: {{length: 9.0}}
+path: {{type: line, start: [0, 0, 12], end: [25, 0, 12], nu_max: 1.6}}
+{wind}
+"""
+    )
+    run_scenario(load_scenario(scenario), tmp_path / name, plot=False, record=False)
+    return json.loads((tmp_path / name / "summary.json").read_text())
+
+
+def test_a_run_ends_when_the_payload_is_at_the_end_not_only_its_closest_point(tmp_path):
+    """Wind rising as the payload arrives pushes it off the path beside the end point: its
+    closest point is at the end, but it has not arrived. The run goes on until it is back."""
+    calm = _line_run(tmp_path, "calm", None)
+    arrival_s = calm["time_to_complete_s"]
+    windy = _line_run(tmp_path, "windy", arrival_s - 3.0)
+    assert windy["complete"]
+    assert windy["path_error_m"]["max"] > 1.0  # knocked off
+    assert windy["checks"]["path_completed"]["status"] == "passed"
+    assert windy["path_end_distance_m"] < 0.75  # s and the path error both within 0.5 m
+    assert windy["time_to_complete_s"] > arrival_s + 2.0
