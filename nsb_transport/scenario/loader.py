@@ -3,9 +3,9 @@
 ``load_scenario(path)`` reads the file, checks every key and value, and builds the ``Scenario``
 the runner needs. Every problem raises one ``ScenarioError`` (a ``ValueError``) whose message
 is a single line naming the file, the key path and what is wrong, e.g.
-``paper.yaml: path.r: must be a number > 0, got 'abc'``. The file's size, nesting and aliases,
-every count and magnitude, the memory the run would need and the runner's set-up are checked
-against the named limits of ``limits.py``, so that a file that loads can be run.
+``paper.yaml: formation.sid: unknown key; did you mean 'side'?``. The file's size, nesting and
+aliases, every count and magnitude, the memory the run would need and the runner's set-up are
+checked against the named limits of ``limits.py``, so that a file that loads can be run.
 """
 
 from __future__ import annotations
