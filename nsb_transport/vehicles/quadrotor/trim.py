@@ -91,12 +91,14 @@ def hover_trim(
     x0 = np.array([roll0, pitch0, speed0, speed0, speed0, speed0])
     solution = root(residual, x0, method="hybr", options={"xtol": 1e-13})
     state, cmd = _build(solution.x, yaw_ned_rad, params)
-    d = qk.derivative(state, cmd, wind, load, kp)
-    worst = float(np.max(np.abs(d[qk.I_VEL :])))
+    worst = float(np.max(np.abs(residual(solution.x) * _RESIDUAL_SCALE)))
     if not worst <= tolerance:
         raise RuntimeError(f"trim did not converge (largest derivative {worst:.3g})")
+    # Checked before the rotor-speed derivatives: a speed beyond the command range cannot hold.
     if np.any(cmd < 0.0) or np.any(cmd > 1.0):
         raise RuntimeError(f"trim needs motor commands beyond [0, 1]: {cmd}")
+    d = qk.derivative(state, cmd, wind, load, kp)
+    worst = float(np.max(np.abs(d[qk.I_VEL :])))
     out = qk.outputs(state, cmd, wind, load, kp)
     thrusts = out[qk.O_ROTOR_THRUST_N : qk.O_ROTOR_THRUST_N + ROTOR_COUNT].copy()
     return QuadrotorTrim(
