@@ -107,6 +107,10 @@ def test_airframe_numbers_are_the_x500s() -> None:
     assert per_rotor == pytest.approx(5.06, abs=0.005)
     assert math.sqrt(per_rotor / sea.motor_constant_n_s2) == pytest.approx(770.0, abs=1.0)
     assert sea.thrust_to_weight == pytest.approx(1.69, abs=0.005)
+    # Load capacity: the reference's 0.5 + 0.13 kg at a thrust margin of 1.29; at the X-Cell's
+    # usable fraction 0.65 only ~2 N (0.2 kg) per vehicle, cable included.
+    assert sea.load_capacity_n(1.0 / 1.29) / 9.81 == pytest.approx(0.63, abs=0.01)
+    assert P.load_capacity_n(THRUST_USABLE_FRACTION) == pytest.approx(2.01, abs=0.01)
     # Composite inertia: base + rotors, larger than the base alone, axisymmetric in roll/pitch.
     xx, yy, zz = P.inertia_kg_m2
     assert xx == yy and 0.0237 < xx < 0.0241 and 0.0437 < zz < 0.0443
@@ -258,8 +262,10 @@ def test_motor_time_constants_are_visible_in_a_thrust_step() -> None:
 
 def test_commands_saturate_at_full_and_idle_speed() -> None:
     kp = P.kernel()
-    np.testing.assert_array_equal(qk.saturate_command(np.array([-0.5, 0.0, 1.0, 1.7])), [0, 0, 1, 1])
     trim = _trim()
+    below = qk.derivative(trim.state, np.full(4, -0.5), ZERO3, ZERO3, kp)
+    idle = qk.derivative(trim.state, np.zeros(4), ZERO3, ZERO3, kp)
+    np.testing.assert_array_equal(below, idle)
     over = qk.derivative(trim.state, np.full(4, 1.7), ZERO3, ZERO3, kp)
     full = qk.derivative(trim.state, np.ones(4), ZERO3, ZERO3, kp)
     np.testing.assert_array_equal(over, full)
@@ -389,12 +395,18 @@ def test_thrust_saturation_and_tilt_limit_are_honoured() -> None:
     for _ in range(500):
         adapter.update(west, level, 0.002)
     assert abs(adapter.memory[ak.M_LEFT_INTEGRAL]) < 1e-12
-    # In closed loop with the 10 N load and a 3 m/s climb demand: commands stay in [0, 1],
-    # the climb is what the thrust margin allows, and the vehicle stays level.
-    t, states, adapter = _fly(lambda _t: np.array([0.0, 0.0, 3.0, 0.0]), 2.0, load_enu=(0.0, 0.0, -LOAD_N))
+    # In closed loop with the 10 N load and a 3 m/s climb demand: full thrust, and the climb
+    # levels off where the axial thrust loss and the frame drag leave only weight plus load:
+    # T_max (1 - v / 25) = W + L + 1/2 rho C_D A_z v^2.
+    t, states, adapter = _fly(lambda _t: np.array([0.0, 0.0, 3.0, 0.0]), 6.0, load_enu=(0.0, 0.0, -LOAD_N))
     vz = _world_velocity(states)[:, 2]
-    margin_accel = (P.max_thrust_n - P.mass_kg * P.gravity_m_s2 - LOAD_N) / P.mass_kg
-    assert 0.0 < vz[-1] < margin_accel * t[-1]
+    drag = 0.5 * P.air_density_kg_m3 * P.body_drag_coefficient * P.body_area_z_m2
+    spare = P.max_thrust_n - P.mass_kg * P.gravity_m_s2 - LOAD_N
+    terminal = max(np.roots([drag, P.max_thrust_n / P.axial_thrust_loss_speed_m_s, -spare]))
+    print(f"saturated climb: {vz[-1]:.3f} m/s (terminal {terminal:.3f} m/s)")
+    assert adapter.last_command.saturated
+    assert adapter.last_command.collective_thrust_n == pytest.approx(P.max_thrust_n, rel=1e-12)
+    assert vz.max() < terminal and vz[-1] == pytest.approx(terminal, rel=0.02)
     tilt = [math.acos(quat_to_rotmat(s[qk.I_QUAT : qk.I_QUAT + 4])[2, 2]) for s in states]
     assert max(tilt) < 1e-6
 

@@ -13,8 +13,8 @@ State vector (STATE_SIZE floats):
   I_QUAT        (4) attitude quaternion body -> NED, scalar first [-]
   I_RATES       (3) p, q, r: body rates [rad/s]
   I_ROTOR_SPEED (4) rotor speeds w_0..w_3, magnitudes [rad/s]
-Command vector (CMD_SIZE = 4): normalised motor commands u_0..u_3 in [0, 1] (saturated there);
-each asks for the rotor speed idle + u (max - idle), reached with the first-order motor lag.
+Command vector (CMD_SIZE = 4): normalised motor commands u_0..u_3, saturated at [0, 1]; each
+asks for the rotor speed idle + u (max - idle), reached with the first-order motor lag.
 """
 
 from __future__ import annotations
@@ -64,15 +64,6 @@ _YAW_SIGN_FRD = np.array(ROTOR_TURNING_DIRECTION)
 @njit(cache=True)
 def _clip(x: float, lo: float, hi: float) -> float:
     return min(max(x, lo), hi)
-
-
-@njit(cache=True)
-def saturate_command(cmd: np.ndarray) -> np.ndarray:
-    """Motor commands (4,) saturated at [0, 1]."""
-    out = np.empty(CMD_SIZE)
-    for i in range(CMD_SIZE):
-        out[i] = _clip(cmd[i], 0.0, 1.0)
-    return out
 
 
 @njit(cache=True)
@@ -278,10 +269,17 @@ def rk4_step(
 @njit(cache=True)
 def joint_position_ned(state: np.ndarray, p: QuadrotorKernel) -> np.ndarray:
     """Position (3,) of the cable joint, joint_offset_m below the c.g. on the body z axis, NED [m]."""
+    return joint_position_at_ned(state, p.joint_offset_m)
+
+
+@njit(cache=True)
+def joint_position_at_ned(state: np.ndarray, joint_offset_m: float) -> np.ndarray:
+    """Position (3,) [m, NED] of a point ``joint_offset_m`` [m] below the c.g. on the body z axis
+    (the testbed's observation passes the offset alone, as for the X-Cell)."""
     R = quat_to_rotmat(state[I_QUAT : I_QUAT + 4])
     out = np.empty(3)
     for k in range(3):
-        out[k] = state[I_POS + k] + R[k, 2] * p.joint_offset_m
+        out[k] = state[I_POS + k] + R[k, 2] * joint_offset_m
     return out
 
 
@@ -297,10 +295,3 @@ def joint_velocity_ned(state: np.ndarray, p: QuadrotorKernel) -> np.ndarray:
     for k in range(3):
         out[k] = R[k, 0] * vb0 + R[k, 1] * vb1 + R[k, 2] * vb2
     return out
-
-
-@njit(cache=True)
-def motor_steady_state(state: np.ndarray, cmd: np.ndarray, p: QuadrotorKernel) -> None:
-    """Set the rotor speeds of state (in place) to the steady state of commands cmd (4,)."""
-    for i in range(ROTOR_COUNT):
-        state[I_ROTOR_SPEED + i] = rotor_speed_demand(cmd[i], p)

@@ -229,6 +229,11 @@ class QuadrotorParams:
         """Full static thrust over the vehicle's weight [-]."""
         return self.max_thrust_n / (self.mass_kg * self.gravity_m_s2)
 
+    def load_capacity_n(self, thrust_usable_fraction: float) -> float:
+        """Largest vertical load at the joint [N] a hover holds with at most
+        ``thrust_usable_fraction`` of max_thrust_n in use."""
+        return max(thrust_usable_fraction * self.max_thrust_n - self.mass_kg * self.gravity_m_s2, 0.0)
+
     def kernel(self) -> QuadrotorKernel:
         """Float-only NamedTuple for the numba kernel (booleans as 0.0/1.0)."""
         values = asdict(self)
