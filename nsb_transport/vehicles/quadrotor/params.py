@@ -86,8 +86,8 @@ class QuadrotorParams:
     v_axial the hub's air velocity along the rotor axis (Gazebo's "at 25 m/s the rotor will not
     produce any force anymore", for climb and descent alike).
     Body drag [here] (the model has none): quadratic flat-plate drag of the frame,
-    -1/2 rho C_D A_k v_k |v| per body axis, body_drag_coefficient 1.17 (square flat plate
-    normal to the flow, Hoerner, Fluid-Dynamic Drag, 1965, ch. 3) on the faces of the SDF's
+    -1/2 rho C_D A_k v_k |v| per body axis, body_drag_coefficient 1.17 (flat plate normal to
+    the flow, Hoerner, Fluid-Dynamic Drag, 1965, ch. 3) on the faces of the SDF's
     0.354 x 0.354 x 0.05 m collision box: body_area_x_m2 = body_area_y_m2 0.0177 (side face),
     body_area_z_m2 0.1253 (top face). No download of the rotor wake on the frame.
     air_density_kg_m3 1.151, gravity_m_s2 9.7917: the seed paper's Table I, as the X-Cell (the
