@@ -378,3 +378,57 @@ def test_two_vehicles_damp_the_payload_swing_that_the_printed_payload_task_pumps
     assert undamped[late].max() > 2.0 * undamped[early].max()  # growing
     assert undamped[late].max() > 1.0
     assert damped[t_damped > 55.0].max() < 0.25
+
+
+def test_traversal_time_follows_the_turn_limit():
+    """The flying time the run's time bound is built from: L / nu*_max on a line, L / sqrt(a r)
+    on a circle tighter than nu*_max^2 / a, and on the sweep's figure-eight more than L / nu*_max
+    by what its slow lobes cost."""
+    from nsb_transport.control.objectives import traversal_time_s
+    from nsb_transport.paths import circle_path
+
+    line = LinePath(np.array([0.0, 0.0, 10.0]), np.array([100.0, 0.0, 10.0]))
+    assert traversal_time_s(line, 2.5, 0.3) == pytest.approx(40.0, rel=1e-9)
+    circle = circle_path(np.array([0.0, 0.0, 10.0]), 10.0)
+    assert traversal_time_s(circle, 2.5, 0.3) == pytest.approx(circle.length_m / math.sqrt(3.0), rel=1e-3)
+    assert traversal_time_s(circle, 2.5, 0.0) == pytest.approx(circle.length_m / 2.5, rel=1e-9)
+    eight = figure_eight_path(28.0, 10.0)
+    slow = traversal_time_s(eight, 2.5, 0.3)
+    assert 1.1 * eight.length_m / 2.5 < slow < eight.length_m / math.sqrt(0.3 * 28.0 * 0.119)
+
+
+def test_end_of_path_time_bound_leaves_room_for_the_slow_turns(tmp_path):
+    """The sweep's tight figure-eight at 2.5 m/s: flown with the turn limit it takes longer than
+    L / nu*_max x 1.5 + 30 s, the old bound that stopped such runs before their end."""
+    from nsb_transport.control.objectives import traversal_time_s
+
+    bounds = {}
+    for accel in (0.3, 0.0):
+        scenario_path = tmp_path / f"eight_{accel}.yaml"
+        scenario_path.write_text(
+            "name: eight\nvehicles: {count: 4}\n"
+            "path: {type: figure_eight, r: 28.0, base_height: 10.0, nu_max: 2.5}\n"
+            f"controller: {{turn_acceleration_max_m_s2: {accel}}}\n"
+        )
+        scenario = load_scenario(scenario_path)
+        bounds[accel] = scenario.duration_s
+        flying_s = traversal_time_s(scenario.path, 2.5, accel)
+        assert scenario.duration_s == pytest.approx(flying_s * 1.5 + 30.0)
+    length_m = figure_eight_path(28.0, 10.0).length_m
+    assert bounds[0.0] == pytest.approx(length_m / 2.5 * 1.5 + 30.0)
+    assert bounds[0.3] > 1.08 * bounds[0.0]
+
+
+def test_swing_damping_acts_only_where_the_payload_can_swing_about_a_line():
+    """Two vehicles, or more on one line, leave the payload a pendulum; a polygon holds it."""
+    line = _line()
+    gains = {}
+    for name, formation in (
+        ("pair", Formation.regular_polygon(2, 4.0)),
+        ("row", Formation(np.array([[-5.25, 0.0], [-1.75, 0.0], [1.75, 0.0], [5.25, 0.0]]))),
+        ("square", Formation.regular_polygon(4, 4.0)),
+        ("triangle", Formation.regular_polygon(3, 4.0)),
+    ):
+        n = formation.n_vehicles
+        gains[name] = NsbController(PARAMS, n, line, formation, LoadShares.even(n)).swing_damping_gain_1_s
+    assert gains == {"pair": 1.0, "row": 1.0, "square": 0.0, "triangle": 0.0}

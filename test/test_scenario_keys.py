@@ -262,10 +262,16 @@ PROBES: dict[str, Callable[[Scenario], np.ndarray]] = {
     "testbed": loop_probe,
 }
 """The probe of each override section; PROBE_OF names the keys that another probe shows."""
+LINE_FORMATION = {  # the swing damping acts on formations on one line only
+    "formation": {"offsets": [[-5.25, 0.0], [-1.75, 0.0], [1.75, 0.0], [5.25, 0.0]]},
+    "cable": {"length": 9.0},
+}
 CONTEXT = {
     # Keys that act only together with another setting: both runs of the case get it.
     "controller.force_gain_1_n": {"controller": {"load_law": "paper"}},
     "controller.share_loop_gain_1_s": {"controller": {"share_loop_bounce_fraction": 0.0}},
+    "controller.swing_damping_gain_1_s": LINE_FORMATION,
+    "controller.swing_washout_s": LINE_FORMATION,
     "controller.turn_lookahead_m": {  # a bend ahead of where the probe flies, the limit acting
         "controller": {"turn_acceleration_max_m_s2": 0.05},
         "path": Replace(

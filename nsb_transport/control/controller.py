@@ -115,6 +115,11 @@ def kernel_constants(params: ControllerParams, tracker: ClosestPointTracker) -> 
     return k
 
 
+COLLINEAR_SPAN_RATIO = 0.05
+"""A formation whose narrowest extent is below this fraction of its widest is a line: its payload
+has a pendulum mode about it, which ``ControllerParams.swing_damping_gain_1_s`` damps."""
+
+
 class NsbController:
     """v_c = v_c^(1) + (I - J_1^+ J_1) v_c^(2) (13) with task 1 the inter-vehicle distances (15) and
     task 2 formation + payload path + headings (14), saturated (``speed_limit_m_s``).
@@ -173,6 +178,12 @@ class NsbController:
             bounce_rad_s = float(np.sqrt(stiffness.sum() / load_mass_kg))
             raised = max(params.share_loop_gain_1_s, params.share_loop_bounce_fraction * bounce_rad_s)
             self.share_loop_gain_1_s = min(params.share_loop_gain_max_1_s, raised)
+        # The payload swings as a pendulum about the joints' line only where they lie on one line
+        # (two vehicles); elsewhere the damping would only drag the fleet toward a trailing payload.
+        start = formation.offsets_m(0.0)
+        spans = np.linalg.svd(start - start.mean(axis=0), compute_uv=False)
+        collinear = spans[-1] <= COLLINEAR_SPAN_RATIO * spans[0]
+        self.swing_damping_gain_1_s = params.swing_damping_gain_1_s if collinear else 0.0
         if formation.constant:
             offsets = formation.offsets_m(0.0)
             closest = np.min(np.linalg.norm(offsets[self._pairs[:, 0]] - offsets[self._pairs[:, 1]], axis=1))
@@ -189,6 +200,7 @@ class NsbController:
         self.kernel = kernel
         if kernel:
             self._k = kernel_constants(params, self._tracker)
+            self._k[ck.K_SWING_DAMPING] = self.swing_damping_gain_1_s
             arrays = path.arrays()
             # A path kind the kernel cannot evaluate is tracked and evaluated in Python; the
             # kernel then only reads its length and closedness.
@@ -488,7 +500,7 @@ class NsbController:
             objectives.path_velocity(speed, heading_ref, climb_ref)
             + self._path_gain * np.tanh(self._path_gain_2 * (reference - payload))
             + p.swing_rate_gain * h_rate
-            - p.swing_damping_gain_1_s * swing
+            - self.swing_damping_gain_1_s * swing
         )
 
         # Formation (IV-B) with flex (11) and load distribution (7). The desired relative

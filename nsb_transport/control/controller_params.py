@@ -51,9 +51,12 @@ class ControllerParams:
     c of ``swing_rate_gain``, no s^2 term, unstable for every K and c: issue 9's two-vehicle
     runs swung with a growing 5.5 s period, 2.8 m after 80 s on 7.4 m cables. Moving the mean
     toward the payload's side adds g s^2, stable for g (1 + D) > K (D = 0 here): g = 1 is twice
-    K_l,1 K_l,2 = 0.5 1/s. Three or more vehicles hold the payload in place, so h_xy barely moves
-    and the term barely acts. The low-pass (``swing_washout_s``) keeps the steady trail of the
-    payload in wind or drag out of it."""
+    K_l,1 K_l,2 = 0.5 1/s. It acts only for formations on one line (two vehicles;
+    ``controller.COLLINEAR_SPAN_RATIO``): three or more vehicles off a line hold the payload in
+    place, and there the term only pulled the fleet back toward its payload as it trailed through
+    the turns (five vehicles on a figure-eight took 236 s instead of 167 s, path RMS 1.19 m). The
+    low-pass (``swing_washout_s``) keeps the steady trail of the payload in wind or drag out of
+    it."""
     swing_washout_s: float = 8.0
     """Time constant [s] of the low-pass taken from h_xy in ``swing_damping_gain_1_s``: the
     steady part is removed, the pendulum's (3.5-6.3 s periods for 3-10 m cables) passes with

@@ -248,6 +248,24 @@ def turn_speed_limit(
     return float(np.min(np.sqrt(accel_m_s2 * (1.0 / curvature[bends] + braking_m))))
 
 
+def traversal_time_s(path: object, speed_max_m_s: float, turn_acceleration_max_m_s2: float) -> float:
+    """Time [s] to fly ``path`` (a ``Path``) at nu*_max [m/s] slowed in its turns to
+    sqrt(a / kappa) (``ControllerParams.turn_acceleration_max_m_s2``; 0: no slow-down), kappa the
+    horizontal curvature on a 0.25 m grid: the integral of ds / nu*(s). Braking before the turns
+    and the path error's slow-down of (8) are left to the margins of the run's time bound."""
+    length_m = float(path.length_m)  # type: ignore[attr-defined]
+    if turn_acceleration_max_m_s2 <= 0.0 or length_m <= 0.0:
+        return length_m / speed_max_m_s
+    arcs = np.linspace(0.0, length_m, max(3, int(length_m / 0.25) + 1))
+    _, tangents = path.position_and_tangent(arcs)  # type: ignore[attr-defined]
+    heading = np.unwrap(np.arctan2(tangents[:, 1], tangents[:, 0]))
+    curvature = np.abs(np.gradient(heading, arcs)) * np.hypot(tangents[:, 0], tangents[:, 1])
+    with np.errstate(divide="ignore"):
+        speed = np.minimum(speed_max_m_s, np.sqrt(turn_acceleration_max_m_s2 / curvature))
+    pace = 1.0 / speed
+    return float(np.sum(0.5 * (pace[1:] + pace[:-1]) * np.diff(arcs)))
+
+
 def path_angles(tangent: np.ndarray) -> tuple[float, float]:
     """(psi*, theta*) [rad] of Section IV-C from the unit tangent d xi*/ds (3,)."""
     # Paper-notes: "d xi*/d y*" etc. in the definitions of psi*, theta* mean dy*/ds, dx*/ds, dz*/ds.

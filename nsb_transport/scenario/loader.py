@@ -29,7 +29,7 @@ from nsb_transport import frames
 from nsb_transport.cables.cable import hanging_equilibrium
 from nsb_transport.cables.cable_params import AirGroundParams, CableParams, CableSystemParams, PayloadParams
 from nsb_transport.control.controller_params import ControllerParams
-from nsb_transport.control.objectives import Formation, LoadShares
+from nsb_transport.control.objectives import Formation, LoadShares, traversal_time_s
 from nsb_transport.control.xcell_adaptation import XCellAdaptationParams
 from nsb_transport.paths.paths import HelixPath, LinePath, Path, circle_path, figure_eight_path, waypoint_path
 from nsb_transport.scenario.limits import (
@@ -987,7 +987,7 @@ def _wind(value: Any) -> tuple[Any, tuple[float, ...]]:
     return (parts[0] if len(parts) == 1 else WindSum(tuple(parts))), tuple(sorted(onsets))
 
 
-def _duration(value: Any, path: Path, path_type: str, nu_max: float) -> tuple[float, bool]:
+def _duration(value: Any, path: Path, path_type: str, controller: ControllerParams) -> tuple[float, bool]:
     if value is None:
         if path.closed or path_type == "hover":
             raise _InvalidError("duration", f"missing required key (a {path_type} path has no end to run to)")
@@ -997,7 +997,10 @@ def _duration(value: Any, path: Path, path_type: str, nu_max: float) -> tuple[fl
             raise _InvalidError(
                 "duration", f"end_of_path needs a path with an end; {path_type} has none, give seconds"
             )
-        duration_s = path.length_m / nu_max * END_OF_PATH_TIME_FACTOR + END_OF_PATH_MARGIN_S
+        nu_max = controller.speed_max_m_s
+        # At nu*_max, slowed in the turns (controller.turn_acceleration_max_m_s2).
+        flying_s = traversal_time_s(path, nu_max, controller.turn_acceleration_max_m_s2)
+        duration_s = flying_s * END_OF_PATH_TIME_FACTOR + END_OF_PATH_MARGIN_S
         if duration_s > MAX_DURATION_S:
             raise _InvalidError(
                 "duration",
@@ -1335,7 +1338,7 @@ def _load(file_path: FilePath) -> Scenario:
     _check_thrust(heli, cable, payload, env, rho_timed, n)
     cables = CableSystemParams(cable, payload, env)
     _check_costs(cables, testbed, lidar, controller, path, n)
-    duration_s, ends_at_path_end = _duration(top.get("duration"), path, path_type, controller.speed_max_m_s)
+    duration_s, ends_at_path_end = _duration(top.get("duration"), path, path_type, controller)
     _check_memory(run_memory_bytes(duration_s, n, cable, lidar, rates, record))
     _check_setup(heli, cables, testbed, vehicle_pos, vehicle_yaw, start_key)
 

@@ -289,8 +289,13 @@ def _path(spec: dict[str, Distribution], scenario: dict, rng: np.random.Generato
     elif kind == "circle":
         radius = length / (2.0 * math.pi)  # one lap of the drawn length
         path = {"type": kind, "center": start, "radius": radius, "start_angle": float(v["heading"])}
-        # A circle has no end: it runs as long as end_of_path allows an open path of its length.
-        duration = length / nu * END_OF_PATH_TIME_FACTOR + END_OF_PATH_MARGIN_S
+        # A circle has no end: it runs as long as end_of_path allows an open path of its length,
+        # at the speed the turn limit leaves on it (objectives.traversal_time_s).
+        turn_accel = (scenario.get("controller") or {}).get(
+            "turn_acceleration_max_m_s2", ControllerParams().turn_acceleration_max_m_s2
+        )
+        speed = min(nu, math.sqrt(turn_accel * radius)) if turn_accel > 0.0 else nu
+        duration = length / speed * END_OF_PATH_TIME_FACTOR + END_OF_PATH_MARGIN_S
         params["path.radius"] = radius
     elif kind == "helix":
         radius, climb = float(v["radius"]), float(v["climb"])
