@@ -228,17 +228,11 @@ def test_five_vehicles_hold_their_shares_where_the_printed_law_limit_cycles():
     assert printed.max() > 2.0  # issue 9: ~7 N peak to peak at ~1.7 Hz
 
 
-@pytest.mark.parametrize("kernel", [True, False])
-def test_a_formation_wider_than_d_min_does_not_see_itself_as_an_obstacle(kernel):
-    """Eight vehicles on a 5 m polygon (13 m across, D_min 7 m): every LiDAR sees teammates in
-    [D_min, D_max]. Without the teammate filter they push each other and the path aside."""
-    n = 8
-    formation = Formation.regular_polygon(n, 5.0)
-    start = np.column_stack((formation.offsets_m(0.0), np.full(n, 20.0)))
-    cables = CableSystemParams(cable=CableParams(length_m=9.0))
-    testbed = Testbed.hovering(start, cables=cables, lidar=LidarParams())
+def _hover_scan_inputs(testbed: Testbed) -> tuple:
+    """``NsbController.update`` arguments at t = 0 for the hovering ``testbed``, with its scans."""
+    n = len(testbed.position_enu())
     scans = [(s.range_m, s.azimuth_rad, s.elevation_rad) for s in testbed.scan()]
-    inputs = (
+    return (
         0.0,
         testbed.position_enu(),
         np.zeros((n, 3)),
@@ -248,6 +242,18 @@ def test_a_formation_wider_than_d_min_does_not_see_itself_as_an_obstacle(kernel)
         testbed.cable_force_norm_n(),
         scans,
     )
+
+
+@pytest.mark.parametrize("kernel", [True, False])
+def test_a_formation_wider_than_d_min_does_not_see_itself_as_an_obstacle(kernel):
+    """Eight vehicles on a 5 m polygon (13 m across, D_min 7 m): every LiDAR sees teammates in
+    [D_min, D_max]. Without the teammate filter they push each other and the path aside."""
+    n = 8
+    formation = Formation.regular_polygon(n, 5.0)
+    start = np.column_stack((formation.offsets_m(0.0), np.full(n, 20.0)))
+    cables = CableSystemParams(cable=CableParams(length_m=9.0))
+    testbed = Testbed.hovering(start, cables=cables, lidar=LidarParams())
+    inputs = _hover_scan_inputs(testbed)
     forces = {}
     for radius in (PARAMS.teammate_filter_radius_m, 0.0):
         params = dataclasses.replace(PARAMS, teammate_filter_radius_m=radius)
@@ -275,17 +281,7 @@ def test_a_tower_inside_d_min_pushes_the_vehicle_beside_it_away(kernel):
         world=World((tower,)),
         lidar=LidarParams(),
     )
-    scans = [(s.range_m, s.azimuth_rad, s.elevation_rad) for s in testbed.scan()]
-    inputs = (
-        0.0,
-        testbed.position_enu(),
-        np.zeros((n, 3)),
-        testbed.yaw_enu(),
-        testbed.payload_position_enu(),
-        np.zeros(3),
-        testbed.cable_force_norm_n(),
-        scans,
-    )
+    inputs = _hover_scan_inputs(testbed)
     south = testbed.position_enu()[:, 1] < 0.0
     north_force = {}
     for weight in (1.0, 0.0):
