@@ -36,9 +36,9 @@ from nsb_ros import wire
 from nsb_ros.node_main import run_nodes
 from nsb_ros.realtime import CommandWatchdog
 from nsb_transport.bag.writer import MODE_ROTOR_SPEED
+from nsb_transport.composition import scenario_adapter
 from nsb_transport.control.adaptation import VehicleState
 from nsb_transport.control.xcell_adaptation import XCellAdaptation
-from nsb_transport.runner import scenario_adapter
 from nsb_transport.scenario import load_scenario
 from nsb_transport.vehicles.trim import hover_trim
 

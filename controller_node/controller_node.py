@@ -24,7 +24,7 @@ from nsb_ros import convert as cv
 from nsb_ros import lockstep as ls
 from nsb_ros import wire
 from nsb_ros.node_main import run_nodes
-from nsb_transport.runner import scenario_controller
+from nsb_transport.composition import scenario_controller
 from nsb_transport.scenario import load_scenario
 
 KEEP = 64  # messages kept per topic and vehicle while waiting for a lockstep period

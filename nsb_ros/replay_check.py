@@ -33,7 +33,7 @@ from nsb_transport.bag.reader import (
     decode_scan,
     read_run,
 )
-from nsb_transport.runner import scenario_controller
+from nsb_transport.composition import scenario_controller
 from nsb_transport.scenario import Scenario
 
 # Stamps come from integer nanoseconds: two equal sim times differ by less than this [s].

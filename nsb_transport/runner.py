@@ -17,7 +17,6 @@ Ctrl-C (or SIGTERM) ends the run early: the bag is closed readable and the summa
 from __future__ import annotations
 
 import contextlib
-import copy
 import json
 import math
 import shutil
@@ -31,19 +30,15 @@ from typing import TextIO
 
 import numpy as np
 
-from nsb_transport import frames
 from nsb_transport.analysis.metrics import RunMetrics
 from nsb_transport.bag.writer import MODE_ROTOR_SPEED, RunBagWriter
-from nsb_transport.cables.load_stiffness import load_stiffness
-from nsb_transport.control import NsbController
+from nsb_transport.composition import build_loop, run_metrics, warm_up
 from nsb_transport.control.controller import ControllerStatus
-from nsb_transport.control.xcell_adaptation import XCellAdaptation
 from nsb_transport.scenario import Scenario
 from nsb_transport.sensors.lidar import LidarScan
 from nsb_transport.sim.closed_loop import ClosedLoop, LoopTick
 from nsb_transport.sim.testbed import SimulationDivergedError, Testbed
 from nsb_transport.vehicles import xcell60_kernel as xk
-from nsb_transport.vehicles.trim import hover_trim
 
 PATH_MARKER_POINTS = 600  # samples of the desired path drawn in /markers
 PATH_SUMMARY_POINTS = 2000  # samples of the desired path kept in summary.json for the figures
@@ -92,22 +87,6 @@ class RatedSample:
         return False
 
 
-def run_metrics(scenario: Scenario) -> RunMetrics:
-    """The metrics accumulator of a run of ``scenario`` (embedded or as a node graph)."""
-    return RunMetrics(
-        n_vehicles=len(scenario.vehicle_pos_enu),
-        distance_min_m=scenario.controller.distance_min_m,
-        world=scenario.world,
-        vehicle_radius_m=scenario.lidar.vehicle_radius_m,
-        payload_edge_m=scenario.cables.payload.edge_m,
-        wind_onset_s=scenario.wind_onsets_s,
-        transitions_s=scenario.transitions_s,
-        path=scenario.path,
-        command_speed_limit_m_s=scenario.controller.speed_limit_m_s,
-        obstacle_names=scenario.obstacle_names,
-    )
-
-
 def run_summary(
     metrics: RunMetrics,
     scenario: Scenario,
@@ -148,51 +127,6 @@ def run_summary(
         "markers": scenario.record.markers_hz,
     }
     return summary
-
-
-def build_loop(scenario: Scenario) -> ClosedLoop:
-    """Testbed at hover trim with the payload hanging, controller and adapters for a scenario."""
-    testbed = Testbed.hovering(
-        scenario.vehicle_pos_enu,
-        scenario.vehicle_yaw_enu_rad,
-        heli=scenario.heli,
-        cables=scenario.cables,
-        world=scenario.world,
-        lidar=scenario.lidar,
-        wind=scenario.wind,
-        params=scenario.testbed,
-    )
-    adapters = [scenario_adapter(scenario, i, testbed.cable_force_enu[i]) for i in range(testbed.n_vehicles)]
-    return ClosedLoop(testbed, adapters, controller=scenario_controller(scenario), rates=scenario.rates)
-
-
-def scenario_controller(scenario: Scenario) -> NsbController:
-    """The NSB controller of ``scenario`` (embedded, in the controller node, in replay checks),
-    its load stiffness S_i of (7) from the cables under the start positions and the mass they
-    hold (the payload and a third of each cable, as a spring's own mass counts in its mode)."""
-    cables = scenario.cables
-    n = len(scenario.vehicle_pos_enu)
-    cable_mass_kg = cables.cable.n_masses * cables.cable.link_mass_kg
-    return NsbController(
-        scenario.controller,
-        n,
-        scenario.path,
-        scenario.formation,
-        scenario.load_shares,
-        load_stiffness_n_m=load_stiffness(scenario.vehicle_pos_enu, cables.cable, cables.payload, cables.env),
-        load_mass_kg=cables.payload.mass_kg + n * cable_mass_kg / 3.0,
-    )
-
-
-def scenario_adapter(scenario: Scenario, i: int, cable_force_enu: np.ndarray) -> XCellAdaptation:
-    """The adaptation stage of vehicle ``i`` (from 0) of ``scenario``, its feed-forward the hover
-    trim under its start heading and the cable force ``cable_force_enu`` (3,) [N, ENU]."""
-    trim = hover_trim(
-        scenario.heli,
-        load_force_ned=frames.enu_to_ned(np.asarray(cable_force_enu, dtype=float)),
-        yaw_ned_rad=frames.yaw_enu_to_ned(float(scenario.vehicle_yaw_enu_rad[i])),
-    )
-    return XCellAdaptation(scenario.adaptation, trim=trim, heli=scenario.heli)
 
 
 class Recorder:
@@ -515,23 +449,6 @@ def run_scenario(
 
         figures = plot_run(run_dir)
     return RunResult(run_dir, summary, figures, complete, error)
-
-
-def warm_up(loop: ClosedLoop, metrics: RunMetrics | None = None) -> float:
-    """Compile (or load from numba's cache) the kernels the loop (and ``metrics``) will call,
-    without advancing or recording anything; returns the time it took [s]."""
-    t0 = time.perf_counter()
-    if metrics is not None:
-        metrics.warm_up()
-    tb = loop.testbed
-    memory = np.array([a.memory for a in loop.adapters])
-    constants = np.array([a.constants for a in loop.adapters])
-    tb.step_adapted(loop.v_c.copy(), memory, constants, 0, 1)
-    scans = [(s.range_m, s.azimuth_rad, s.elevation_rad) for s in tb.scan()]
-    if loop.controller is not None:
-        # A throwaway copy: the run's controller keeps its state (filters, tracker, holds).
-        copy.deepcopy(loop.controller).update(*loop.controller_inputs(scans))
-    return time.perf_counter() - t0
 
 
 def json_default(value: object) -> object:

@@ -59,14 +59,13 @@ from nsb_ros.node_main import run_nodes
 from nsb_ros.realtime import LatencyStats
 from nsb_transport.bag import markers as mk
 from nsb_transport.bag.types import default_typestore
+from nsb_transport.composition import build_loop, run_metrics
 from nsb_transport.control.adaptation import vehicle_states
 from nsb_transport.runner import (
     PATH_MARKER_POINTS,
     RatedSample,
-    build_loop,
     json_default,
     reached_path_end,
-    run_metrics,
     run_summary,
 )
 from nsb_transport.scenario import load_scenario
@@ -198,7 +197,7 @@ class SimNode(Node):
     def _warm_up(self) -> float:
         """The embedded runner's warm-up (compiles the kernels; like it, it takes the t = 0
         scans), plus the plain physics step the graph uses."""
-        from nsb_transport.runner import warm_up
+        from nsb_transport.composition import warm_up
 
         return warm_up(self.loop, self.metrics)
 

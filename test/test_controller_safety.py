@@ -12,9 +12,9 @@ import scipy.signal
 
 from nsb_transport.cables.cable_params import CableParams, CableSystemParams, PayloadParams
 from nsb_transport.cables.load_stiffness import load_stiffness
+from nsb_transport.composition import build_loop
 from nsb_transport.control import ControllerParams, Formation, LoadShares, NsbController
 from nsb_transport.paths import LinePath, figure_eight_path
-from nsb_transport.runner import build_loop
 from nsb_transport.scenario import load_scenario
 from nsb_transport.sensors.lidar import LidarParams
 from nsb_transport.sim.testbed import Testbed

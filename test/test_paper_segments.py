@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from nsb_transport.analysis.metrics import RunMetrics
-from nsb_transport.runner import build_loop
+from nsb_transport.composition import build_loop
 from nsb_transport.scenario import load_scenario
 
 LINE_Z_M = 10.0

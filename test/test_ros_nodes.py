@@ -23,7 +23,7 @@ from nsb_ros import convert as cv  # noqa: E402
 from nsb_ros import lockstep as ls  # noqa: E402
 from nsb_ros.wait_set_executor import WaitSetExecutor  # noqa: E402
 from nsb_transport.bag import decode_scan  # noqa: E402
-from nsb_transport.runner import build_loop  # noqa: E402
+from nsb_transport.composition import build_loop  # noqa: E402
 from nsb_transport.scenario import load_scenario  # noqa: E402
 from sim_node.sim_node import SimNode  # noqa: E402
 

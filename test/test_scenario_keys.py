@@ -26,11 +26,12 @@ from mcap_ros2.decoder import DecoderFactory
 
 from nsb_transport.cables.cable import CableState, CableSystem
 from nsb_transport.cables.cable_params import AirGroundParams
+from nsb_transport.composition import build_loop, scenario_adapter, scenario_controller
 from nsb_transport.control.adaptation import VehicleState
 from nsb_transport.control.controller_params import ControllerParams
 from nsb_transport.control.xcell_adaptation import XCellAdaptationParams
 from nsb_transport.frames import euler_to_quat
-from nsb_transport.runner import build_loop, run_scenario, scenario_adapter, scenario_controller
+from nsb_transport.runner import run_scenario
 from nsb_transport.scenario import Scenario, ScenarioError, load_scenario
 from nsb_transport.scenario import loader as ld
 from nsb_transport.sensors.lidar import Lidar, LidarParams

@@ -1211,7 +1211,7 @@ def _check_setup(
     payload's hanging equilibrium under the start joints (taken under the c.g.) and, for a
     helicopter other than the default (whose trims the thrust check covers), the set-up itself:
     ``Testbed.hovering`` iterating the hover trims and the equilibrium, then the trim of each
-    adaptation stage's feed-forward under the final cable force, as ``runner.build_loop`` does
+    adaptation stage's feed-forward under the final cable force, as ``composition.build_loop`` does
     (~0.2 s, and ~1 s to load the kernels in a new process; only the runner's own sequence is
     exact: such a trim can fail by 1e-8 at the force of the next iterate)."""
     joints = vehicle_pos - np.array([0.0, 0.0, heli.joint_offset_m])
