@@ -82,6 +82,18 @@ def test_lockstep_launch_records_every_topic_and_equals_the_embedded_runner(tmp_
     )
 
 
+def _recovered_episodes(kinds: list[str]) -> bool:
+    """Fallback events that are whole episodes, each a timeout that recovered: timeout then
+    resumed, or, for a node starved past the hold as well, timeout, hover, resumed."""
+    k = 0
+    while k < len(kinds):
+        episode = kinds[k : k + 3] if kinds[k + 1 : k + 2] == ["hover"] else kinds[k : k + 2]
+        if episode not in (["servo_timeout", "servo_resumed"], ["servo_timeout", "hover", "servo_resumed"]):
+            return False
+        k += len(episode)
+    return True
+
+
 def test_killed_adaptation_node_in_real_time_falls_back_and_the_run_ends_cleanly(tmp_path):
     run_dir = tmp_path / "rt"
     # A 0.3 s command timeout: the killed node is caught at once, while the live ones, late at
@@ -114,11 +126,10 @@ def test_killed_adaptation_node_in_real_time_falls_back_and_the_run_ends_cleanly
     killed = [e for e in events if e["vehicle"] == 2]
     kinds = [e["event"] for e in killed]
     assert kinds[-2:] == ["servo_timeout", "hover"]
-    assert kinds[:-2] == ["servo_timeout", "servo_resumed"] * (len(kinds[:-2]) // 2)
+    assert _recovered_episodes(kinds[:-2])
     killed = killed[-2:]
     for vehicle in (1, 3, 4):
-        kinds = [e["event"] for e in events if e["vehicle"] == vehicle]
-        assert kinds == ["servo_timeout", "servo_resumed"] * (len(kinds) // 2)
+        assert _recovered_episodes([e["event"] for e in events if e["vehicle"] == vehicle])
     # Engaged at the first period whose newest answered state was older than the timeout.
     assert timeout_s < killed[0]["silent_s"] < timeout_s + 0.0021  # within one 2 ms period
     assert summary["graph"]["state_to_servo_latency_ms"]["count"] > 0
