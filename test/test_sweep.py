@@ -465,3 +465,23 @@ def test_obstacles_facing_each_other_across_the_path_go_to_one_side(tmp_path):
         assert all(len(s) == 1 for s in by_station.values())
         mixed += len({next(iter(s)) for s in by_station.values()}) > 1
     assert mixed > 0  # stations 80 m apart keep their own sides
+
+
+@pytest.mark.parametrize(
+    ("content", "problem"),
+    [
+        (b"base: {vehicles: {count: 2}}\nname: caf\xe9\n", "line 2: not UTF-8 text"),
+        (b"base: {vehicles: {count: 2}}\n\0", "NUL byte"),
+        (b"a: " + b"[" * 40 + b"]" * 40 + b"\n", "YAML beyond a limit"),
+        (b"base: {vehicles: {count: 2}}\n# " + b"x" * 300_000 + b"\n", "larger than"),
+    ],
+)
+def test_hostile_family_files_give_one_line_and_exit_2(tmp_path, capsys, content, problem):
+    """Family files are read as scenario files are (issue 13): binary, deep or huge input is
+    one clear line, not a traceback."""
+    path = tmp_path / "fam.yaml"
+    path.write_bytes(content)
+    assert cli.main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and problem in err and "fam.yaml" in err
+    assert not (tmp_path / "out").exists()

@@ -352,6 +352,25 @@ def _read_yaml(path: FilePath) -> Any:
         raise _InvalidError("", f"{where}{kind}: {' '.join(str(detail).split())}", line) from None
 
 
+class YamlFileError(ValueError):
+    """A file that is not one readable YAML document within the limits (``read_yaml``)."""
+
+    def __init__(self, problem: str, line: int | None = None) -> None:
+        super().__init__(problem)
+        self.problem = problem
+        self.line = line
+
+
+def read_yaml(path: str | FilePath) -> Any:
+    """The YAML document in ``path``, read as scenario files are: a regular UTF-8 file within
+    MAX_FILE_BYTES, within the depth and node limits, duplicate keys refused. Other YAML inputs
+    of the project (sweep families) use it; raises ``YamlFileError`` naming the problem."""
+    try:
+        return _read_yaml(FilePath(path))
+    except _InvalidError as error:
+        raise YamlFileError(error.problem, error.line) from None
+
+
 # --------------------------------------------------------------------------- value checks
 
 

@@ -15,13 +15,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from nsb_transport.cables.cable_params import AirGroundParams
 from nsb_transport.control.controller_params import ControllerParams
 from nsb_transport.control.xcell_adaptation import XCellAdaptationParams
 from nsb_transport.scenario import ScenarioError, load_scenario
-from nsb_transport.scenario.loader import PATH_KEYS, TOP_LEVEL_KEYS, StrictYamlLoader
+from nsb_transport.scenario.loader import PATH_KEYS, TOP_LEVEL_KEYS, YamlFileError, read_yaml
 from nsb_transport.sensors.lidar import LidarParams
 from nsb_transport.sim.testbed import TestbedParams
 from nsb_transport.sweep.distributions import (
@@ -148,17 +146,11 @@ def load_family(path: str | Path) -> Family:
     file_path = Path(path)
     source = file_path.name
     try:
-        raw = yaml.load(
-            file_path.read_text(encoding="utf-8"), Loader=StrictYamlLoader
-        )  # duplicate keys rejected, as in scenario files
-    except FileNotFoundError:
-        raise FamilyError(source, "", f"file not found: {file_path}") from None
-    except OSError as exc:
-        raise FamilyError(source, "", f"cannot read the file: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
-        raise FamilyError(source, "", f"{where}YAML syntax error: {getattr(exc, 'problem', exc)}") from None
+        raw = read_yaml(
+            file_path
+        )  # as scenario files: size, UTF-8, depth and alias limits, no duplicate keys
+    except YamlFileError as exc:
+        raise FamilyError(source, "", exc.problem) from None
     if not isinstance(raw, dict):
         raise FamilyError(source, "", f"must be a mapping with a 'base', got {raw!r}")
     raw = dict(raw)
