@@ -30,13 +30,17 @@ import math
 import numpy as np
 from numba import njit
 
-from nsb_transport.frames import quat_to_rotmat
+from nsb_transport.vehicles.rigid_body_kernel import (
+    I_POS,
+    I_QUAT,
+    I_RATES,
+    I_VEL,
+    joint_position_at_ned,
+    joint_velocity_at_ned,
+    normalise_quaternion,
+)
 from nsb_transport.vehicles.xcell60_params import XCellKernel
 
-I_POS = 0
-I_VEL = 3
-I_QUAT = 6
-I_RATES = 10
 I_A1 = 13
 I_B1 = 14
 I_OMEGA = 15
@@ -581,9 +585,7 @@ def rk4_step(
     new = np.empty(n)
     for i in range(n):
         new[i] = state[i] + dt / 6.0 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
-    qn = math.sqrt(new[I_QUAT] ** 2 + new[I_QUAT + 1] ** 2 + new[I_QUAT + 2] ** 2 + new[I_QUAT + 3] ** 2)
-    for i in range(4):
-        new[I_QUAT + i] /= qn
+    normalise_quaternion(new)
     return new
 
 
@@ -594,27 +596,9 @@ def joint_position_ned(state: np.ndarray, p: XCellKernel) -> np.ndarray:
 
 
 @njit(cache=True)
-def joint_position_at_ned(state: np.ndarray, joint_offset_m: float) -> np.ndarray:
-    """Position (3,) [m, NED] of a point ``joint_offset_m`` [m] below the c.g. on the body z axis."""
-    R = quat_to_rotmat(state[I_QUAT : I_QUAT + 4])
-    out = np.empty(3)
-    for k in range(3):
-        out[k] = state[I_POS + k] + R[k, 2] * joint_offset_m
-    return out
-
-
-@njit(cache=True)
 def joint_velocity_ned(state: np.ndarray, p: XCellKernel) -> np.ndarray:
     """Velocity (3,) of the spherical joint, NED [m/s]: R (v + omega x [0, 0, l_l])."""
-    R = quat_to_rotmat(state[I_QUAT : I_QUAT + 4])
-    l_l = p.joint_offset_m
-    vb0 = state[I_VEL] + state[I_RATES + 1] * l_l
-    vb1 = state[I_VEL + 1] - state[I_RATES] * l_l
-    vb2 = state[I_VEL + 2]
-    out = np.empty(3)
-    for k in range(3):
-        out[k] = R[k, 0] * vb0 + R[k, 1] * vb1 + R[k, 2] * vb2
-    return out
+    return joint_velocity_at_ned(state, p.joint_offset_m)
 
 
 @njit(cache=True)
