@@ -66,9 +66,12 @@ class ControllerStatus:
     """(n,) bool: vehicles whose formation offset (11) modified."""
 
 
-def kernel_constants(params: ControllerParams, tracker: ClosestPointTracker) -> np.ndarray:
-    """The constants array of ``controller_kernel`` (CONSTANTS_SIZE,) from the parameters and the
-    closest-point tracker's settings (units as in ControllerParams)."""
+def kernel_constants(
+    params: ControllerParams, tracker: ClosestPointTracker, swing_damping_gain_1_s: float
+) -> np.ndarray:
+    """The constants array of ``controller_kernel`` (CONSTANTS_SIZE,) from the parameters, the
+    closest-point tracker's settings and the swing damping in use (``NsbController``: 0 off a
+    line) (units as in ControllerParams)."""
     p = params
     k = np.zeros(ck.CONSTANTS_SIZE)
     k[ck.K_SPEED_MAX] = p.speed_max_m_s
@@ -110,7 +113,7 @@ def kernel_constants(params: ControllerParams, tracker: ClosestPointTracker) -> 
     k[ck.K_NEAR_WEIGHT] = p.near_return_weight
     k[ck.K_TURN_ACCELERATION] = p.turn_acceleration_max_m_s2
     k[ck.K_TURN_LOOKAHEAD] = p.turn_lookahead_m
-    k[ck.K_SWING_DAMPING] = p.swing_damping_gain_1_s
+    k[ck.K_SWING_DAMPING] = swing_damping_gain_1_s
     k[ck.K_SWING_WASHOUT] = p.swing_washout_s
     return k
 
@@ -199,8 +202,7 @@ class NsbController:
         self._tracker = ClosestPointTracker(path, params.tracker_window_m, params.tracker_step_m)
         self.kernel = kernel
         if kernel:
-            self._k = kernel_constants(params, self._tracker)
-            self._k[ck.K_SWING_DAMPING] = self.swing_damping_gain_1_s
+            self._k = kernel_constants(params, self._tracker, self.swing_damping_gain_1_s)
             arrays = path.arrays()
             # A path kind the kernel cannot evaluate is tracked and evaluated in Python; the
             # kernel then only reads its length and closedness.

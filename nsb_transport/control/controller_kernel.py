@@ -428,7 +428,7 @@ def update(
         h_rate[a] = mean_vel[a] / n - payload_vel[a]
         for i in range(n):
             relative[i, a] = pos[i, a] - mean[a]
-    # Swing damping: h_xy less its low-pass (objectives.swing_low_pass).
+    # Swing damping: h_xy less its low-pass (objectives.SwingLowPass).
     swing = np.zeros(3)
     for a in range(2):
         h = mean[a] - payload[a]

@@ -22,6 +22,8 @@ import numpy as np
 import yaml
 
 from nsb_transport.control.controller_params import ControllerParams
+from nsb_transport.control.objectives import traversal_time_s
+from nsb_transport.paths import circle_path
 from nsb_transport.scenario import Scenario, ScenarioError, load_scenario
 from nsb_transport.scenario.schema import END_OF_PATH_MARGIN_S, END_OF_PATH_TIME_FACTOR
 from nsb_transport.sweep.distributions import Distribution
@@ -289,13 +291,13 @@ def _path(spec: dict[str, Distribution], scenario: dict, rng: np.random.Generato
     elif kind == "circle":
         radius = length / (2.0 * math.pi)  # one lap of the drawn length
         path = {"type": kind, "center": start, "radius": radius, "start_angle": float(v["heading"])}
-        # A circle has no end: it runs as long as end_of_path allows an open path of its length,
-        # at the speed the turn limit leaves on it (objectives.traversal_time_s).
+        # A circle has no end: it runs as long as end_of_path would run an open path of its
+        # length, at the speed the turn limit leaves on it (as the loader's bound).
         turn_accel = (scenario.get("controller") or {}).get(
             "turn_acceleration_max_m_s2", ControllerParams().turn_acceleration_max_m_s2
         )
-        speed = min(nu, math.sqrt(turn_accel * radius)) if turn_accel > 0.0 else nu
-        duration = length / speed * END_OF_PATH_TIME_FACTOR + END_OF_PATH_MARGIN_S
+        flying_s = traversal_time_s(circle_path(np.array(start), radius), nu, turn_accel)
+        duration = flying_s * END_OF_PATH_TIME_FACTOR + END_OF_PATH_MARGIN_S
         params["path.radius"] = radius
     elif kind == "helix":
         radius, climb = float(v["radius"]), float(v["climb"])
