@@ -24,7 +24,7 @@ from nsb_transport.analysis.metrics import (
     failed_checks,
     in_intervals,
     rms,
-    segment_peak_to_peak,
+    segment_band_peak_to_peak,
     steady_mask,
     widen_and_merge,
 )
@@ -620,12 +620,25 @@ def test_band_pass_is_scipys_butterworth_and_the_kernel_its_plain_form():
         band_pass_sections(0.5, 5.0, 9.0)
 
 
-def test_segment_peak_to_peak_is_taken_segment_by_segment():
-    t = np.arange(10.0)
-    values = np.array([0, 1, -1, 0, 0, 0, 5, 4, 6, 0], dtype=float)[:, None]
-    # Segments [1, 2] (1 - -1 = 2) and [6, 8] (6 - 4 = 2); across them it would be 7.
-    np.testing.assert_allclose(segment_peak_to_peak(t, values, np.array([[1.0, 2.0], [6.0, 8.0]])), [2.0])
-    assert np.isnan(segment_peak_to_peak(t, values, np.empty((0, 2)))[0])
+def test_segment_band_peak_to_peak_is_taken_segment_by_segment_on_its_own_samples():
+    rate_hz = 50.0
+    sections = band_pass_sections(0.5, 5.0, rate_hz)
+    pad = int(2.0 * rate_hz / 0.5)
+    t = np.arange(0.0, 30.0, 1.0 / rate_hz)
+    # Flat until a step at 10 s rings at 1.5 Hz (a wind onset); a 0.4 N, 1.75 Hz oscillation
+    # from 20 s on.
+    after = np.maximum(t - 10.0, 0.0)
+    ringing = np.where(t >= 10.0, 8.0 * np.exp(-after / 1.5) * np.sin(2.0 * np.pi * 1.5 * after), 0.0)
+    force = 12.0 + ringing + np.where(t >= 20.0, 0.2 * np.sin(2.0 * np.pi * 1.75 * t), 0.0)
+    values = force[:, None]
+    before = np.array([[0.0, 9.98]])
+    # Filtered over the whole series, the step leaks backwards into the flat segment before it.
+    whole = metrics_kernel.zero_phase_filter(values, sections, pad)
+    assert np.ptp(whole[t <= 9.98]) > 0.5
+    assert segment_band_peak_to_peak(t, values, before, sections, pad)[0] < 1e-9
+    both = np.array([[0.0, 9.98], [22.0, 30.0]])
+    assert segment_band_peak_to_peak(t, values, both, sections, pad)[0] == pytest.approx(0.4, rel=0.05)
+    assert np.isnan(segment_band_peak_to_peak(t, values, np.empty((0, 2)), sections, pad)[0])
 
 
 def test_thresholds_are_parameters():

@@ -7,7 +7,7 @@ contact events are not limited by what the bag records. ``summary()`` turns what
 JSON-ready dict, with the result as ``checks`` against named thresholds (``ResultThresholds``).
 
 The pure functions (``rms``, ``active_intervals``, ``widen_and_merge``, ``in_intervals``,
-``steady_mask``, ``share_error_pp``, ``band_pass_sections``, ``segment_peak_to_peak``,
+``steady_mask``, ``share_error_pp``, ``band_pass_sections``, ``segment_band_peak_to_peak``,
 ``failed_checks``) work on arrays and are what the accumulator uses.
 
 All times are sim times [s], positions ENU world [m] (see ``nsb_transport.world``).
@@ -243,17 +243,23 @@ def band_pass_sections(low_hz: float, high_hz: float, sample_rate_hz: float) -> 
     return np.array(rows)
 
 
-def segment_peak_to_peak(t_s: np.ndarray, values: np.ndarray, segments_s: np.ndarray) -> np.ndarray:
-    """Largest peak to peak (c,) of each column of ``values`` (m, c) over the samples at
-    ``t_s`` (m,) [s] inside each segment (k, 2) [s], taken segment by segment; nan for a column
-    no segment holds a sample of."""
+def segment_band_peak_to_peak(
+    t_s: np.ndarray, values: np.ndarray, segments_s: np.ndarray, sections: np.ndarray, pad: int
+) -> np.ndarray:
+    """Largest peak to peak (c,) of each column of ``values`` (m, c), band-passed through the
+    biquad cascade ``sections`` (``metrics_kernel.zero_phase_filter``, ``pad`` samples of odd
+    extension), over the samples at ``t_s`` (m,) [s] inside each segment (k, 2) [s]; nan for a
+    column no segment holds a sample of. Each segment is filtered on its own samples only: a
+    zero-phase filter run over the whole series spreads a step just outside a segment (a wind
+    onset, a share change) into it, backwards as well as forwards, by about 1 / low corner."""
     t = np.asarray(t_s, dtype=float)
     v = np.asarray(values, dtype=float)
     best = np.full(v.shape[1], -math.inf)
     for start, end in np.asarray(segments_s, dtype=float).reshape(-1, 2):
         lo, hi = np.searchsorted(t, start, "left"), np.searchsorted(t, end, "right")
-        if hi > lo:
-            best = np.maximum(best, np.ptp(v[lo:hi], axis=0))
+        if hi - lo > 1:
+            filtered = metrics_kernel.zero_phase_filter(np.ascontiguousarray(v[lo:hi]), sections, pad)
+            best = np.maximum(best, np.ptp(filtered, axis=0))
     return np.where(np.isfinite(best), best, math.nan)
 
 
@@ -615,12 +621,14 @@ class RunMetrics:
         segments = steady_segments_s[long_enough]
         if not segments.size:
             return nan, 0, f"no steady segment of at least {_BAND_PERIODS / low:g} s"
-        filtered = metrics_kernel.zero_phase_filter(
+        oscillation = segment_band_peak_to_peak(
+            t,
             np.asarray(self._force_norm),
+            segments,
             band_pass_sections(low, high, rate_hz),
             math.ceil(_BAND_PERIODS * rate_hz / low),
         )
-        return segment_peak_to_peak(t, filtered, segments), len(segments), None
+        return oscillation, len(segments), None
 
     def summary(
         self,
