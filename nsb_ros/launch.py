@@ -19,14 +19,28 @@ lockstep chain simulator -> adaptation -> simulator. ``--benchmark`` runs the gr
 once and prints the lockstep real-time factor (separate and composed adaptation nodes) and the
 real-time mode's state -> servo latency and missed deadlines (``benchmark``).
 
-DDS isolation: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless ``--discovery-range`` says
-otherwise, and ``ROS_DOMAIN_ID`` from ``--domain-id`` (default: the environment's, else 0).
-This module imports no ROS: the nodes run in their own processes.
+The launcher owns its graph. The nodes run in one process group of their own (so a terminal's
+Ctrl-C reaches the launcher alone, which stops the simulator first: its summary says
+``complete: false``); SIGINT, SIGTERM and SIGHUP to the launcher stop every node (SIGINT, then
+SIGTERM and SIGKILL to the group after ``STOP_TIMEOUT_S``), a second one kills the group at once;
+the nodes end with the launcher also when it is killed with -9 (``node_main.watch_launcher``).
+A node that dies of a signal is reported on the console with its name, and the Fast DDS
+shared-memory files it owned are removed. Exit status as ``nsb-transport run``'s: 0 complete and
+every applicable check passed, 1 a check failed or a node failed, 2 bad input (a busy
+``--domain-id`` included), 3 diverged, 130 interrupted.
+
+DDS isolation (``nsb_ros.isolation``): a ROS domain id of its own (``--domain-id``, refused if
+another launch or any other RTPS program uses it; default the first free one), held for the
+graph's lifetime; DDS on loopback only (a Fast DDS profile ``RUN_DIR/fastdds_loopback.xml``:
+UDPv4 on 127.0.0.1 and shared memory) unless ``--network`` (Fast DDS's defaults, every
+interface; ``--discovery-range``, default SUBNET there). This module imports no ROS: the nodes
+run in their own processes.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import shutil
@@ -37,11 +51,19 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from nsb_ros import isolation
+from nsb_ros.node_main import LAUNCHER_PID_ENV
 from nsb_transport.cli import EXIT_BAD_INPUT, EXIT_CHECKS_FAILED, EXIT_DIVERGED, EXIT_INTERRUPTED, EXIT_OK
 from nsb_transport.runner import RunDirError, prepare_run_dir
 from nsb_transport.scenario import load_scenario
 
 STOP_TIMEOUT_S = 20.0  # SIGINT -> exit of a node, before SIGTERM and SIGKILL
+KILL_TIMEOUT_S = 5.0  # SIGTERM -> exit, before SIGKILL
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+PROFILE_NAME = "fastdds_loopback.xml"
+PROCESSES_NAME = "processes.json"  # RUN_DIR/logs/: name -> pid of every node
+POLL_S = 0.1  # the launcher's look at its nodes [s]
+SHM_WATCH_POLLS = 10  # polls between two notes of the nodes' shared-memory files
 # The recorder is on no critical path (its subscriptions keep QOS_DEPTH messages): on a small
 # machine it should take the cores only when the simulator and the adaptation nodes wait.
 RECORDER_NICE = 10
@@ -60,8 +82,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
     parser.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
-    parser.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the graph (0..232)")
-    parser.add_argument("--discovery-range", choices=DISCOVERY_RANGES, default="LOCALHOST")
+    parser.add_argument(
+        "--domain-id",
+        type=int,
+        help="ROS_DOMAIN_ID of the graph (0..232; refused if in use; default: the first free one of 1..101)",
+    )
+    parser.add_argument(
+        "--network",
+        action="store_true",
+        help="DDS on every interface (Fast DDS defaults); default: loopback and shared memory only",
+    )
+    parser.add_argument(
+        "--discovery-range",
+        choices=DISCOVERY_RANGES,
+        help="ROS_AUTOMATIC_DISCOVERY_RANGE with --network (default SUBNET)",
+    )
     parser.add_argument(
         "--compose-adaptation", action="store_true", help="all adaptation nodes in one process"
     )
@@ -93,30 +128,64 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 @dataclass
 class Graph:
-    """The processes of one launched graph and where their output goes."""
+    """The processes of one launched graph, in one process group, and where their output goes;
+    ``domain`` is the domain lock they share (None: a graph on an unlocked domain)."""
 
+    domain: isolation.DomainLock | None = None
     processes: dict[str, subprocess.Popen] = field(default_factory=dict)
     logs: dict[str, Path] = field(default_factory=dict)
+    pgid: int = 0
+    shm: dict[str, set[str]] = field(default_factory=dict)  # name -> Fast DDS segments it owns
+    signalled: set[str] = field(default_factory=set)  # nodes this launcher stopped or killed
+    reported: set[str] = field(default_factory=set)
 
     def start(self, name: str, argv: list[str], env: dict[str, str], log_dir: Path, nice: int = 0) -> None:
         """Start ``argv`` as node ``name`` with stdout and stderr in ``log_dir/<name>.log``, at
-        scheduling niceness ``nice`` (added to this process's)."""
+        scheduling niceness ``nice`` (added to this process's), in the graph's process group."""
         log = log_dir / f"{name.strip('/').replace('/', '_')}.log"
         self.logs[name] = log
+
+        def child() -> None:
+            # A shell starts background jobs with SIGINT ignored, which exec keeps: the node
+            # would never see the launcher's SIGINT.
+            signal.signal(signal.SIGINT, signal.SIG_DFL)
+            if nice:
+                os.nice(nice)
+
         with open(log, "w") as stream:
-            self.processes[name] = subprocess.Popen(
+            process = subprocess.Popen(
                 argv,
-                env=env,
+                env={**env, LAUNCHER_PID_ENV: str(os.getpid())},
                 stdout=stream,
                 stderr=subprocess.STDOUT,
-                start_new_session=True,
-                preexec_fn=(lambda: os.nice(nice)) if nice else None,
+                process_group=self.pgid,
+                preexec_fn=child,
+                pass_fds=() if self.domain is None else (self.domain.fd,),
             )
+        self.processes[name] = process
+        self.pgid = self.pgid or process.pid
+        (log_dir / PROCESSES_NAME).write_text(
+            json.dumps({n: p.pid for n, p in self.processes.items()}, indent=2)
+        )
+
+    def _signal_group(self, sig: int) -> None:
+        # Only while a member is unreaped: until then its pgid cannot be reused.
+        self.signalled.update(self.processes)
+        if any(p.returncode is None for p in self.processes.values()):
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self.pgid, sig)
+
+    def kill(self) -> None:
+        """SIGKILL to every process of the graph, now."""
+        self._signal_group(signal.SIGKILL)
 
     def stop(self, names: list[str] | None = None, timeout_s: float = STOP_TIMEOUT_S) -> dict[str, int]:
         """SIGINT to ``names`` (default all), then SIGTERM and SIGKILL to those still running
-        after ``timeout_s`` [s]; returns their exit codes."""
-        names = list(self.processes) if names is None else names
+        after ``timeout_s`` [s] (to the whole group when stopping all); returns their exit
+        codes, after reporting any that died of a signal."""
+        everything = names is None
+        names = list(self.processes) if everything else names
+        self.signalled.update(names)
         for name in names:
             if self.processes[name].poll() is None:
                 self.processes[name].send_signal(signal.SIGINT)
@@ -127,9 +196,53 @@ class Graph:
                 try:
                     process.wait(timeout=max(0.0, deadline - time.monotonic()))
                 except subprocess.TimeoutExpired:
-                    process.send_signal(sig)
-            deadline = time.monotonic() + 5.0
-        return {name: self.processes[name].wait() for name in names}
+                    if everything:
+                        self._signal_group(sig)
+                    else:
+                        process.send_signal(sig)
+            deadline = time.monotonic() + KILL_TIMEOUT_S
+        codes = {name: self.processes[name].wait() for name in names}
+        self.check_nodes()
+        return codes
+
+    def close(self) -> None:
+        """Kill whatever of the graph still runs and release the domain: nothing outlives this."""
+        self.kill()
+        for process in self.processes.values():
+            process.wait()
+        self.check_nodes()
+        if self.domain is not None:
+            self.domain.release()
+
+    def watch_shm(self) -> None:
+        """Note the Fast DDS segments each running node owns (to clean them if it is killed)."""
+        for name, process in self.processes.items():
+            if process.poll() is None:
+                self.shm.setdefault(name, set()).update(isolation.shm_locks_of(process.pid))
+
+    def check_nodes(self) -> list[str]:
+        """Remove the shared-memory files of each node that died of a signal since the last call
+        and report those this launcher did not signal (name, pid, signal, log); returns the
+        names reported."""
+        dead = []
+        for name, process in self.processes.items():
+            code = process.poll()
+            if code is None or code >= 0 or name in self.reported:
+                continue
+            self.reported.add(name)
+            removed = isolation.remove_dead_segments(self.shm.get(name, set()))
+            if name in self.signalled:
+                continue
+            dead.append(name)
+            print(
+                f"nsb-transport launch: node {name} (pid {process.pid}) was killed by "
+                f"{signal.Signals(-code).name}; log {self.logs[name]}"
+                + (
+                    f"; removed its {len(removed)} Fast DDS files from {isolation.SHM_DIR}" if removed else ""
+                ),
+                file=sys.stderr,
+            )
+        return dead
 
 
 def node_command(module: str, ros_args: list[str], extra: list[str] | None = None) -> list[str]:
@@ -149,13 +262,22 @@ def _params(**values: object) -> list[str]:
     return out
 
 
-def graph_environment(domain_id: int | None, discovery_range: str = "LOCALHOST") -> dict[str, str]:
-    """The environment of the graph's processes."""
+def graph_environment(
+    domain_id: int | None, profile: Path | None = None, discovery_range: str | None = None
+) -> dict[str, str]:
+    """The environment of the graph's processes: ``domain_id`` (None: this process's), the
+    loopback ``profile`` (None: Fast DDS's defaults, every interface, in ``discovery_range``,
+    default SUBNET)."""
     env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery_range
+    for name in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
+        env.pop(name, None)
+    if profile is None:
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery_range or "SUBNET"
+    else:
+        # rmw's LOCALHOST range would add sockets on every interface (nsb_ros.isolation).
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(profile)
     if domain_id is not None:
-        if not 0 <= domain_id <= 232:
-            raise ValueError(f"--domain-id must be in 0..232, got {domain_id}")
         env["ROS_DOMAIN_ID"] = str(domain_id)
     env.setdefault("PYTHONUNBUFFERED", "1")
     return env
@@ -167,7 +289,9 @@ def start_graph(
     *,
     mode: str = "lockstep",
     domain_id: int | None = None,
-    discovery_range: str = "LOCALHOST",
+    domain: isolation.DomainLock | None = None,
+    network: bool = False,
+    discovery_range: str | None = None,
     compose_adaptation: bool = False,
     duration_s: float | None = None,
     record: bool = True,
@@ -176,79 +300,127 @@ def start_graph(
     recorder_nice: int = RECORDER_NICE,
     separate_recorder: bool = False,
 ) -> Graph:
-    """Start every process of the graph for ``scenario_path``; the simulator writes
-    ``run_dir/summary.json`` when it ends. The recorder (``record``) runs in the simulator's
-    process unless ``separate_recorder``."""
-    scenario = load_scenario(scenario_path)
-    n = len(scenario.vehicle_pos_enu)
-    env = graph_environment(domain_id, discovery_range)
-    log_dir = log_dir or run_dir / "logs"
-    log_dir.mkdir(parents=True, exist_ok=True)
-    common = {"scenario": str(Path(scenario_path).resolve()), "mode": mode}
-    graph = Graph()
-    waited = ["/controller"] + [f"/uav{i}/adaptation" for i in range(1, n + 1)]
-    if record:
-        waited.append("/recorder")
+    """Start every process of the graph for ``scenario_path`` on ROS domain ``domain_id``
+    (None: a free one; DomainBusyError if it is in use) or on the acquired ``domain`` (released
+    by ``Graph.close``, also if this fails), on loopback unless ``network``; the
+    simulator writes ``run_dir/summary.json`` when it ends. The recorder (``record``) runs in the
+    simulator's process unless ``separate_recorder``."""
+    graph = Graph(domain=domain or isolation.acquire_domain(domain_id))
+    try:
+        n = len(load_scenario(scenario_path).vehicle_pos_enu)
+        log_dir = log_dir or run_dir / "logs"
+        log_dir.mkdir(parents=True, exist_ok=True)
+        domain_id = graph.domain.domain_id
+        profile = None if network else isolation.write_loopback_profile(run_dir / PROFILE_NAME, domain_id)
+        env = graph_environment(domain_id, profile, discovery_range)
+        common = {"scenario": str(Path(scenario_path).resolve()), "mode": mode}
+        nodes = _nodes(n, common, compose_adaptation, record, separate_recorder, run_dir, recorder_nice)
+        sim = {
+            **common,
+            "run_dir": str(run_dir),
+            "wait_for_nodes": ["/controller", *(f"/uav{i}/adaptation" for i in range(1, n + 1))]
+            + (["/recorder"] if record else []),
+            "duration_s": float(duration_s or 0.0),
+        }
+        if record and not separate_recorder:
+            sim["record_bag_dir"] = str(run_dir / "bag")
+        sim |= sim_params or {}
+        for name, argv, nice in [*nodes, ("/sim", node_command("sim_node.sim_node", _params(**sim)), 0)]:
+            graph.start(name, argv, env, log_dir, nice=nice)
+    except BaseException:
+        graph.close()
+        raise
+    return graph
+
+
+def _nodes(
+    n: int,
+    common: dict,
+    compose_adaptation: bool,
+    record: bool,
+    separate_recorder: bool,
+    run_dir: Path,
+    recorder_nice: int,
+) -> list[tuple[str, list[str], int]]:
+    """(name, command line, niceness) of every node but the simulator, which waits for them."""
+    nodes = []
     if record and separate_recorder:
-        graph.start(
-            "/recorder",
-            node_command(
-                "nsb_ros.recorder", _params(bag_dir=run_dir / "bag", n_vehicles=n, use_sim_time=True)
-            ),
-            env,
-            log_dir,
-            nice=recorder_nice,
-        )
-    graph.start(
-        "/controller", node_command("controller_node.controller_node", _params(**common)), env, log_dir
-    )
+        recorder = _params(bag_dir=run_dir / "bag", n_vehicles=n, use_sim_time=True)
+        nodes.append(("/recorder", node_command("nsb_ros.recorder", recorder), recorder_nice))
+    nodes.append(("/controller", node_command("controller_node.controller_node", _params(**common)), 0))
     if compose_adaptation:
         vehicles = ",".join(str(i) for i in range(1, n + 1))
-        graph.start(
-            "/adaptation",
-            node_command("adaptation_node.adaptation_node", _params(**common), ["--compose", vehicles]),
-            env,
-            log_dir,
-        )
+        argv = node_command("adaptation_node.adaptation_node", _params(**common), ["--compose", vehicles])
+        nodes.append(("/adaptation", argv, 0))
     else:
         for i in range(1, n + 1):
-            graph.start(
-                f"/uav{i}/adaptation",
-                node_command("adaptation_node.adaptation_node", [*_params(**common), "-r", f"__ns:=/uav{i}"]),
-                env,
-                log_dir,
+            argv = node_command(
+                "adaptation_node.adaptation_node", [*_params(**common), "-r", f"__ns:=/uav{i}"]
             )
-    sim = {
-        **common,
-        "run_dir": str(run_dir),
-        "wait_for_nodes": waited,
-        "duration_s": float(duration_s or 0.0),
-    }
-    if record and not separate_recorder:
-        sim["record_bag_dir"] = str(run_dir / "bag")
-    sim |= sim_params or {}
-    graph.start("/sim", node_command("sim_node.sim_node", _params(**sim)), env, log_dir)
-    return graph
+            nodes.append((f"/uav{i}/adaptation", argv, 0))
+    return nodes
 
 
 def supervise(graph: Graph, drain_s: float = 1.0) -> int:
     """Wait for the simulator to end the run (Ctrl-C stops it first); a recorder that dies stops
     the run (the bag would be lost). Other nodes that die are the simulator's business (lockstep
-    timeout, real-time fallback). Leaves ``drain_s`` [s] for the recorder to take the last
-    messages; returns the simulator's exit status."""
+    timeout, real-time fallback); one killed by a signal is reported at once. Leaves ``drain_s``
+    [s] for the recorder to take the last messages; returns the simulator's exit status."""
     try:
+        polls = 0
         while (status := graph.processes["/sim"].poll()) is None:
+            if polls % SHM_WATCH_POLLS == 0:
+                graph.watch_shm()
+            polls += 1
+            graph.check_nodes()
             recorder = graph.processes.get("/recorder")
             if recorder is not None and recorder.poll() is not None:
                 print("nsb-transport launch: the recorder exited early; stopping", file=sys.stderr)
                 graph.stop(["/sim"])
                 return 1
-            time.sleep(0.1)
+            time.sleep(POLL_S)
     except KeyboardInterrupt:
         graph.stop(["/sim"])
         return EXIT_INTERRUPTED
+    graph.check_nodes()
     time.sleep(drain_s)
     return status
+
+
+def exit_status(sim_status: int, summary: dict) -> int:
+    """``nsb-transport run``'s exit status for a graph run whose simulator exited with
+    ``sim_status`` and wrote ``summary``."""
+    from nsb_transport.analysis.metrics import failed_checks
+
+    if sim_status == EXIT_OK:
+        return EXIT_CHECKS_FAILED if "checks" not in summary or failed_checks(summary) else EXIT_OK
+    if sim_status in (EXIT_DIVERGED, EXIT_INTERRUPTED):
+        return sim_status
+    return EXIT_CHECKS_FAILED  # a node failed: lockstep timeout, recorder lost, killed
+
+
+class StopSignals:
+    """SIGINT, SIGTERM and SIGHUP while in use: the first raises KeyboardInterrupt (the orderly
+    stop, simulator first), any later one kills ``graph`` at once."""
+
+    def __init__(self) -> None:
+        self.graph: Graph | None = None
+        self.received: list[int] = []
+
+    def __enter__(self) -> StopSignals:
+        self._saved = {sig: signal.signal(sig, self._handle) for sig in STOP_SIGNALS}
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._saved.items():
+            signal.signal(sig, handler)
+
+    def _handle(self, signum: int, frame: object) -> None:
+        self.received.append(signum)
+        if len(self.received) == 1:
+            raise KeyboardInterrupt
+        if self.graph is not None:
+            self.graph.kill()
 
 
 def finish_run(run_dir: Path, record: bool, plot: bool) -> dict:
@@ -269,10 +441,12 @@ def finish_run(run_dir: Path, record: bool, plot: bool) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    """``nsb-transport launch``: exit 0 done, 1 the run stopped early or a node failed, 2 bad
-    input, 3 the simulation diverged, 130 interrupted."""
+    """``nsb-transport launch``: exit status as ``nsb-transport run``'s (``exit_status``)."""
     from datetime import datetime
 
+    if args.discovery_range and not args.network:
+        print("nsb-transport launch: --discovery-range needs --network", file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
         scenario = load_scenario(args.scenario)
     except (OSError, ValueError) as exc:
@@ -281,40 +455,64 @@ def run(args: argparse.Namespace) -> int:
     if args.benchmark:
         return benchmark(args)
     run_dir = args.out or Path("bags") / f"{scenario.name}-graph-{datetime.now():%Y%m%d-%H%M%S}"
+    try:  # before the run directory: a refused launch leaves nothing behind
+        domain = isolation.acquire_domain(args.domain_id)
+    except ValueError as exc:
+        print(f"nsb-transport launch: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
         prepare_run_dir(run_dir, args.overwrite)
     except RunDirError as exc:
+        domain.release()
         print(f"nsb-transport launch: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     Path(run_dir, "scenario.yaml").write_text(Path(args.scenario).read_text())
     record = not args.no_record
-    try:
-        graph = start_graph(
-            args.scenario,
-            run_dir,
-            mode=args.mode,
-            domain_id=args.domain_id,
-            discovery_range=args.discovery_range,
-            compose_adaptation=args.compose_adaptation,
-            duration_s=args.duration,
-            record=record,
-            log_dir=args.log_dir,
-            recorder_nice=args.recorder_nice,
-            separate_recorder=args.separate_recorder,
+    graph = None
+    with StopSignals() as stop:
+        try:
+            graph = start_graph(
+                args.scenario,
+                run_dir,
+                mode=args.mode,
+                domain=domain,
+                network=args.network,
+                discovery_range=args.discovery_range,
+                compose_adaptation=args.compose_adaptation,
+                duration_s=args.duration,
+                record=record,
+                log_dir=args.log_dir,
+                recorder_nice=args.recorder_nice,
+                separate_recorder=args.separate_recorder,
+            )
+            stop.graph = graph
+            print(
+                f"nsb-transport launch: {len(graph.processes)} processes on ROS domain "
+                f"{graph.domain.domain_id} ({'every interface' if args.network else 'loopback only'}), "
+                f"logs in {graph.logs['/sim'].parent}",
+                file=sys.stderr,
+            )
+            status = supervise(graph)
+            codes = graph.stop()
+            summary = finish_run(run_dir, record, not args.no_plot and status != EXIT_INTERRUPTED)
+        except ValueError as exc:  # bad parameters
+            print(f"nsb-transport launch: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt:  # while starting or finishing
+            if graph is not None:
+                graph.stop()
+            return EXIT_INTERRUPTED
+        finally:
+            if graph is not None:
+                graph.close()
+    if codes["/sim"] < 0 and record and not args.separate_recorder:
+        print(
+            f"nsb-transport launch: the bag in {run_dir / 'bag'} was not closed; "
+            f"`nsb-transport recover {run_dir}` rebuilds its index and metadata",
+            file=sys.stderr,
         )
-    except ValueError as exc:
-        print(f"nsb-transport launch: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    print(
-        f"nsb-transport launch: {len(graph.processes)} processes, logs in {graph.logs['/sim'].parent}",
-        file=sys.stderr,
-    )
-    status = supervise(graph)
-    codes = graph.stop()
-    summary = finish_run(run_dir, record, not args.no_plot)
     print(json.dumps({"run_dir": str(run_dir), "exit_codes": codes, **summary.get("graph", {})}, indent=2))
-    known = (EXIT_OK, EXIT_CHECKS_FAILED, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED)
-    return status if status in known else 1
+    return exit_status(status, summary)
 
 
 def benchmark(args: argparse.Namespace) -> int:
@@ -343,14 +541,18 @@ def benchmark(args: argparse.Namespace) -> int:
                 run_dir,
                 mode=mode,
                 domain_id=args.domain_id,
+                network=args.network,
                 discovery_range=args.discovery_range,
                 compose_adaptation=composed,
                 duration_s=duration_s,
                 recorder_nice=args.recorder_nice,
                 separate_recorder=args.separate_recorder,
             )
-            status = supervise(graph)
-            graph.stop()
+            try:
+                status = supervise(graph)
+                graph.stop()
+            finally:
+                graph.close()
             summary = finish_run(run_dir, record=True, plot=False)
             g = summary.get("graph", {})
             line = {

@@ -1,15 +1,53 @@
 """The common ``main`` of the graph's node processes: init rclpy, build the node(s) (a bad
 parameter or scenario exits 2 with one line), spin them on a ``WaitSetExecutor`` until done, and
-always shut down cleanly."""
+always shut down cleanly.
+
+A node started by ``nsb-transport launch`` (``LAUNCHER_PID_ENV`` set) does not outlive its
+launcher, also when that is killed with -9: the kernel sends it SIGINT when the launcher dies
+(``PR_SET_PDEATHSIG``; the node ends as on Ctrl-C, bag and summary closed), and a watch thread
+kills it ``ORPHAN_GRACE_S`` later if it is still there (a node stuck in its teardown).
+"""
 
 from __future__ import annotations
 
+import ctypes
+import os
 import signal
 import sys
+import threading
+import time
 from collections.abc import Callable, Sequence
 
 import rclpy
 from rclpy.node import Node
+
+LAUNCHER_PID_ENV = "NSB_TRANSPORT_LAUNCHER_PID"
+ORPHAN_GRACE_S = 15.0  # launcher gone -> SIGKILL of a node still running [s]
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+_WATCH_PERIOD_S = 0.5
+
+
+def watch_launcher() -> None:
+    """End this process with its launcher (see the module docstring); nothing without
+    ``LAUNCHER_PID_ENV`` (a node started by hand)."""
+    value = os.environ.get(LAUNCHER_PID_ENV)
+    if not value:
+        return
+    launcher = int(value)
+    if sys.platform.startswith("linux"):
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGINT), 0, 0, 0)
+    if os.getppid() != launcher:  # it died before the prctl took effect
+        os.kill(os.getpid(), signal.SIGINT)
+
+    def watch() -> None:
+        while os.getppid() == launcher:
+            time.sleep(_WATCH_PERIOD_S)
+        if not sys.platform.startswith("linux"):
+            os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(ORPHAN_GRACE_S)
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=watch, name="launcher-watch", daemon=True).start()
 
 
 def error_message(program: str, exc: BaseException) -> str:
@@ -31,6 +69,7 @@ def run_nodes(
     Ctrl-C returns ``interrupted_status``."""
     from nsb_ros.wait_set_executor import WaitSetExecutor
 
+    watch_launcher()
     rclpy.init(args=args)
     try:
         nodes = list(make_nodes())

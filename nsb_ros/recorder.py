@@ -60,7 +60,7 @@ from rosbags.interfaces import (
 from rosbags.typesys import TypesysError, get_types_from_msg
 from rosbags.typesys.store import Typestore
 
-from nsb_ros.node_main import error_message
+from nsb_ros.node_main import error_message, watch_launcher
 from nsb_transport.bag.types import BagError, make_typestore
 from nsb_transport.bag.writer import RunBagWriter
 
@@ -316,6 +316,7 @@ def main(args: list[str] | None = None) -> int:
     from rclpy.experimental import EventsExecutor
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    watch_launcher()
     rclpy.init(args=args)
     try:
         node = RecorderNode()
