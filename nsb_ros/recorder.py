@@ -17,7 +17,8 @@ node's clock (sim time from /clock with ``use_sim_time:=true``). Parameter ``log
 uses the receive time for every message.
 
 On SIGINT / SIGTERM (or any exception) the bag is closed readable and the received counts are
-written next to it, ``<bag_dir>_counts.json``::
+written next to it, ``<bag_dir>_counts.json``; every ``FLUSH_PERIOD_S`` what was received is put
+on disk as whole chunks, for ``nsb-transport recover`` after a ``kill -9``::
 
     {"bag": ..., "complete": true, "counts": {topic: n}, "types": {topic: type},
      "skipped": {topic: reason}, "messages": total, "wall_time_s": ..., "messages_per_s": ...}
@@ -68,6 +69,9 @@ HEADER = "std_msgs/msg/Header"
 CLOCK = "rosgraph_msgs/msg/Clock"
 DEFAULT_EXCLUDE = "/rosout|/parameter_events"
 LOG_TIMES = ("stamp", "receive")
+# Wall time [s] between two flushes of the bag to disk: at most this much recording is lost when
+# the recorder's process is killed (-9) and the bag recovered (``nsb-transport recover``).
+FLUSH_PERIOD_S = 1.0
 _STAMP = {1: struct.Struct("<iI"), 0: struct.Struct(">iI")}  # CDR encapsulation byte 1 -> order
 _NS_PER_S = 1_000_000_000
 
@@ -213,9 +217,9 @@ class RecorderNode(Node):
         self._raw_subscriptions: list = []
         self._started_wall = time.monotonic()
         self._closed = False
-        self._discovery = self.create_timer(
-            discovery_period_s, self.discover, clock=Clock(clock_type=ClockType.STEADY_TIME)
-        )
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._discovery = self.create_timer(discovery_period_s, self.discover, clock=steady)
+        self._flush = self.create_timer(FLUSH_PERIOD_S, self.writer.flush, clock=steady)
         self.discover()
 
     def wanted(self, topic: str) -> bool:
@@ -298,6 +302,7 @@ class RecorderNode(Node):
             return json.loads(self.counts_file.read_text())
         self._closed = True
         self.destroy_timer(self._discovery)
+        self.destroy_timer(self._flush)
         for subscription in self._raw_subscriptions:
             self.destroy_subscription(subscription)
         summary = self.summary(complete)

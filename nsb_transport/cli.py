@@ -3,6 +3,7 @@
     nsb-transport run SCENARIO [--out RUN_DIR]   run a scenario in one process (embedded)
     nsb-transport plot RUN_DIR                   (re)draw Fig. 5 and Fig. 6 of a run
     nsb-transport info RUN_DIR                   what a run directory holds and its metrics
+    nsb-transport recover RUN_DIR                rebuild a bag whose writer was killed
     nsb-transport bench [--runner [SCENARIO]]    the testbed (or embedded-runner) benchmark
     nsb-transport launch SCENARIO                run it as a ROS 2 node graph (nsb_ros)
     nsb-transport replay RUN_DIR                 publish a recorded run's topics (nsb_ros)
@@ -11,7 +12,8 @@
 Exit status: 0 done (and, for ``run``, every applicable check passed; a check the run gives
 nothing to judge is "not applicable" and counts for nothing); 1 a run that completed but failed a
 check; 2 bad input (scenario file, run directory, arguments); 3 the simulation diverged; 130
-interrupted; 141 the reader of stdout went away (``| head``), without a traceback.
+interrupted; 141 the reader of stdout went away (``| head``), without a traceback. ``info``
+exits 1 when the bag is damaged (it says what is damaged).
 """
 
 from __future__ import annotations
@@ -133,26 +135,71 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
+    from nsb_transport.bag.check import RECOVERED_KEY, check_bag
     from nsb_transport.bag.reader import read_run
     from nsb_transport.bag.types import BagError
 
     run_dir = Path(args.run_dir)
+    bag_dir = run_dir / "bag"
     try:
-        summary = _load_summary(run_dir)
-        bag = read_run(run_dir / "bag", topics=["/clock"])
+        check = check_bag(bag_dir) if bag_dir.is_dir() else None
+        if check is None or (run_dir / "summary.json").exists():
+            summary = _load_summary(run_dir)
+        else:
+            summary = {}
+            print(f"run directory: {run_dir}: summary.json missing (the run did not end normally)")
+        if check is not None and check.damage:
+            print(
+                f"bag: {bag_dir} is DAMAGED ({check.chunks} whole chunks, {check.crc_checked} CRC-checked):"
+            )
+            for damage in check.damage:
+                print(f"  {damage}")
+            print(f"  `nsb-transport recover {run_dir}` rebuilds the bag from its whole chunks")
+            if summary:
+                _print_summary(summary, run_dir)
+            return EXIT_CHECKS_FAILED
+        bag = read_run(bag_dir, topics=["/clock"])
     except (FileNotFoundError, ValueError, BagError) as exc:
         print(f"nsb-transport: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    _print_summary(summary, run_dir)
+    if summary:
+        _print_summary(summary, run_dir)
     start_s, duration_s = bag.start_ns / 1e9, bag.duration_ns / 1e9
+    state = ("complete" if bag.complete else "incomplete") + (
+        "; recovered" if RECOVERED_KEY in bag.custom_data else ""
+    )
     print(
-        f"bag: {run_dir / 'bag'} ({'complete' if bag.complete else 'incomplete'}),"
+        f"bag: {bag_dir} ({state}),"
         f" {duration_s:.3f} s of sim time, t = {start_s:.3f} .. {start_s + duration_s:.3f} s"
     )
+    print(f"  sound: {check.chunks} chunks, {check.crc_checked} of them with a matching CRC")
     for topic, count in sorted(summary.get("message_counts", {}).items()):
         print(f"  {topic}: {count} messages")
     if args.json:
         print(json.dumps(summary, indent=2))
+    return EXIT_OK
+
+
+def _cmd_recover(args: argparse.Namespace) -> int:
+    from nsb_transport.bag.check import recover_bag
+    from nsb_transport.bag.types import BagError
+
+    run_dir = Path(args.run_dir)
+    bag_dir = run_dir / "bag" if (run_dir / "bag").is_dir() else run_dir
+    try:
+        recovery = recover_bag(bag_dir)
+    except (OSError, BagError) as exc:
+        print(f"nsb-transport: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if not recovery.damage:
+        print(f"bag: {bag_dir} is sound; nothing to recover")
+        return EXIT_OK
+    for damage in recovery.damage:
+        print(f"damaged: {damage}")
+    print(
+        f"recovered: {bag_dir}: {recovery.messages} messages on {recovery.topics} topics from its whole"
+        " chunks, index and metadata.yaml rebuilt (marked incomplete)"
+    )
     return EXIT_OK
 
 
@@ -180,6 +227,12 @@ def build_parser() -> argparse.ArgumentParser:
     info.add_argument("run_dir", help="run directory written by `run`")
     info.add_argument("--json", action="store_true", help="also print summary.json")
     info.set_defaults(func=_cmd_info)
+
+    recover = sub.add_parser(
+        "recover", help="rebuild the index and metadata.yaml of a bag whose writer was killed"
+    )
+    recover.add_argument("run_dir", help="run directory (or bag directory) to repair")
+    recover.set_defaults(func=_cmd_recover)
 
     # The ROS 2 tools live in the nsb_ros package (this library imports no ROS); each module
     # adds its own arguments and runs its sub-command.

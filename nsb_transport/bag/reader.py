@@ -247,6 +247,17 @@ def _message_series(
     return TopicSeries(topic, typename, stamp_s, log_ns * 1e-9, fields, messages)
 
 
+def _damage(path: Path) -> str:
+    """``check_bag``'s account of what is damaged, as a sentence to append."""
+    from nsb_transport.bag.check import check_bag
+
+    try:
+        damage = check_bag(path).damage
+    except (BagError, OSError) as exc:
+        return f" ({exc})"
+    return f" ({'; '.join(damage)})" if damage else ""
+
+
 def read_run(
     bag_dir: Path | str,
     topics: Sequence[str] | None = None,
@@ -256,13 +267,15 @@ def read_run(
     """Read the rosbag2 bag ``bag_dir`` (all topics, or only ``topics``).
 
     Raises BagNotFoundError (no bag there), CorruptBagError (unreadable metadata or MCAP data,
-    e.g. a writer killed before closing) or TopicNotFoundError (a requested topic is absent).
+    e.g. a writer killed before closing, or a chunk whose CRC does not match, with what
+    ``check_bag`` finds damaged) or TopicNotFoundError (a requested topic is absent).
     """
     path = Path(bag_dir)
     store = typestore or default_typestore()
     if not (path / "metadata.yaml").is_file():
         hint = (
-            " (an .mcap without metadata.yaml: the writer was killed before closing)"
+            " (an .mcap without metadata.yaml: the writer was killed before closing;"
+            " `nsb-transport recover RUN_DIR` rebuilds it from the records on disk)"
             if any(path.glob("*.mcap"))
             else ""
         )
@@ -295,7 +308,7 @@ def read_run(
     except (ReaderError, OSError, ValueError, KeyError) as exc:
         if isinstance(exc, BagError):
             raise
-        raise CorruptBagError(f"cannot read bag {path}: {exc}") from exc
+        raise CorruptBagError(f"cannot read bag {path}: {exc}{_damage(path)}") from exc
 
     series: dict[str, TopicSeries] = {}
     for topic in wanted:

@@ -30,12 +30,17 @@ The fixed-size messages are not built as objects: their bytes come from a per-to
 with the changing fields packed in (``FixedLayout``), about ten times cheaper than rosbags'
 build-and-serialise. The bag is closed properly (chunk indexes, summary, metadata.yaml) also
 when the ``with`` block exits on an exception or Ctrl-C; metadata ``custom_data`` then says
-``nsb_transport.complete: 'false'``.
+``nsb_transport.complete: 'false'``. Every chunk carries the CRC-32 of its uncompressed records
+(MCAP's ``uncompressed_crc``; rosbags writes 0, "not computed"), which readers check. ``flush``
+puts what was written so far on disk as whole chunks: after a ``kill -9`` of the writer
+``nsb_transport.bag.check.recover_bag`` rebuilds the bag from them.
 """
 
 from __future__ import annotations
 
 import math
+import struct
+import zlib
 from collections.abc import Sequence
 from io import BytesIO
 from pathlib import Path
@@ -102,6 +107,9 @@ STATUS_FIELDS = (
     "obstacle_active_vehicles",
     "min_obstacle_distance_m",
 )
+# Chunk record: opcode (1), length (8), start and end time (8 + 8), uncompressed size (8), CRC.
+CHUNK_CRC_OFFSET = 33
+_U32, _U64 = struct.Struct("<I"), struct.Struct("<Q")
 _CHECKED_WRITES = 1  # messages per topic written through rosbags' fully checked Writer.write
 # rmw's infinite duration (RMW_DURATION_INFINITE), as rosbag2 writes an unset deadline etc.
 QOS_INFINITE = QosTime(9_223_372_036, 854_775_807)
@@ -178,6 +186,24 @@ class _Rosbag2McapWriter(McapWriter):
         self.channels.append(channel)
         self.channel_stats[connection.id] = 0
         write_channel(self.chunk.bio, channel, self.schemas)
+
+    def close_chunk(self) -> None:
+        """rosbags' chunk, then its CRC written into the record's crc field."""
+        with self.chunk.bio.getbuffer() as records:
+            crc = zlib.crc32(records)
+        super().close_chunk()
+        # The chunk index just made holds the chunk record's file offset after the two times.
+        chunk_offset = _U64.unpack_from(self.chunks[-1].getbuffer(), 16)[0]
+        end = self.bio.tell()
+        self.bio.seek(chunk_offset + CHUNK_CRC_OFFSET)
+        self.bio.write(_U32.pack(crc))
+        self.bio.seek(end)
+
+    def flush(self) -> None:
+        """Close the open chunk if it holds messages and hand the file's buffers to the kernel."""
+        if self.chunk.msgs:
+            self.close_chunk()
+        self.bio.flush()
 
 
 class _Rosbag2Writer(Writer):
@@ -336,6 +362,13 @@ class RunBagWriter:
         except BaseException:
             bag.abort()
             raise
+
+    def flush(self) -> None:
+        """Put every message written so far on disk (closing the open chunk): what a ``kill -9``
+        of this process leaves can be recovered (``nsb_transport.bag.check.recover_bag``)."""
+        storage = self._open_bag().storage
+        if isinstance(storage, _Rosbag2McapWriter):
+            storage.flush()
 
     def __enter__(self) -> RunBagWriter:
         return self.open()
