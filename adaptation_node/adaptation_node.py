@@ -5,13 +5,14 @@ Subscribes (raw CDR bytes, ``nsb_ros.wire``) ``/uav{i}/state_compact``, ``/uav{i
 ``/uav{i}/cable_force_reading`` (the first reading sets the hover trim, as the embedded
 runner's; then it unsubscribes); publishes ``/uav{i}/servo_cmd`` (bytes)
 stamped with the state it answers. Lockstep: the node knows the controller schedule itself
-(``lockstep.ControllerSchedule`` on the state stamps), so it answers a state at once, or, at a
+(``engine.Schedule`` on the state stamps), so it answers a state at once, or, at a
 controller tick, once the v_c of the same stamp is there. Real time: every state is answered at
 once with the newest v_c, as an onboard loop clocked by its state estimate.
 Parameters: ``scenario`` (path, required), ``mode`` (lockstep | realtime),
 ``vehicle`` (from 1; 0: from the namespace
 ``/uav{i}``), ``command_timeout_s`` (real time: v_c older than this sim time [s] is stale, 0.1),
-``fallback_hold_s`` (stale v_c is held this long [s], then v_c = 0, hover; 1.0).
+``fallback_hold_s`` (stale v_c is held this long [s], then v_c = 0, hover; 1.0): the simulator's
+fallback for a silent vehicle, ``realtime.CommandWatchdog``, on the v_c stream.
 
 ``adaptation_node --compose 1,2,3,4 --ros-args ...`` runs the nodes of several vehicles in one
 process (namespaces /uav1 ...), on one executor.
@@ -39,6 +40,7 @@ from nsb_transport.bag.writer import MODE_ROTOR_SPEED
 from nsb_transport.composition import scenario_adapter
 from nsb_transport.control.adaptation import VehicleState
 from nsb_transport.control.xcell_adaptation import XCellAdaptation
+from nsb_transport.engine import Schedule
 from nsb_transport.scenario import load_scenario
 from nsb_transport.vehicles.trim import hover_trim
 
@@ -91,14 +93,13 @@ class AdaptationNode(Node):
         self.adapter: XCellAdaptation | None = None
         self.physics_step_s = dt
         self.period_ns = round(self.adapt_dt * cv.NS_PER_S)
-        self.schedule = ls.ControllerSchedule(rates.controller_hz)
+        self.schedule = Schedule(1.0 / rates.controller_hz)
         self.v_c = np.zeros(4)
         self.v_c_ns = -1
         self.state: VehicleState | None = None
         self.state_ns = -1
         self.waits_for_v_c = False  # lockstep: the state's period is a controller tick
         self.answered_ns = -1
-        self.fallback = "ok"
 
         self._warm_up()
         qos = ls.graph_qos()
@@ -191,15 +192,13 @@ class AdaptationNode(Node):
         newest v_c, with the fallback for a stale v_c stream."""
         if self.adapter is None or self.state_ns <= self.answered_ns:
             return
-        state = self.watchdog.state(self.state_ns / cv.NS_PER_S)
-        if state != self.fallback:
-            self.fallback = state
+        change = self.watchdog.update(self.state_ns / cv.NS_PER_S)
+        if change is not None:
             self.get_logger().warning(
                 {"ok": "v_c stream back", "hold": "v_c stream stale: holding the last v_c",
-                 "safe": "v_c stream lost: hovering"}[state]
+                 "safe": "v_c stream lost: hovering"}[change]
             )  # fmt: skip
-        if state == "safe":
-            self.v_c = np.zeros(4)
+        self.v_c = self.watchdog.v_c(self.v_c)
         self._publish(self.state_ns)
 
     def _publish(self, ns: int) -> None:

@@ -32,6 +32,7 @@ from std_msgs.msg import Header
 
 from nsb_ros import wire
 from nsb_transport.bag.types import POINT_CLOUD2, default_typestore
+from nsb_transport.bag.writer import _rotate_inverse as rotate_inverse  # the bag's, to the bit
 from nsb_transport.bag.writer import lidar_frame, stamp_ns
 from nsb_transport.control.adaptation import VehicleState
 from nsb_transport.control.controller import ControllerStatus as LibraryStatus
@@ -186,18 +187,6 @@ def wrench_bytes(ns: int, force_enu: Sequence[float]) -> bytes:
     return wire.wrench_stamped().pack((*wire.stamp_values(ns), *force_enu, 0.0, 0.0, 0.0))
 
 
-def _rotate_inverse(q_wxyz: Sequence[float], v: Sequence[float]) -> np.ndarray:
-    w, x, y, z = (float(c) for c in q_wxyz)
-    r = np.array(
-        [
-            [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
-            [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
-            [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
-        ]
-    )
-    return r.T @ np.asarray(v, dtype=float)
-
-
 def vehicle_odometry_bytes(
     ns: int,
     i: int,
@@ -209,7 +198,7 @@ def vehicle_odometry_bytes(
     """nav_msgs/Odometry of vehicle ``i`` (frame world, child uav{i}/base_link), serialised; the
     twist in the child frame as Odometry requires (linear = R(q)^T vel_enu)."""
     w, x, y, z = quat_wxyz_enu_flu
-    lin = _rotate_inverse(quat_wxyz_enu_flu, vel_enu).tolist()
+    lin = rotate_inverse(quat_wxyz_enu_flu, vel_enu)
     return wire.vehicle_odometry(i).pack((*wire.stamp_values(ns), *pos_enu, x, y, z, w, *lin, *rates_flu))
 
 

@@ -3,9 +3,10 @@
 Lockstep protocol (``mode:=lockstep``, the default). Time advances in adaptation periods of
 ``steps_per_tick`` physics steps (2 ms at the default ``adaptation.rate_hz``); period k starts at
 t_k = (k * steps_per_tick) * physics_step_s, the testbed's own time arithmetic. Every node knows
-the controller schedule (``ControllerSchedule``: the first period at or after
+the controller schedule (``nsb_transport.engine.Schedule``: the first period at or after
 j / ``controller.rate_hz``, the embedded loop's rule; every node reads the rates from the
-scenario file, ``Scenario.rates``). For each period the simulator
+scenario file, ``Scenario.rates``). For each period the simulator (a transport over the
+``LoopEngine``, which says what is due)
 
 1. publishes, stamped with the sim time they describe: the LiDAR clouds of every vehicle when a
    scan was taken since the previous period (stamp: the scan's time, <= t_k); every vehicle's
@@ -32,8 +33,8 @@ messages travel as CDR bytes (``nsb_ros.wire``): built from a template and read 
 no rclpy message objects on the 500 Hz path. Messages are matched by their stamp (integer
 nanoseconds), never by arrival order: DDS orders messages within a topic, not across topics.
 Every topic is reliable with a deep keep-last history (``graph_qos``), so nothing is dropped
-while a node is busy. The schedule is the embedded loop's (``nsb_transport.sim.closed_loop``),
-so a lockstep run computes the same numbers as the embedded runner.
+while a node is busy. The schedule and the samples are the embedded loop's (``nsb_transport.engine``),
+so a lockstep run computes and records the same numbers as the embedded runner.
 
 Real time (``mode:=realtime``): the simulator paces the periods to the wall clock (a period's
 commands are due one period after its states) and applies, at each period, the newest servo
@@ -45,14 +46,11 @@ adaptation node, which takes no ticks, once the simulator's state publisher is g
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable, Iterable
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-from nsb_transport.sim.closed_loop import TIME_TOLERANCE_S
 
 MODES = ("lockstep", "realtime")
 QOS_DEPTH = 1000  # messages kept per topic and endpoint: 2 s of a 500 Hz topic
@@ -124,25 +122,6 @@ def graph_topics(n_vehicles: int) -> list[str]:
     return topics
 
 
-class ControllerSchedule:
-    """When the controller runs: at the first period start at or after its next tick, the
-    tick then advancing by one controller period (``ClosedLoop``'s rule, same arithmetic)."""
-
-    def __init__(self, controller_hz: float, start_s: float = 0.0) -> None:
-        if not (math.isfinite(controller_hz) and controller_hz > 0.0):
-            raise ValueError(f"controller_hz must be a finite number > 0 [Hz], got {controller_hz!r}")
-        self._period_s = 1.0 / controller_hz
-        self._next_s = start_s
-
-    def due(self, t_s: float) -> bool:
-        """Whether the controller runs at period start ``t_s`` [s]; advances the schedule if so.
-        Call once per period, in order."""
-        if t_s >= self._next_s - TIME_TOLERANCE_S:
-            self._next_s += self._period_s
-            return True
-        return False
-
-
 def missing_subscriptions(node: Node, wanted: Iterable[tuple[str, str]]) -> list[tuple[str, str]]:
     """The (node, topic) pairs of ``wanted`` whose node has no subscription on the topic yet, as
     the graph seen from ``node`` tells."""
@@ -191,3 +170,70 @@ def wait_for_graph(
     end = time.monotonic() + settle_s
     while time.monotonic() < end:
         executor.spin_once(timeout_sec=0.05)
+
+
+def awaited_subscriptions(node_names: list[str], n_vehicles: int) -> list[tuple[str, str]]:
+    """(node, topic) of every subscription the waited-for nodes ``node_names`` must have."""
+    wanted = []
+    for name in node_names:
+        topics = graph_topics(n_vehicles) if name == RECORDER_NODE else subscriptions_of(name, n_vehicles)
+        wanted += [(name, t) for t in topics]
+    return wanted
+
+
+def publishers_of(node_names: list[str], n_vehicles: int) -> set[str]:
+    """Topics the simulator subscribes that the waited-for nodes ``node_names`` publish."""
+    topics = {STATUS_TOPIC, *(vehicle_topic(i, "cmd_vel") for i in range(1, n_vehicles + 1))}
+    topics = topics if CONTROLLER_NODE in node_names else set()
+    for i in range(1, n_vehicles + 1):
+        if adaptation_node_name(i) in node_names:
+            topics.add(vehicle_topic(i, "servo_cmd"))
+    return topics
+
+
+def wait_for_nodes(
+    node: Node, executor: object, node_names: list[str], n_vehicles: int, timeout_s: float
+) -> None:
+    """The simulator's start: ``wait_for_graph`` for the nodes ``node_names``, with the
+    simulator's own endpoints matched (its publishers by every waited-for subscriber, its
+    command subscriptions by their publisher)."""
+    wanted = awaited_subscriptions(node_names, n_vehicles)
+    publishers = [vehicle_topic(i, "servo_cmd") for i in range(1, n_vehicles + 1)]
+    if CONTROLLER_NODE in node_names:
+        publishers.append(STATUS_TOPIC)
+    readers: dict[str, int] = {}
+    for _, topic in wanted:
+        readers[topic] = readers.get(topic, 0) + 1
+    matched = [
+        (pub.topic_name, pub.get_subscription_count, readers[pub.topic_name])
+        for pub in node.publishers
+        if pub.topic_name in readers
+    ]
+    served = publishers_of(node_names, n_vehicles)
+    matched += [
+        (sub.topic_name, sub.get_publisher_count, 1) for sub in node.subscriptions if sub.topic_name in served
+    ]
+    wait_for_graph(node, executor, wanted, publishers, timeout_s, matched=matched)
+
+
+class PollingExecutor:
+    """``executor`` whose ``spin_once`` first takes the messages of ``polled`` (its own wait
+    set, timeout 0) when ``poll_s`` [s] of wall time have passed since the last take (the
+    in-process recorder: its many subscriptions are then not in every wait of the simulator)."""
+
+    def __init__(self, executor: object, polled: Node, poll_s: float) -> None:
+        from nsb_ros.wait_set_executor import WaitSetExecutor
+
+        self._executor = executor
+        self._polled = WaitSetExecutor()
+        self._polled.add_node(polled)
+        self._poll_s = poll_s
+        self._next_s = 0.0
+
+    def spin_once(self, timeout_sec: float | None = None) -> None:
+        """``spin_once`` of the executor, after a take of the polled node's messages if due."""
+        now = time.monotonic()
+        if now >= self._next_s:
+            self._next_s = now + self._poll_s
+            self._polled.spin_once(timeout_sec=0.0)
+        self._executor.spin_once(timeout_sec)

@@ -17,8 +17,8 @@ from nsb_transport.analysis.metrics import RunMetrics
 from nsb_transport.cables.load_stiffness import load_stiffness
 from nsb_transport.control import NsbController
 from nsb_transport.control.xcell_adaptation import XCellAdaptation
+from nsb_transport.engine import LoopEngine
 from nsb_transport.scenario import Scenario
-from nsb_transport.sim.closed_loop import ClosedLoop
 from nsb_transport.sim.testbed import Testbed
 from nsb_transport.vehicles.trim import hover_trim
 
@@ -39,8 +39,9 @@ def run_metrics(scenario: Scenario) -> RunMetrics:
     )
 
 
-def build_loop(scenario: Scenario) -> ClosedLoop:
-    """Testbed at hover trim with the payload hanging, controller and adapters for a scenario."""
+def build_loop(scenario: Scenario) -> LoopEngine:
+    """The loop engine of a scenario: testbed at hover trim with the payload hanging, controller,
+    adapters, rates, recording rates and the path end that ends the run."""
     testbed = Testbed.hovering(
         scenario.vehicle_pos_enu,
         scenario.vehicle_yaw_enu_rad,
@@ -52,7 +53,14 @@ def build_loop(scenario: Scenario) -> ClosedLoop:
         params=scenario.testbed,
     )
     adapters = [scenario_adapter(scenario, i, testbed.cable_force_enu[i]) for i in range(testbed.n_vehicles)]
-    return ClosedLoop(testbed, adapters, controller=scenario_controller(scenario), rates=scenario.rates)
+    return LoopEngine(
+        testbed,
+        adapters,
+        controller=scenario_controller(scenario),
+        rates=scenario.rates,
+        record=scenario.record,
+        path_length_m=scenario.path.length_m if scenario.ends_at_path_end else None,
+    )
 
 
 def scenario_controller(scenario: Scenario) -> NsbController:
@@ -84,7 +92,7 @@ def scenario_adapter(scenario: Scenario, i: int, cable_force_enu: np.ndarray) ->
     return XCellAdaptation(scenario.adaptation, trim=trim, heli=scenario.heli)
 
 
-def warm_up(loop: ClosedLoop, metrics: RunMetrics | None = None) -> float:
+def warm_up(loop: LoopEngine, metrics: RunMetrics | None = None) -> float:
     """Compile (or load from numba's cache) the kernels the loop (and ``metrics``) will call,
     without advancing or recording anything; returns the time it took [s]."""
     t0 = time.perf_counter()

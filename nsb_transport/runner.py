@@ -34,26 +34,13 @@ from nsb_transport.analysis.metrics import RunMetrics
 from nsb_transport.bag.writer import MODE_ROTOR_SPEED, RunBagWriter
 from nsb_transport.composition import build_loop, run_metrics, warm_up
 from nsb_transport.control.controller import ControllerStatus
+from nsb_transport.engine import LoopEngine, Period, Schedule
 from nsb_transport.scenario import Scenario
 from nsb_transport.sensors.lidar import LidarScan
-from nsb_transport.sim.closed_loop import ClosedLoop, LoopTick
-from nsb_transport.sim.testbed import SimulationDivergedError, Testbed
-from nsb_transport.vehicles import xcell60_kernel as xk
+from nsb_transport.sim.testbed import SimulationDivergedError
 
 PATH_MARKER_POINTS = 600  # samples of the desired path drawn in /markers
 PATH_SUMMARY_POINTS = 2000  # samples of the desired path kept in summary.json for the figures
-# The run has reached the end of an open path when s(t) is this close to its length and the
-# payload this close to the path [m] (``reached_path_end``); the controller slows nu* to zero
-# over its last metres, so s approaches the end asymptotically.
-END_OF_PATH_TOLERANCE_M = 0.5
-
-
-def reached_path_end(path_length_m: float, s_m: float, path_error_m: float) -> bool:
-    """The payload has arrived at an open path's end: its closest point s(t) [m] within
-    END_OF_PATH_TOLERANCE_M of the length and its path error [m] within it too. s alone ended
-    runs with the payload blown 1.5 m off the end by a gust that came as it arrived."""
-    return path_length_m - s_m < END_OF_PATH_TOLERANCE_M and path_error_m < END_OF_PATH_TOLERANCE_M
-
 
 # The recorder writes its samples in blocks of this much sim time [s] (``Recorder``).
 RECORD_BLOCK_S = 0.5
@@ -71,26 +58,10 @@ class RunResult:
     error: str | None = None
 
 
-class RatedSample:
-    """A sample due every ``period_s`` [s] of sim time from ``start_s``: due at the first time
-    ``t + 1e-9 >= next``, next then advancing by one period (no drift)."""
-
-    def __init__(self, period_s: float, start_s: float = 0.0) -> None:
-        self.period_s = period_s
-        self._next_s = start_s
-
-    def due(self, t_s: float) -> bool:
-        """Whether a sample is due at ``t_s`` [s]; advances if so."""
-        if t_s + 1e-9 >= self._next_s:
-            self._next_s += self.period_s
-            return True
-        return False
-
-
 def run_summary(
     metrics: RunMetrics,
     scenario: Scenario,
-    loop: ClosedLoop,
+    loop: LoopEngine,
     *,
     complete: bool,
     error: str | None,
@@ -130,7 +101,8 @@ def run_summary(
 
 
 class Recorder:
-    """Writes the run into the bag at the scenario's recording rates.
+    """Writes what the engine's periods say is due into the bag (``LoopEngine``: each stream
+    at the first period start at or after its multiples of 1 / rate, the state at that start).
 
     Each sample is taken when the run reaches it (copies of the arrays) and written with the
     others of its block of ``block_s`` [s] of sim time: the writing code then runs over hundreds
@@ -140,17 +112,10 @@ class Recorder:
     """
 
     def __init__(
-        self, writer: RunBagWriter, scenario: Scenario, testbed: Testbed, block_s: float = RECORD_BLOCK_S
+        self, writer: RunBagWriter, scenario: Scenario, engine: LoopEngine, block_s: float = RECORD_BLOCK_S
     ) -> None:
         self.writer = writer
-        self.testbed = testbed
-        rec = scenario.record
-        self._state_due = RatedSample(1.0 / rec.states_hz)
-        self._viewer_due = RatedSample(1.0 / rec.viewer_hz)
-        self._marker_due = RatedSample(1.0 / rec.markers_hz)
-        self.scan_period_s = 1.0 / rec.scans_hz
-        self._next_scan_s = 0.0
-        self._scan_stamp_s = -math.inf
+        self.engine = engine
         path = scenario.path
         s = np.linspace(0.0, path.length_m, PATH_MARKER_POINTS)
         self._path_points = path.position(s)
@@ -158,52 +123,40 @@ class Recorder:
         self._cylinders = scenario.world.cylinders
         self._payload_edge_m = scenario.cables.payload.edge_m
         self._static_written = False
-        self._flush_due = RatedSample(block_s, start_s=block_s)
+        self._flush_due = Schedule(block_s, start_s=block_s)
         self._ticks: list[tuple[float, np.ndarray, ControllerStatus]] = []
         self._samples: list[tuple] = []
+        self._servo: list[tuple[float, np.ndarray]] = []
         self._scans: list[tuple[int, LidarScan]] = []
         self._markers: list[tuple] = []
 
-    def record(self, tick: LoopTick, loop: ClosedLoop) -> None:
-        """Take what is due after this tick: its commands (stamped with the tick's time) and the
-        state the tick's physics step reached (stamped with the testbed's time); write the
-        block once it is complete."""
-        tb = self.testbed
-        if tick.status is not None:
-            self._ticks.append((tick.time_s, tick.v_c, tick.status))
-        t = tb.time_s
-        if self._state_due.due(t):
-            euler = tb.euler_ned()  # roll, pitch, yaw of the model (NED/FRD)
-            norm = tb.cable_force_norm_n()
+    def record(self, period: Period) -> None:
+        """Take what is due at this period start: the controller's update, and the state the
+        period starts from; write the block once it is complete."""
+        e = self.engine
+        tb = e.testbed
+        t = period.time_s
+        if period.status is not None:
+            self._ticks.append((t, period.v_c, period.status))
+        if period.state_sample or period.viewer_sample:
             self._samples.append(
                 (
                     t,
-                    self._viewer_due.due(t),
-                    tb.position_enu(),
-                    tb.velocity_enu(),
-                    tb.attitude_enu(),
-                    tb.body_rates_flu(),
-                    tb.rotor_speed_rad_s(),
-                    tb.heli_states[:, (xk.I_A1, xk.I_B1)],
-                    # As VehicleState: FLU pitch (the FRD one, sign turned), ENU yaw.
-                    np.column_stack((euler[:, 0], -euler[:, 1], tb.yaw_enu())),
-                    tb.cable_force_enu.copy(),
-                    norm,
-                    loop.status.filtered_force_n.copy() if loop.status is not None else norm,
-                    # The servo commands in force are those of the last adaptation tick.
-                    t - loop.adaptation_period_s,
-                    tb.servo_cmd.copy(),
+                    period.state_sample,
+                    period.viewer_sample,
+                    *e.helicopter_states(),
+                    *e.cable_forces(),
                     tb.payload_position_enu(),
                     tb.payload_velocity_enu(),
                 )
             )
-        scans = tb.latest_scans
-        if scans and scans[0].stamp_s > self._scan_stamp_s and t + 1e-9 >= self._next_scan_s:
-            self._scan_stamp_s = scans[0].stamp_s
-            self._next_scan_s = t + self.scan_period_s
-            self._scans += enumerate(scans, start=1)
-        if tb.cables is not None and self._marker_due.due(t):
-            self._markers.append((t, self._cable_chains(), tb.payload_position_enu()))
+            if period.state_sample and period.index > 0:
+                # The commands that flew the period just ended, stamped with its start.
+                self._servo.append((t - e.adaptation_period_s, tb.servo_cmd.copy()))
+        if period.record_scans:
+            self._scans += enumerate(period.scans, start=1)
+        if tb.cables is not None and period.marker_sample:
+            self._markers.append((t, e.cable_chains(), tb.payload_position_enu()))
         if self._flush_due.due(t):
             self.flush()
 
@@ -239,6 +192,7 @@ class Recorder:
             finally:  # held samples are written once, whatever happens
                 self._ticks.clear()
                 self._samples.clear()
+                self._servo.clear()
                 self._scans.clear()
                 self._markers.clear()
 
@@ -261,28 +215,29 @@ class Recorder:
             )
 
     def _write_samples(self, w: RunBagWriter) -> None:
+        if self._servo:
+            servo_t, servo = (np.array(c) for c in zip(*self._servo, strict=True))
+            w.write_servo_cmds(servo_t, servo, MODE_ROTOR_SPEED)
         if not self._samples:
             return
         columns = (np.array(column) for column in zip(*self._samples, strict=True))
-        t, viewer, pos, vel, quat, rates, rotor, flaps, euler, force, norm, filtered, *rest = columns
-        servo_t, servo, payload_pos, payload_vel = rest
-        for time_s in t.tolist():
-            w.write_clock(time_s)
-        w.write_helicopter_states(t, pos, vel, quat, rates, rotor, flaps[..., 0], flaps[..., 1], euler)
-        w.write_cable_forces(t, force, norm, filtered, wrench=False)
-        w.write_servo_cmds(servo_t, servo, MODE_ROTOR_SPEED)
+        t, state, viewer, pos, vel, quat, rates, rotor, a1, b1, euler, force, norm, filtered, *rest = columns
+        payload_pos, payload_vel = rest
+        if state.any():
+            ts = t[state]
+            for time_s in ts.tolist():
+                w.write_clock(time_s)
+            w.write_helicopter_states(
+                ts, pos[state], vel[state], quat[state], rates[state], rotor[state], a1[state], b1[state],
+                euler[state],
+            )  # fmt: skip
+            w.write_cable_forces(ts, force[state], norm[state], filtered[state], wrench=False)
+            if self.engine.testbed.cables is not None:
+                w.write_payload_state(ts, payload_pos[state], payload_vel[state])
         if viewer.any():
-            w.write_cable_forces(t[viewer], force[viewer], norm[viewer], filtered[viewer], reading=False)
-            w.write_vehicle_states(t[viewer], pos[viewer], quat[viewer], vel[viewer], rates[viewer])
-        if self.testbed.cables is not None:
-            w.write_payload_state(t, payload_pos, payload_vel)
-
-    def _cable_chains(self) -> np.ndarray:
-        tb = self.testbed
-        c = tb.cables
-        joints = tb.joint_position_enu()[:, None, :]
-        payload = np.broadcast_to(c.payload_pos_enu, (tb.n_vehicles, 1, 3))
-        return np.concatenate((joints, c.mass_pos_enu, payload), axis=1)
+            tv = t[viewer]
+            w.write_cable_forces(tv, force[viewer], norm[viewer], filtered[viewer], reading=False)
+            w.write_vehicle_states(tv, pos[viewer], quat[viewer], vel[viewer], rates[viewer])
 
 
 class Progress:
@@ -378,31 +333,23 @@ def run_scenario(
     metrics = run_metrics(scenario)
     setup_s = time.perf_counter() - t_setup
     compile_s = warm_up(loop, metrics)
+    loop.metrics = metrics
     progress = Progress(progress_stream or sys.stderr, None if progress_stream is None else True)
     path_length = scenario.path.length_m
-    physics_sample_s = 1.0 / scenario.record.states_hz
-    physics_due = RatedSample(physics_sample_s)
     state = {"s_m": 0.0, "done": False}
 
     def at_path_end(status: ControllerStatus) -> bool:
-        return scenario.ends_at_path_end and reached_path_end(path_length, status.s_m, status.path_error_m)
+        return loop.at_path_end(status.s_m, status.path_error_m)
 
     recorder: Recorder | None = None
 
-    def observe(tick: LoopTick) -> None:
+    def observe(period: Period) -> None:
         if recorder is not None:
-            recorder.record(tick, loop)
-        if tick.status is not None:
-            metrics.on_controller(tick.time_s, tick.status)
-            metrics.on_command(tick.time_s, tick.v_c)
-            state["s_m"] = tick.status.s_m
-            state["done"] = state["done"] or at_path_end(tick.status)
-        if physics_due.due(tb.time_s):
-            cable = tb.cables.mass_pos_enu if tb.cables is not None else None
-            metrics.on_physics(
-                tb.time_s, tb.position_enu(), cable, tb.payload_position_enu(), tb.cable_force_norm_n()
-            )
-        progress.update(tick.time_s, state["s_m"] / path_length)
+            recorder.record(period)
+        if period.status is not None:
+            state["s_m"] = period.status.s_m
+            state["done"] = state["done"] or at_path_end(period.status)
+        progress.update(period.time_s, state["s_m"] / path_length)
 
     error = None
     complete = False
@@ -411,14 +358,9 @@ def run_scenario(
     t_start = time.perf_counter()
     try:
         with RunBagWriter(run_dir / "bag", tb.n_vehicles) if record else contextlib.nullcontext() as writer:
-            recorder = Recorder(writer, scenario, tb) if writer is not None else None
+            recorder = Recorder(writer, scenario, loop) if writer is not None else None
             try:
-                loop.run(
-                    scenario.duration_s,
-                    observer=observe,
-                    end_when=at_path_end if scenario.ends_at_path_end else None,
-                    sample_period_s=physics_sample_s,
-                )
+                loop.run(scenario.duration_s, observer=observe, end_when=at_path_end)
                 complete = state["done"] or not scenario.ends_at_path_end
             finally:
                 if writer is not None:

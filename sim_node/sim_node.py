@@ -1,42 +1,20 @@
-"""sim_node: the physics testbed of a scenario as a ROS 2 node (``nsb_ros.lockstep`` protocol).
+"""sim_node: the testbed of a scenario as a ROS 2 node, a transport over the loop engine
+(``nsb_transport.engine.LoopEngine``) speaking the ``nsb_ros.lockstep`` protocol.
 
-Publishes per vehicle ``/uav{i}/state_compact`` (every adaptation period), ``state_telemetry`` (the
-same at the controller's periods, for the controller), ``cable_force_reading``
-(at controller ticks and at the scenario's ``record.states_hz``), ``lidar/points`` (every
-scan), ``state`` and ``cable_force`` (``record.viewer_hz``), and /payload/state (with the
-readings), /markers (``record.markers_hz``), /clock (``clock_hz``), /lockstep/tick (at the
-controller ticks, and a last one marked final), /sim/events (fallback events, JSON text). The
-fixed-size messages go out as CDR bytes (``nsb_ros.wire``). Subscribes (raw)
-``/uav{i}/servo_cmd``, ``/uav{i}/cmd_vel`` (real time: for the fallback) and /controller/status.
-
-Parameters: ``scenario`` (path, required), ``mode`` (lockstep | realtime), ``duration_s``
-(0: the scenario's), ``run_dir`` (where summary.json goes; '' for none), ``wait_for_nodes``
-(fully qualified node names that must be up before the start, e.g. /controller,
-/uav1/adaptation, /recorder), ``startup_timeout_s`` (30), ``lockstep_timeout_s`` (wall time a
-lockstep period may wait for its answers, 10), ``clock_hz`` (rate of /clock in sim time, 50:
-every node receives it and the nodes need sim time only for their logs and the recorder's receive
-times; published before the markers of the same period),
-``command_timeout_s`` (real time: a vehicle whose newest servo command answers a state older
-than this [s] of sim time falls back, 0.1), ``fallback_hold_s`` (sim time [s] the fallback
-holds the last v_c before hovering, 1.0), ``resync_s`` (real time: a simulator behind the wall
-clock by more than this [s] drops the lag instead of racing to catch up, 0.05),
-``record_bag_dir`` ('' for none: a recorder node in this process, ``nsb_ros.recorder``, that
-records every topic into this bag; the simulator's messages then reach it without crossing
-processes and the adaptation nodes' commands cross once for both; it takes its messages at most
-every ``RECORDER_POLL_S`` of wall time, before the simulator waits, and is closed after a drain
-of ``RECORDER_DRAIN_S`` at the end of the run).
-
-summary.json gets, besides the embedded runner's keys, ``graph``: ``mode``, ``real_time_factor``,
-``fallback_events``, ``sim_ms_per_period`` (wall time [ms] per period the simulator spends
-publishing, waiting for the answers, stepping the physics); in real time also
-``state_to_servo_latency_ms`` (count, p50, p99, max), per vehicle ``missed_deadlines`` (periods
-whose own answer was not there when the physics stepped) and ``late_commands`` (of those, the
-ones flown on an older command), ``periods``, ``deadline_s``, ``sim_overruns`` (periods the
-simulator itself started late), ``sim_resyncs`` and ``sim_max_lag_ms``.
-
-In real time a vehicle whose adaptation node stopped answering is flown by an X-Cell adaptation
-stage inside the simulator (the vehicle's onboard fail-safe): last v_c for ``fallback_hold_s``,
-then v_c = 0 (hover); the event is logged, published on /sim/events and put in the summary.
+Each period it publishes what the engine's ``Period`` says is due (the embedded runner records
+the same): ``/uav{i}/state_compact`` (every period), ``state_telemetry`` (the same at controller
+ticks, for the controller), ``cable_force_reading`` and /payload/state (controller ticks and
+state samples), ``lidar/points`` (new scans), ``state`` and ``cable_force`` (viewer samples),
+/markers, /clock (``clock_hz``), /lockstep/tick (controller ticks, then a final one), /sim/events
+(real-time fallback events, JSON); fixed-size messages as CDR bytes (``nsb_ros.wire``). It takes
+``/uav{i}/servo_cmd``, ``/uav{i}/cmd_vel`` (metrics, fallback) and /controller/status (metrics,
+path end). Parameters: ``PARAMETERS`` and ``wait_for_nodes`` (node names to wait for, e.g.
+/controller, /uav1/adaptation, /recorder); real time: ``command_timeout_s``, ``fallback_hold_s``
+(``realtime.ServoStreams``), ``resync_s`` (``realtime.Pacer``); ``record_bag_dir``: a recorder
+node in this process (``nsb_ros.recorder``), polled every ``RECORDER_POLL_S``, drained for
+``RECORDER_DRAIN_S`` at the end. summary.json: the embedded runner's keys plus ``graph`` (mode,
+real-time factor, fallback events, wall ms per period publishing / waiting / stepping; in real
+time latency, missed deadlines, late commands, overruns, resyncs, lag).
 """
 
 from __future__ import annotations
@@ -51,155 +29,109 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
 
 from nsb_ros import convert as cv
 from nsb_ros import lockstep as ls
 from nsb_ros import wire
 from nsb_ros.node_main import run_nodes
-from nsb_ros.realtime import LatencyStats
+from nsb_ros.realtime import Pacer, ServoStreams
 from nsb_transport.bag import markers as mk
 from nsb_transport.bag.types import default_typestore
-from nsb_transport.composition import build_loop, run_metrics
-from nsb_transport.control.adaptation import vehicle_states
-from nsb_transport.runner import (
-    PATH_MARKER_POINTS,
-    RatedSample,
-    json_default,
-    reached_path_end,
-    run_summary,
-)
+from nsb_transport.composition import build_loop, run_metrics, warm_up
+from nsb_transport.engine import Period, Schedule
+from nsb_transport.runner import PATH_MARKER_POINTS, json_default, run_summary
 from nsb_transport.scenario import load_scenario
 from nsb_transport.sim.testbed import SimulationDivergedError
-from nsb_transport.vehicles import xcell60_kernel as xk
 
-STARTUP_GRACE_S = 1.0  # real time: extra sim time [s] a node may take for its first command
+PARAMETERS = {
+    "scenario": "", "mode": "lockstep", "duration_s": 0.0, "run_dir": "", "startup_timeout_s": 30.0,
+    "lockstep_timeout_s": 10.0, "command_timeout_s": 0.1, "fallback_hold_s": 1.0, "clock_hz": 50.0,
+    "resync_s": 0.05, "record_bag_dir": "",
+}  # fmt: skip
 # In-process recorder: wall time [s] it takes the run's last messages (final tick, last status),
-# and the wall time [s] between its takes. Each rcl wait costs ~2 us per entity waited on: the
-# recorder's ~45 subscriptions are not in every wait of the simulator (several per period).
+# and the wall time [s] between its takes (each rcl wait costs ~2 us per entity waited on).
 RECORDER_DRAIN_S = 0.5
 RECORDER_POLL_S = 0.002
 
 
 class SimNode(Node):
-    """Owns the testbed of the scenario; ``run(executor)`` drives the whole run."""
+    """Owns the scenario's loop engine; ``run(executor)`` drives the whole run."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__("sim", **kwargs)
-        self.declare_parameter("scenario", "")
-        self.declare_parameter("mode", "lockstep")
-        self.declare_parameter("duration_s", 0.0)
-        self.declare_parameter("run_dir", "")
+        for name, default in PARAMETERS.items():
+            self.declare_parameter(name, default)
         self.declare_parameter("wait_for_nodes", Parameter.Type.STRING_ARRAY)
-        self.declare_parameter("startup_timeout_s", 30.0)
-        self.declare_parameter("lockstep_timeout_s", 10.0)
-        self.declare_parameter("command_timeout_s", 0.1)
-        self.declare_parameter("fallback_hold_s", 1.0)
-        self.declare_parameter("clock_hz", 50.0)
-        self.declare_parameter("resync_s", 0.05)
-        self.declare_parameter("record_bag_dir", "")
-        p = self.get_parameter
-        path = p("scenario").value
-        if not path:
-            raise ValueError("sim_node: parameter scenario (a scenario file) is required")
-        self.mode = p("mode").value
-        if self.mode not in ls.MODES:
-            raise ValueError(f"sim_node: parameter mode must be one of {ls.MODES}, got {self.mode!r}")
-        self.scenario = load_scenario(path)
-        duration = float(p("duration_s").value)
-        if duration < 0.0:
-            raise ValueError(f"sim_node: parameter duration_s must be >= 0 s, got {duration}")
-        self.duration_s = duration or self.scenario.duration_s
-        self.run_dir = p("run_dir").value
-        self.record_bag_dir = p("record_bag_dir").value
+        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self.mode = p["mode"]
+        for bad, what in (
+            (not p["scenario"], "scenario (a scenario file) is required"),
+            (self.mode not in ls.MODES, f"mode must be one of {ls.MODES}, got {self.mode!r}"),
+            (not p["duration_s"] >= 0.0, f"duration_s must be >= 0 s, got {p['duration_s']}"),
+            (
+                not 0.0 < p["clock_hz"] < math.inf,
+                f"clock_hz must be a finite number > 0 [Hz], got {p['clock_hz']!r}",
+            ),
+            (
+                not 0.0 < p["resync_s"] < math.inf,
+                f"resync_s must be a finite number > 0 [s], got {p['resync_s']!r}",
+            ),
+        ):
+            if bad:
+                raise ValueError(f"sim_node: parameter {what}")
+        self.scenario = load_scenario(p["scenario"])
+        self.duration_s = p["duration_s"] or self.scenario.duration_s
+        self.run_dir, self.record_bag_dir = p["run_dir"], p["record_bag_dir"]
         self.wait_for_nodes = list(
             self.get_parameter_or("wait_for_nodes", Parameter("wait_for_nodes", value=[])).value or []
         )
-        self.startup_timeout_s = float(p("startup_timeout_s").value)
-        self.lockstep_timeout_s = float(p("lockstep_timeout_s").value)
-        self.command_timeout_s = float(p("command_timeout_s").value)
-        self.fallback_hold_s = float(p("fallback_hold_s").value)
-        clock_hz = float(p("clock_hz").value)
-        if not (math.isfinite(clock_hz) and clock_hz > 0.0):
-            raise ValueError(f"sim_node: parameter clock_hz must be a finite number > 0 [Hz], got {clock_hz}")
-        self.resync_s = float(p("resync_s").value)
-        if not (math.isfinite(self.resync_s) and self.resync_s > 0.0):
-            raise ValueError(
-                f"sim_node: parameter resync_s must be a finite number > 0 [s], got {self.resync_s!r}"
-            )
+        self.startup_timeout_s, self.lockstep_timeout_s = p["startup_timeout_s"], p["lockstep_timeout_s"]
 
         t0 = time.perf_counter()
-        self.loop = build_loop(self.scenario)  # the embedded runner's testbed and adapters
-        self.tb = self.loop.testbed
+        self.engine = build_loop(self.scenario)  # the embedded runner's engine
+        self.tb = self.engine.testbed
         self.setup_s = time.perf_counter() - t0
-        self.metrics = run_metrics(self.scenario)
-        self.compile_s = self._warm_up()
-        self.n = self.tb.n_vehicles
-        self.steps = self.loop.rates.physics_steps_per_adaptation(self.tb.params.physics_step_s)
-        self.adapt_dt = self.steps * self.tb.params.physics_step_s
-        self.period_ns = round(self.adapt_dt * cv.NS_PER_S)
-        rec = self.scenario.record
-        self.schedule = ls.ControllerSchedule(self.loop.rates.controller_hz, self.tb.time_s)
-        self.sample_due = RatedSample(1.0 / rec.states_hz)
-        self.viewer_due = RatedSample(1.0 / rec.viewer_hz)
-        self.marker_due = RatedSample(1.0 / rec.markers_hz)
-        self.physics_due = RatedSample(1.0 / rec.states_hz)
-        self.clock_due = RatedSample(1.0 / clock_hz)
+        self.metrics = self.engine.metrics = run_metrics(self.scenario)
+        self.compile_s = warm_up(self.engine, self.metrics)
+        self.n = n = self.tb.n_vehicles
+        self.clock_due = Schedule(1.0 / p["clock_hz"])
 
         qos = ls.graph_qos()
         pub = self.create_publisher
+        vt = ls.vehicle_topic
         self.pub_clock = pub(cv.Clock, ls.CLOCK_TOPIC, qos)
         self.pub_tick = pub(cv.LockstepTick, ls.TICK_TOPIC, qos)
         self.pub_payload = pub(cv.Odometry, ls.PAYLOAD_TOPIC, qos)
-        self.pub_markers = pub(mk_type(), ls.MARKERS_TOPIC, qos)
+        self.pub_markers = pub(MarkerArray, ls.MARKERS_TOPIC, qos)
         self.pub_events = pub(String, ls.EVENTS_TOPIC, qos)
-        vt = ls.vehicle_topic
-        r = range(1, self.n + 1)
+        r = range(1, n + 1)
         self.pub_state = [pub(cv.HelicopterState, vt(i, "state_compact"), qos).publish for i in r]
-        self.pub_telemetry = [pub(cv.HelicopterState, vt(i, "state_telemetry"), qos) for i in r]
-        self.pub_odom = [pub(cv.Odometry, vt(i, "state"), qos) for i in r]
-        self.pub_force = [pub(cv.CableForce, vt(i, "cable_force_reading"), qos) for i in r]
-        self.pub_wrench = [pub(cv.WrenchStamped, vt(i, "cable_force"), qos) for i in r]
-        self.pub_cloud = [pub(cv.PointCloud2, vt(i, "lidar/points"), qos) for i in r]
+        self.pub_telemetry = [pub(cv.HelicopterState, vt(i, "state_telemetry"), qos).publish for i in r]
+        self.pub_odom = [pub(cv.Odometry, vt(i, "state"), qos).publish for i in r]
+        self.pub_force = [pub(cv.CableForce, vt(i, "cable_force_reading"), qos).publish for i in r]
+        self.pub_wrench = [pub(cv.WrenchStamped, vt(i, "cable_force"), qos).publish for i in r]
+        self.pub_cloud = [pub(cv.PointCloud2, vt(i, "lidar/points"), qos).publish for i in r]
 
-        self.servo_ns = [-1] * self.n
-        self.servo_cmd = self.tb.servo_cmd.copy()  # the trim commands until the first answers
-        self.v_c = np.zeros((self.n, 4))
-        self.status_ns = -1
-        self.status_s_m = 0.0
-        self.status_path_error_m = float("inf")
-        self.published_wall: dict[int, float] = {}
-        self.latency = LatencyStats()
-        self.missed_deadlines = [0] * self.n
-        self.late_commands = [0] * self.n
-        self.sim_overruns = 0
-        self.resyncs = 0
-        self.max_lag_s = 0.0
+        self.v_c = np.zeros((n, 4))
+        self.status_ns, self.s_m, self.arrived = -1, 0.0, False
+        self.servo = ServoStreams(self.engine, p["command_timeout_s"], p["fallback_hold_s"], self._event)
+        self.pacer = Pacer(self.engine.adaptation_period_s, p["resync_s"])
         self.busy_s = {"publish": 0.0, "wait": 0.0, "physics": 0.0}  # wall time per phase [s]
-        self.fallback = [None] * self.n  # None or the sim time [s] the fallback engaged
-        self.hovering = [False] * self.n
-        self.events: list[dict] = []
         for i in r:
             self.create_subscription(
                 cv.ServoCommand, vt(i, "servo_cmd"), self._on_servo(i - 1), qos, raw=True
             )
-            # v_c for the metrics' speed check, and in real time for the fallback.
             self.create_subscription(
                 cv.TwistStamped, vt(i, "cmd_vel"), self._on_cmd_vel(i - 1), qos, raw=True
             )
         self.create_subscription(cv.ControllerStatus, ls.STATUS_TOPIC, self._on_status, qos)
-
         self._store = default_typestore()
-        s = np.linspace(0.0, self.scenario.path.length_m, PATH_MARKER_POINTS)
-        self._path_points = self.scenario.path.position(s)
+        self._path_points = self.scenario.path.position(
+            np.linspace(0.0, self.scenario.path.length_m, PATH_MARKER_POINTS)
+        )
         self._static_markers_sent = False
         self._scan_ns: int | None = None
-
-    def _warm_up(self) -> float:
-        """The embedded runner's warm-up (compiles the kernels; like it, it takes the t = 0
-        scans), plus the plain physics step the graph uses."""
-        from nsb_transport.composition import warm_up
-
-        return warm_up(self.loop, self.metrics)
 
     # -- subscriptions -----------------------------------------------------------------------
 
@@ -207,16 +139,8 @@ class SimNode(Node):
         unpack = wire.servo_command(index + 1).unpack
 
         def callback(data: bytes) -> None:
-            now = time.perf_counter()
             values = unpack(data)
-            ns = wire.stamp_of(values)
-            if ns <= self.servo_ns[index]:
-                return
-            self.servo_ns[index] = ns
-            self.servo_cmd[index] = values[2:7]
-            sent = self.published_wall.get(ns)
-            if sent is not None:
-                self.latency.add(now - sent)
+            self.servo.received(index, wire.stamp_of(values), values[2:7])
 
         return callback
 
@@ -234,87 +158,56 @@ class SimNode(Node):
         ns = cv.time_ns(m.header.stamp)
         if ns <= self.status_ns:
             return
-        self.status_ns = ns
-        self.status_s_m = m.s_m
-        self.status_path_error_m = m.path_error_m
+        self.status_ns, self.s_m = ns, m.s_m
         self.metrics.on_controller(ns / cv.NS_PER_S, cv.status_metrics_view(m, self.n))
+        if self.engine.at_path_end(m.s_m, m.path_error_m):
+            self.arrived = True
+            self.engine.end_after_period()  # this update's commands act for one period
 
     # -- publishing ---------------------------------------------------------------------------
 
-    def _publish_period(self, k: int, ns: int, controller_due: bool) -> None:
-        tb = self.tb
-        t = tb.time_s
-        # The values of vehicle_states(tb), as the embedded loop's adapters read them.
-        pos, vel = tb.position_enu().tolist(), tb.velocity_enu().tolist()
-        quat, rates = tb.attitude_enu().tolist(), tb.body_rates_flu().tolist()
-        rotor, yaw = tb.rotor_speed_rad_s().tolist(), tb.yaw_enu().tolist()
-        euler_ned = tb.euler_ned().tolist()
-        flaps = tb.heli_states[:, (xk.I_A1, xk.I_B1)].tolist()
-        states = [
-            cv.helicopter_state_bytes(
-                ns, pos[i], vel[i], quat[i], rates[i], rotor[i], *flaps[i],
-                (euler_ned[i][0], -euler_ned[i][1], yaw[i]),  # FLU pitch: the FRD one, sign turned
-            )
-            for i in range(self.n)
-        ]  # fmt: skip
+    def _publish(self, period: Period, ns: int) -> None:
+        e = self.engine
+        heli = [a.tolist() for a in e.helicopter_states()]
+        pos, vel, quat, rates = heli[:4]
+        states = [cv.helicopter_state_bytes(ns, *(column[i] for column in heli)) for i in range(self.n)]
         # The states first and back to back: they are what the adaptation nodes wait for.
-        self.published_wall[ns] = time.perf_counter()
-        self.published_wall.pop(ns - 200 * self.period_ns, None)
+        self.servo.sent(ns)
         for publish, state in zip(self.pub_state, states, strict=True):
             publish(state)
-        if controller_due:
-            for publisher, state in zip(self.pub_telemetry, states, strict=True):
-                publisher.publish(state)
-        scans = tb.latest_scans
-        if scans and cv.stamp_ns(scans[0].stamp_s) != self._scan_ns:
-            self._scan_ns = cv.stamp_ns(scans[0].stamp_s)
-            for i, scan in enumerate(scans):
-                self.pub_cloud[i].publish(
+        if period.controller_due:
+            for publish, state in zip(self.pub_telemetry, states, strict=True):
+                publish(state)
+        if period.scans is not None:
+            self._scan_ns = cv.stamp_ns(period.scans[0].stamp_s)
+            for publish, (i, s) in zip(self.pub_cloud, enumerate(period.scans, start=1), strict=True):
+                publish(
                     cv.cloud_bytes(
-                        self._scan_ns,
-                        i + 1,
-                        scan.points_sensor,
-                        scan.range_m,
-                        scan.azimuth_rad,
-                        scan.elevation_rad,
+                        self._scan_ns, i, s.points_sensor, s.range_m, s.azimuth_rad, s.elevation_rad
                     )
                 )
-        if controller_due or self.sample_due.due(t):
-            norm = tb.cable_force_norm_n().tolist()
-            force = tb.cable_force_enu.tolist()
+        force, norm, filtered = (a.tolist() for a in e.cable_forces())
+        if period.controller_due or period.state_sample:
+            for i, publish in enumerate(self.pub_force):
+                publish(cv.cable_force_bytes(ns, force[i], norm[i], filtered[i]))
+            payload = (self.tb.payload_position_enu().tolist(), self.tb.payload_velocity_enu().tolist())
+            self.pub_payload.publish(cv.payload_odometry_bytes(ns, *payload))
+        if period.viewer_sample:
             for i in range(self.n):
-                self.pub_force[i].publish(cv.cable_force_bytes(ns, force[i], norm[i], norm[i]))
-            self.pub_payload.publish(
-                cv.payload_odometry_bytes(
-                    ns, tb.payload_position_enu().tolist(), tb.payload_velocity_enu().tolist()
-                )
-            )
-        if self.viewer_due.due(t):
-            force = tb.cable_force_enu.tolist()
-            for i in range(self.n):
-                self.pub_odom[i].publish(
-                    cv.vehicle_odometry_bytes(ns, i + 1, pos[i], quat[i], vel[i], rates[i])
-                )
-                self.pub_wrench[i].publish(cv.wrench_bytes(ns, force[i]))
-        if self.clock_due.due(t):
+                self.pub_odom[i](cv.vehicle_odometry_bytes(ns, i + 1, pos[i], quat[i], vel[i], rates[i]))
+                self.pub_wrench[i](cv.wrench_bytes(ns, force[i]))
+        if self.clock_due.due(period.time_s):
             self.pub_clock.publish(cv.clock_bytes(ns))
-        if self.marker_due.due(t):
+        if period.marker_sample:
             self.pub_markers.publish(self._markers_bytes(ns))
-        if controller_due:
-            self.pub_tick.publish(cv.tick_msg(ns, k, True, self._scan_ns))
+        if period.controller_due:
+            self.pub_tick.publish(cv.tick_msg(ns, period.index, True, self._scan_ns))
 
     def _markers_bytes(self, ns: int) -> bytes:
         """/markers as CDR bytes built by the bag layer's marker code (rosbags)."""
-        tb = self.tb
-        stamp = divmod(ns, cv.NS_PER_S)
-        c = tb.cables
-        joints = tb.joint_position_enu()[:, None, :]
-        payload = np.broadcast_to(c.payload_pos_enu, (self.n, 1, 3))
-        chains = np.concatenate((joints, c.mass_pos_enu, payload), axis=1)
-        markers = mk.cable_markers(chains, stamp, self._store)
-        markers.append(
-            mk.payload_marker(c.payload_pos_enu, self.scenario.cables.payload.edge_m, stamp, self._store)
-        )
+        stamp, payload = divmod(ns, cv.NS_PER_S), self.tb.cables.payload_pos_enu
+        markers = mk.cable_markers(self.engine.cable_chains(), stamp, self._store)
+        markers.append(mk.payload_marker(payload, self.scenario.cables.payload.edge_m, stamp, self._store))
         if not self._static_markers_sent:
             markers.append(mk.path_marker(self._path_points, self._store))
             markers += mk.box_markers(self.scenario.world.boxes, self._store)
@@ -323,49 +216,18 @@ class SimNode(Node):
         array = mk.marker_array(markers, self._store)
         return bytes(self._store.serialize_cdr(array, "visualization_msgs/msg/MarkerArray"))
 
-    def _event(self, kind: str, vehicle: int, detail: str, **values: float) -> None:
-        event = {"t_s": self.tb.time_s, "vehicle": vehicle, "event": kind, "detail": detail, **values}
-        self.events.append(event)
-        self.get_logger().warning(f"t = {self.tb.time_s:.3f} s, vehicle {vehicle}: {kind}: {detail}")
+    def _event(self, event: dict) -> None:
+        self.get_logger().warning(
+            f"t = {event['t_s']:.3f} s, vehicle {event['vehicle']}: {event['event']}: {event['detail']}"
+        )
         self.pub_events.publish(String(data=json.dumps(event)))
 
     # -- the run ------------------------------------------------------------------------------
 
-    def _wanted_subscriptions(self) -> list[tuple[str, str]]:
-        wanted = []
-        for name in self.wait_for_nodes:
-            topics = (
-                ls.graph_topics(self.n) if name == ls.RECORDER_NODE else ls.subscriptions_of(name, self.n)
-            )
-            wanted += [(name, t) for t in topics]
-        return wanted
-
-    def _matches(self, wanted: list[tuple[str, str]]) -> list:
-        """(topic, matched count, expected) of the simulator's own endpoints: its publishers
-        matched by every waited-for subscriber, its command subscriptions by their publisher."""
-        readers: dict[str, int] = {}
-        for _, topic in wanted:
-            readers[topic] = readers.get(topic, 0) + 1
-        checks = [
-            (pub.topic_name, pub.get_subscription_count, readers[pub.topic_name])
-            for pub in self.publishers
-            if pub.topic_name in readers
-        ]
-        for sub in self.subscriptions:
-            if sub.topic_name in publishers_of(self.wait_for_nodes, self.n):
-                checks.append((sub.topic_name, sub.get_publisher_count, 1))
-        return checks
-
     def run(self, executor) -> int:
         """Wait for the graph, run the scenario, write the summary; exit status as the embedded
         CLI's (0 complete, 3 diverged, 130 interrupted, 1 a node stopped answering)."""
-        publishers = [ls.vehicle_topic(i, "servo_cmd") for i in range(1, self.n + 1)]
-        if ls.CONTROLLER_NODE in self.wait_for_nodes:
-            publishers.append(ls.STATUS_TOPIC)
-        wanted = self._wanted_subscriptions()
-        ls.wait_for_graph(
-            self, executor, wanted, publishers, self.startup_timeout_s, matched=self._matches(wanted)
-        )
+        ls.wait_for_nodes(self, executor, self.wait_for_nodes, self.n, self.startup_timeout_s)
         self.get_logger().info(f"graph up: {self.scenario.name}, {self.mode}, {self.duration_s:g} s")
         error, complete = None, False
         t_start = time.perf_counter()
@@ -373,18 +235,17 @@ class SimNode(Node):
             complete = self._run_periods(executor)
         except KeyboardInterrupt:
             error = "interrupted"
-        except SimulationDivergedError as exc:
-            error = str(exc)
-        except TimeoutError as exc:
+        except (SimulationDivergedError, TimeoutError) as exc:
             error = str(exc)
             self.get_logger().error(error)
-        wall_s = time.perf_counter() - t_start
-        ns = cv.stamp_ns(self.tb.time_s)
-        self.pub_tick.publish(cv.tick_msg(ns, 0, False, self._scan_ns, final=True))
-        self.summary = self._summary(complete, error, wall_s)
+        self.summary = self._summary(complete, error, time.perf_counter() - t_start)
         if self.run_dir:
             out = Path(self.run_dir, "summary.json")
             out.write_text(json.dumps(self.summary, indent=2, default=json_default, allow_nan=False))
+        if self.context.ok():  # after Ctrl-C rclpy has shut the context down: no one to tell
+            self.pub_tick.publish(
+                cv.tick_msg(cv.stamp_ns(self.tb.time_s), 0, False, self._scan_ns, final=True)
+            )
         if error == "interrupted":
             return 130
         if error is not None:
@@ -392,179 +253,53 @@ class SimNode(Node):
         return 0
 
     def _run_periods(self, executor) -> bool:
-        tb = self.tb
-        end_s = tb.time_s + self.duration_s - 1e-9
-        ends_at_path_end = self.scenario.ends_at_path_end
-        path_length = self.scenario.path.length_m
-        deadline = time.perf_counter()
-        k = 0
-        self.start_ns = cv.stamp_ns(tb.time_s)
-        while tb.time_s < end_s:
+        engine = self.engine
+        engine.start(self.duration_s)
+        while (period := engine.begin_period()) is not None:
             t0 = time.perf_counter()
-            t = tb.time_s
-            ns = cv.stamp_ns(t)
-            due = self.schedule.due(t)
-            self._publish_period(k, ns, due)
+            ns = cv.stamp_ns(period.time_s)
+            self._publish(period, ns)
             t1 = time.perf_counter()
             if self.mode == "lockstep":
-                self._wait_answers(executor, ns, due)
-                cmd = self.servo_cmd
+                self._wait_answers(executor, ns, period.controller_due)
+                cmd = self.servo.cmd
             else:
-                deadline = self._pace(executor, deadline + self.adapt_dt)
-                cmd = self._realtime_commands(ns)
+                self.pacer.wait(lambda timeout: executor.spin_once(timeout_sec=timeout))
+                cmd = self.servo.commands(ns, self.v_c)
             t2 = time.perf_counter()
-            tb.step(cmd, n_steps=self.steps)
-            if self.physics_due.due(tb.time_s):
-                self.metrics.on_physics(
-                    tb.time_s, tb.position_enu(), tb.cables.mass_pos_enu, tb.payload_position_enu(),
-                    tb.cable_force_norm_n(),
-                )  # fmt: skip
+            engine.end_period(cmd)
             t3 = time.perf_counter()
-            self.busy_s["publish"] += t1 - t0
-            self.busy_s["wait"] += t2 - t1
-            self.busy_s["physics"] += t3 - t2
-            k += 1
-            if ends_at_path_end and reached_path_end(path_length, self.status_s_m, self.status_path_error_m):
-                return True
-        return not ends_at_path_end
-
-    def _pace(self, executor, deadline: float) -> float:
-        """Real time: take messages until the wall-clock ``deadline`` [s, perf_counter] of this
-        period; returns the deadline used. A simulator behind by more than ``resync_s`` starts
-        again from now (counted, the lag reported) rather than racing through late periods."""
-        now = time.perf_counter()
-        if now > deadline:
-            self.sim_overruns += 1
-            self.max_lag_s = max(self.max_lag_s, now - deadline)
-            if now - deadline > self.resync_s:
-                self.resyncs += 1
-                deadline = now
-        while True:
-            executor.spin_once(timeout_sec=max(0.0, deadline - time.perf_counter()))
-            if time.perf_counter() >= deadline:
-                return deadline
+            for phase, seconds in zip(self.busy_s, (t1 - t0, t2 - t1, t3 - t2), strict=True):
+                self.busy_s[phase] += seconds
+        return self.arrived or not self.scenario.ends_at_path_end
 
     def _wait_answers(self, executor, ns: int, due: bool) -> None:
         deadline = time.monotonic() + self.lockstep_timeout_s
-        while min(self.servo_ns) < ns or (due and self.status_ns < ns):
+        while self.servo.late(ns) or (due and self.status_ns < ns):
             executor.spin_once(timeout_sec=0.5)
             if time.monotonic() > deadline:
-                late = [i + 1 for i in range(self.n) if self.servo_ns[i] < ns]
                 raise TimeoutError(
                     f"lockstep period at t = {ns / cv.NS_PER_S:.3f} s: no answer within "
-                    f"{self.lockstep_timeout_s:g} s (servo commands of vehicles {late}"
+                    f"{self.lockstep_timeout_s:g} s (servo commands of vehicles {self.servo.late(ns)}"
                     f"{', controller status' if due and self.status_ns < ns else ''})"
                 )
 
-    def _realtime_commands(self, ns: int) -> np.ndarray:
-        """Newest commands (a late one is used late); a missed deadline when a vehicle's newest
-        command is not the answer to this period's state; the fallback for vehicles whose
-        commands stopped."""
-        cmd = self.servo_cmd.copy()
-        states = None
-        for i in range(self.n):
-            if self.servo_ns[i] < ns and self.fallback[i] is None:
-                self.missed_deadlines[i] += 1
-                if self.servo_ns[i] >= 0:
-                    self.late_commands[i] += 1
-            # Silence in sim time: how old the newest answered state is (a stalled simulator sends
-            # no states, so its own stalls do not count against the nodes).
-            answered = self.servo_ns[i] >= 0
-            silent_s = (ns - (self.servo_ns[i] if answered else self.start_ns)) / cv.NS_PER_S
-            if self.fallback[i] is None:
-                if silent_s > self.command_timeout_s + (0.0 if answered else STARTUP_GRACE_S):
-                    self.fallback[i] = self.tb.time_s
-                    states = states or vehicle_states(self.tb)
-                    self.loop.adapters[i].reset(states[i])
-                    self._event(
-                        "servo_timeout", i + 1,
-                        f"no servo command for {silent_s * 1e3:.0f} ms of sim time: holding v_c "
-                        f"{np.round(self.v_c[i], 3).tolist()} for {self.fallback_hold_s:g} s, then hover",
-                        silent_s=silent_s,
-                    )  # fmt: skip
-            elif silent_s < self.command_timeout_s:
-                self.fallback[i] = None
-                self.hovering[i] = False
-                self._event("servo_resumed", i + 1, "servo commands again: fallback off")
-            if self.fallback[i] is not None:
-                held = self.tb.time_s - self.fallback[i] < self.fallback_hold_s
-                if not held and not self.hovering[i]:
-                    self.hovering[i] = True
-                    self._event(
-                        "hover", i + 1, f"fallback: v_c held {self.fallback_hold_s:g} s, now hovering"
-                    )
-                states = states or vehicle_states(self.tb)
-                v_c = np.zeros(4) if self.hovering[i] else self.v_c[i]
-                cmd[i] = self.loop.adapters[i].update(v_c, states[i], self.adapt_dt)
-        return cmd
-
     def _summary(self, complete: bool, error: str | None, wall_s: float) -> dict:
-        tb = self.tb
+        t, periods = self.tb.time_s, max(1, self.engine.index)
         summary = run_summary(
-            self.metrics, self.scenario, self.loop, complete=complete, error=error,
-            setup_s=self.setup_s, compile_s=self.compile_s, wall_s=wall_s, s_m=self.status_s_m,
+            self.metrics, self.scenario, self.engine, complete=complete, error=error,
+            setup_s=self.setup_s, compile_s=self.compile_s, wall_s=wall_s, s_m=self.s_m,
         )  # fmt: skip
         graph = {
             "mode": self.mode,
-            "real_time_factor": tb.time_s / wall_s if wall_s > 0.0 else None,
-            "fallback_events": self.events,
-            "sim_ms_per_period": {
-                phase: seconds * 1e3 / max(1, round(tb.time_s / self.adapt_dt))
-                for phase, seconds in self.busy_s.items()
-            },
+            "real_time_factor": t / wall_s if wall_s > 0.0 else None,
+            "fallback_events": self.servo.events,
+            "sim_ms_per_period": {phase: seconds * 1e3 / periods for phase, seconds in self.busy_s.items()},
         }
         if self.mode == "realtime":
-            graph |= {
-                "state_to_servo_latency_ms": self.latency.percentiles_ms(),
-                "missed_deadlines": self.missed_deadlines,
-                "late_commands": self.late_commands,
-                "periods": int(round(tb.time_s / self.adapt_dt)),
-                "deadline_s": self.adapt_dt,
-                "sim_overruns": self.sim_overruns,
-                "sim_resyncs": self.resyncs,
-                "sim_max_lag_ms": self.max_lag_s * 1e3,
-            }
+            graph |= self.servo.summary() | self.pacer.summary() | {"periods": self.engine.index}
         summary["graph"] = graph
         return summary
-
-
-def publishers_of(node_names: list[str], n_vehicles: int) -> set[str]:
-    """Topics the simulator subscribes that the waited-for nodes ``node_names`` publish."""
-    topics = {ls.STATUS_TOPIC, *(ls.vehicle_topic(i, "cmd_vel") for i in range(1, n_vehicles + 1))}
-    topics = topics if ls.CONTROLLER_NODE in node_names else set()
-    for i in range(1, n_vehicles + 1):
-        if ls.adaptation_node_name(i) in node_names:
-            topics.add(ls.vehicle_topic(i, "servo_cmd"))
-    return topics
-
-
-def mk_type() -> type:
-    """visualization_msgs/MarkerArray (published as serialised bytes)."""
-    from visualization_msgs.msg import MarkerArray
-
-    return MarkerArray
-
-
-class PollingExecutor:
-    """``executor`` whose ``spin_once`` first takes the messages of ``polled`` (its own wait
-    set, timeout 0) when ``poll_s`` [s] of wall time have passed since the last take."""
-
-    def __init__(self, executor, polled: Node, poll_s: float) -> None:
-        from nsb_ros.wait_set_executor import WaitSetExecutor
-
-        self._executor = executor
-        self._polled = WaitSetExecutor()
-        self._polled.add_node(polled)
-        self._poll_s = poll_s
-        self._next_s = 0.0
-
-    def spin_once(self, timeout_sec: float | None = None) -> None:
-        """``spin_once`` of the executor, after a take of the polled node's messages if due."""
-        now = time.monotonic()
-        if now >= self._next_s:
-            self._next_s = now + self._poll_s
-            self._polled.spin_once(timeout_sec=0.0)
-        self._executor.spin_once(timeout_sec)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -589,11 +324,11 @@ def main(args: list[str] | None = None) -> int:
         sim, recorder = nodes[0], (nodes[1] if len(nodes) > 1 else None)
         if recorder is not None:
             executor.remove_node(recorder)
-            executor = PollingExecutor(executor, recorder, RECORDER_POLL_S)
+            executor = ls.PollingExecutor(executor, recorder, RECORDER_POLL_S)
         complete = False
         try:
             status = sim.run(executor)
-            if recorder is not None:
+            if recorder is not None and sim.context.ok():
                 end = time.monotonic() + RECORDER_DRAIN_S
                 while time.monotonic() < end:
                     executor.spin_once(timeout_sec=0.05)

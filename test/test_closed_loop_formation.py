@@ -10,8 +10,8 @@ from nsb_transport import frames
 from nsb_transport.cables.load_stiffness import load_stiffness
 from nsb_transport.control import ControllerParams, Formation, LoadShares, NsbController
 from nsb_transport.control.xcell_adaptation import XCellAdaptation
+from nsb_transport.engine import LoopEngine
 from nsb_transport.paths import LinePath
-from nsb_transport.sim.closed_loop import ClosedLoop
 from nsb_transport.sim.testbed import Testbed
 from nsb_transport.vehicles.trim import hover_trim
 
@@ -42,7 +42,7 @@ def hover_run():
         XCellAdaptation(trim=hover_trim(testbed.heli, load_force_ned=frames.enu_to_ned(f)))
         for f in testbed.cable_force_enu
     ]
-    loop = ClosedLoop(testbed, adapters, controller=controller)
+    loop = LoopEngine(testbed, adapters, controller=controller)
     log = {"t": [], "shares": [], "formation": [], "distance": []}
 
     def observe(tick):
@@ -112,7 +112,7 @@ def test_fused_adaptation_kernel_equals_the_per_vehicle_adapters():
             adapters = [_PlainAdapter(a) for a in adapters]
         # Ended by a controller status (as at the end of a path): one adaptation period after
         # the update at t = 1 s (a controller tick: 60/60 s), in both forms.
-        loop = ClosedLoop(testbed, adapters, controller=controller)
+        loop = LoopEngine(testbed, adapters, controller=controller)
         loop.run(1.5, sample_period_s=0.01, end_when=lambda status: status.t_s >= 1.0 - 1e-9)
         assert testbed.time_s == pytest.approx(1.002, abs=1e-12)
         runs.append((testbed.heli_states.copy(), testbed.payload_position_enu()))

@@ -211,10 +211,6 @@ def test_messages_carry_the_library_numbers_exactly():
     assert cloud.header.frame_id == "uav1/lidar" and cloud.width == 2
     out = cv.cloud_scan(cloud)
     assert all(np.array_equal(a, b) for a, b in zip(out, (rng, az, el), strict=True))
-    schedule = ls.ControllerSchedule(60.0)
-    due = [k * 0.002 for k in range(100) if schedule.due(k * 0.002)]
-    # The first 2 ms tick at or after j/60 s, as the embedded loop runs it.
-    assert np.allclose(due, [math.ceil(j / 60.0 / 0.002 - 1e-6) * 0.002 for j in range(12)], atol=1e-12)
 
 
 _PARAMETER_NODE = """

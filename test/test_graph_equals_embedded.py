@@ -1,0 +1,174 @@
+"""A lockstep node-graph run (separate processes, real DDS) records the same bag as the embedded
+runner (issue 10, item 1): every field of every message of every topic both record, over 20 s of
+the paper's scenario, each bag read back with the independent `mcap` reader and its decoder."""
+
+import dataclasses
+import io
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+pytest.importorskip("nsb_transport_msgs.msg")
+
+from mcap.reader import make_reader  # noqa: E402
+from mcap_ros2.decoder import DecoderFactory  # noqa: E402
+
+from nsb_ros import launch  # noqa: E402
+from nsb_transport.runner import run_scenario  # noqa: E402
+from nsb_transport.scenario import load_scenario  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = ROOT / "scenarios" / "paper.yaml"
+DURATION_S = 20.0
+N = 4
+DOMAIN = 200 + os.getpid() % 20  # this run's ROS_DOMAIN_ID
+
+# Topics only the graph records, and why the embedded runner has none.
+GRAPH_ONLY = {
+    "/lockstep/tick": "the lockstep protocol's period markers: one process needs no protocol",
+    "/sim/events": "real-time fallback events: none in lockstep, and the embedded runner has no fallback",
+    **{
+        f"/uav{i}/state_telemetry": "the controller's link (state_compact at its ticks, so it is not woken "
+        "500 times a second): a transport copy, compared with state_compact below"
+        for i in range(1, N + 1)
+    },
+}
+# Fields of the graph's LiDAR clouds that the embedded bag's lack: float64 copies of range,
+# azimuth and elevation, which the controller in its own process needs to compute the embedded
+# runner's numbers (the bag writer stores float32); their point_step, row_step and data differ
+# by them only (``_same_cloud``).
+CLOUD_F64_FIELDS = ("range_f64", "azimuth_f64", "elevation_f64")
+# Topics the graph sends more often than the recording rate, because other nodes need them: the
+# embedded bag holds them at the recording rate, each message also in the graph's bag.
+SUBSAMPLED = {
+    **{f"/uav{i}/state_compact": "the adaptation nodes' input, every period" for i in range(1, N + 1)},
+    **{f"/uav{i}/servo_cmd": "the adaptation nodes' answers, every period" for i in range(1, N + 1)},
+    **{f"/uav{i}/cable_force_reading": "the controller's input, also at its ticks" for i in range(1, N + 1)},
+    "/payload/state": "the controller's input, also at its ticks",
+}
+
+
+def _plain(value: object) -> object:
+    """A decoded message as nested lists and tuples of (field, value), NaN as a string."""
+    if hasattr(value, "__slots__"):
+        return tuple((name, _plain(getattr(value, name))) for name in value.__slots__)
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, float) and math.isnan(value):
+        return "nan"
+    return value
+
+
+def _points(cloud: dict) -> np.ndarray:
+    """The point table of a PointCloud2 (plain data) by its own field descriptions."""
+    fields = [dict(f) for f in cloud["fields"]]
+    formats = {7: "<f4", 8: "<f8"}
+    dtype = np.dtype(
+        {
+            "names": [f["name"] for f in fields],
+            "formats": [formats[f["datatype"]] for f in fields],
+            "offsets": [f["offset"] for f in fields],
+            "itemsize": cloud["point_step"],
+        }
+    )
+    return np.frombuffer(bytes(cloud["data"]), dtype=dtype, count=cloud["width"])
+
+
+def _same_cloud(embedded: tuple, graph: tuple) -> bool:
+    """Every field of the embedded cloud equal in the graph's, the point table field by field;
+    the graph's float64 copies round to its float32 values."""
+    ours, theirs = dict(embedded), dict(graph)
+    layout = {"fields", "point_step", "row_step", "data"}
+    if any(ours[k] != theirs[k] for k in ours if k not in layout):
+        return False
+    a, b = _points(ours), _points(theirs)
+    if set(b.dtype.names) != set(a.dtype.names) | set(CLOUD_F64_FIELDS):
+        return False
+    if not all(np.array_equal(a[name], b[name]) for name in a.dtype.names):
+        return False
+    return all(np.array_equal(b[name].astype(np.float32), b[name[:-4]]) for name in CLOUD_F64_FIELDS)
+
+
+def _stamp_ns(message: object) -> int:
+    stamp = message.clock if hasattr(message, "clock") else None
+    if stamp is None:
+        header = message.markers[0].header if hasattr(message, "markers") else message.header
+        stamp = header.stamp
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def _read_bag(bag_dir: Path) -> dict[str, dict[int, object]]:
+    """topic -> {stamp [ns]: the message as plain data}, with the `mcap` reader."""
+    (mcap_file,) = bag_dir.glob("*.mcap")
+    topics: dict[str, dict[int, object]] = {}
+    with mcap_file.open("rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        for _, channel, _, decoded in reader.iter_decoded_messages():
+            by_stamp = topics.setdefault(channel.topic, {})
+            ns = _stamp_ns(decoded)
+            assert ns not in by_stamp, f"{channel.topic}: two messages stamped {ns} ns"
+            by_stamp[ns] = _plain(decoded)
+    return topics
+
+
+@pytest.fixture(scope="module")
+def bags(tmp_path_factory):
+    root = tmp_path_factory.mktemp("graph_vs_embedded")
+    graph_dir = root / "graph"
+    graph_dir.mkdir()
+    graph = launch.start_graph(
+        SCENARIO, graph_dir, mode="lockstep", domain_id=DOMAIN, duration_s=DURATION_S, compose_adaptation=True
+    )
+    try:
+        assert launch.supervise(graph, drain_s=0.5) == 0
+    finally:
+        codes = graph.stop()
+    assert all(code == 0 for code in codes.values()), codes
+    scenario = dataclasses.replace(load_scenario(SCENARIO), duration_s=DURATION_S)
+    result = run_scenario(scenario, root / "embedded", plot=False, progress_stream=io.StringIO())
+    assert result.error is None
+    return _read_bag(graph_dir / "bag"), _read_bag(root / "embedded" / "bag")
+
+
+def test_graph_records_what_the_embedded_runner_records_field_by_field(bags):
+    graph, embedded = bags
+    assert set(graph) - set(embedded) == set(GRAPH_ONLY) - ({"/sim/events"} - set(graph))
+    assert set(embedded) <= set(graph)  # no topic only the embedded runner records
+    for topic, messages in embedded.items():
+        theirs = graph[topic]
+        if topic in SUBSAMPLED:
+            assert set(messages) <= set(theirs), topic
+        else:
+            assert set(messages) == set(theirs), topic
+        same = _same_cloud if topic.endswith("/lidar/points") else tuple.__eq__
+        for ns, message in messages.items():
+            assert same(message, theirs[ns]), f"{topic} at {ns} ns"
+    # Every sample of the recording rates is there: 50 Hz states for 20 s (the commands of a
+    # period are recorded with the state it led to, so the first state has none), 60 Hz v_c.
+    assert len(embedded["/uav1/state_compact"]) == round(DURATION_S * 50)
+    assert len(embedded["/uav1/servo_cmd"]) == round(DURATION_S * 50) - 1
+    assert len(embedded["/uav1/cmd_vel"]) == math.ceil(DURATION_S * 60 - 1e-9)
+    assert len(graph["/uav1/state_compact"]) == round(DURATION_S / 0.002)
+
+
+def test_the_recorded_filtered_force_is_the_controllers_moving_average(bags):
+    """filtered_norm_n in both bags: the controller's filtered norm, not the raw one; it lags
+    the raw norm and is smoother."""
+    _, embedded = bags
+    readings = embedded["/uav1/cable_force_reading"]
+    norm = np.array([dict(m)["norm_n"] for m in readings.values()])
+    filtered = np.array([dict(m)["filtered_norm_n"] for m in readings.values()])
+    assert not np.array_equal(norm, filtered)
+    assert np.abs(np.diff(filtered)).sum() < np.abs(np.diff(norm)).sum()
+
+
+def test_the_controllers_state_link_carries_the_states(bags):
+    graph, _ = bags
+    for i in range(1, N + 1):
+        telemetry, states = graph[f"/uav{i}/state_telemetry"], graph[f"/uav{i}/state_compact"]
+        assert len(telemetry) == math.ceil(DURATION_S * 60 - 1e-9)
+        assert all(states[ns] == message for ns, message in telemetry.items())
