@@ -5,7 +5,6 @@ the paper's scenario, each bag read back with the independent `mcap` reader and 
 import dataclasses
 import io
 import math
-import os
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +24,6 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "paper.yaml"
 DURATION_S = 20.0
 N = 4
-DOMAIN = 200 + os.getpid() % 20  # this run's ROS_DOMAIN_ID
 
 # Topics only the graph records, and why the embedded runner has none.
 GRAPH_ONLY = {
@@ -120,13 +118,12 @@ def bags(tmp_path_factory):
     root = tmp_path_factory.mktemp("graph_vs_embedded")
     graph_dir = root / "graph"
     graph_dir.mkdir()
-    graph = launch.start_graph(
-        SCENARIO, graph_dir, mode="lockstep", domain_id=DOMAIN, duration_s=DURATION_S, compose_adaptation=True
-    )
+    graph = launch.start_graph(SCENARIO, graph_dir, duration_s=DURATION_S, compose_adaptation=True)
     try:
         assert launch.supervise(graph, drain_s=0.5) == 0
     finally:
         codes = graph.stop()
+        graph.close()
     assert all(code == 0 for code in codes.values()), codes
     scenario = dataclasses.replace(load_scenario(SCENARIO), duration_s=DURATION_S)
     result = run_scenario(scenario, root / "embedded", plot=False, progress_stream=io.StringIO())
