@@ -134,9 +134,10 @@ class _Scan:
         check.damage.append(self._truncated(at))
 
     def _truncated(self, at: int) -> str:
+        where = f"inside the record at byte {at}" if at < len(self.data) else "after its last whole record"
         return (
-            f"{self.path.name} ends at byte {len(self.data)} inside or before the record at byte {at}: "
-            "no summary, index or footer (the writer stopped before closing the bag, e.g. killed)"
+            f"{self.path.name} ends at byte {len(self.data)} {where}: no summary, index or footer "
+            "(the writer stopped before closing the bag, e.g. killed)"
         )
 
     def _chunk(self, body: memoryview, k: int, at: int) -> memoryview | None:
