@@ -203,6 +203,8 @@ class Graph:
             deadline = time.monotonic() + KILL_TIMEOUT_S
         codes = {name: self.processes[name].wait() for name in names}
         self.check_nodes()
+        if everything and self.domain is not None:
+            self.domain.release()  # the nodes' copies of the lock are gone with them
         return codes
 
     def close(self) -> None:
