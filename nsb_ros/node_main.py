@@ -3,9 +3,12 @@ parameter or scenario exits 2 with one line), spin them on a ``WaitSetExecutor``
 always shut down cleanly.
 
 A node started by ``nsb-transport launch`` (``LAUNCHER_PID_ENV`` set) does not outlive its
-launcher, also when that is killed with -9: the kernel sends it SIGINT when the launcher dies
-(``PR_SET_PDEATHSIG``; the node ends as on Ctrl-C, bag and summary closed), and a watch thread
-kills it ``ORPHAN_GRACE_S`` later if it is still there (a node stuck in its teardown).
+launcher, also when that is killed with -9: the kernel signals it when the launcher dies
+(``PR_SET_PDEATHSIG``), and it sends itself one SIGINT (it ends as on Ctrl-C, summary written and
+bag closed); a watch thread kills it ``ORPHAN_GRACE_S`` later if it is still there (a node stuck
+in its teardown). Not SIGINT itself as the death signal: every thread started after the prctl
+inherits the setting and the kernel signals the process once per such thread, and a second
+Ctrl-C in the middle of writing the summary loses it (seen: the sim node's DDS threads).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from rclpy.node import Node
 
 LAUNCHER_PID_ENV = "NSB_TRANSPORT_LAUNCHER_PID"
 ORPHAN_GRACE_S = 15.0  # launcher gone -> SIGKILL of a node still running [s]
+LAUNCHER_DEATH_SIGNAL = signal.SIGUSR2  # used by neither rclpy nor Fast DDS
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
 _WATCH_PERIOD_S = 0.5
 
@@ -34,16 +38,22 @@ def watch_launcher() -> None:
     if not value:
         return
     launcher = int(value)
-    if sys.platform.startswith("linux"):
-        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGINT), 0, 0, 0)
-    if os.getppid() != launcher:  # it died before the prctl took effect
+
+    def launcher_died(signum: int, frame: object) -> None:
+        signal.signal(LAUNCHER_DEATH_SIGNAL, signal.SIG_IGN)  # once, however many arrive
         os.kill(os.getpid(), signal.SIGINT)
+
+    signal.signal(LAUNCHER_DEATH_SIGNAL, launcher_died)
+    if sys.platform.startswith("linux"):
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(LAUNCHER_DEATH_SIGNAL), 0, 0, 0)
+    if os.getppid() != launcher:  # it died before the prctl took effect
+        os.kill(os.getpid(), LAUNCHER_DEATH_SIGNAL)
 
     def watch() -> None:
         while os.getppid() == launcher:
             time.sleep(_WATCH_PERIOD_S)
         if not sys.platform.startswith("linux"):
-            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), LAUNCHER_DEATH_SIGNAL)
         time.sleep(ORPHAN_GRACE_S)
         os.kill(os.getpid(), signal.SIGKILL)
 

@@ -24,6 +24,7 @@ from nsb_ros import isolation  # noqa: E402
 from nsb_ros.launch import PROFILE_NAME  # noqa: E402
 from nsb_ros.node_main import ORPHAN_GRACE_S  # noqa: E402
 from nsb_transport.bag import read_run  # noqa: E402
+from nsb_transport.bag.check import check_bag as check_bag  # noqa: E402
 from nsb_transport.runner import run_scenario  # noqa: E402
 from nsb_transport.scenario import load_scenario  # noqa: E402
 
@@ -129,7 +130,7 @@ def test_a_stop_signal_ends_every_node_and_exits_130(tmp_path, sig, network):
     assert launcher.returncode == 130, _stderr(run_dir)
     assert not [name for name, pid in pids.items() if _alive(pid)]
     assert json.loads((run_dir / "summary.json").read_text())["complete"] is False
-    assert not read_run(run_dir / "bag").complete  # closed, readable, marked incomplete
+    assert check_bag(run_dir / "bag").damage == []  # closed: index, summary, metadata.yaml
     isolation.acquire_domain(_domain(run_dir)).release()  # the domain is free again
 
 
@@ -145,6 +146,10 @@ def test_the_nodes_end_when_the_launcher_is_killed(tmp_path):
     while any(_alive(pid) for pid in pids.values()):
         assert time.monotonic() - killed < ORPHAN_GRACE_S + 5.0, [n for n, p in pids.items() if _alive(p)]
         time.sleep(0.1)
+    # They ended as on Ctrl-C: the summary written once (one SIGINT however many threads the
+    # kernel signals), the bag closed.
+    assert json.loads((run_dir / "summary.json").read_text())["complete"] is False
+    assert check_bag(run_dir / "bag").damage == []
     # The nodes held the domain's lock; with the last of them gone it is free.
     isolation.acquire_domain(_domain(run_dir)).release()
 
