@@ -38,6 +38,7 @@ _HEAD = struct.Struct("<BQ")  # record opcode and length
 _CHUNK_HEAD = struct.Struct("<QQQI")  # start and end time, uncompressed size, CRC
 _MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log and publish time
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml's: 20x faster on big metadata
 _DECOMPRESS: dict[str, Callable[[bytes], bytes]] = {"": lambda data: data, "zstd": zstd.decompress}
 
 
@@ -90,8 +91,9 @@ def _channel(record: memoryview, schemas: dict[int, str]) -> tuple[int, Channel]
 
 
 class _Scan:
-    """One pass over an MCAP file; ``records()`` yields (opcode, record body, file offset) of the
-    records outside chunks and of those inside every whole chunk, noting damage on the way."""
+    """One pass over an MCAP file; ``records(inner)`` yields (opcode, record body) of the records
+    outside chunks, and with ``inner`` of those inside every whole chunk, noting damage on the
+    way."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
@@ -99,7 +101,7 @@ class _Scan:
         self.check = BagCheck(path.parent)
         self.indexed_messages = 0
 
-    def records(self) -> Iterator[tuple[int, memoryview, int]]:
+    def records(self, inner: bool) -> Iterator[tuple[int, memoryview]]:
         data, check = self.data, self.check
         if bytes(data[:8]) != MAGIC:
             check.damage.append(f"{self.path.name} is not an MCAP file (no magic at its start)")
@@ -120,11 +122,12 @@ class _Scan:
                 records = self._chunk(body, chunk, at)
                 if records is not None:
                     check.chunks += 1
-                    yield from self._inner(records)
+                    if inner:
+                        yield from self._inner(records)
             else:
                 if op == OP_MESSAGE_INDEX:
                     self.indexed_messages += _U32.unpack_from(body, 2)[0] // 16
-                yield op, body, at
+                yield op, body
             at = body_at + size
             if op == OP_FOOTER:
                 check.finished = bytes(data[at : at + 8]) == MAGIC
@@ -162,18 +165,18 @@ class _Scan:
             self.check.crc_checked += 1
         return memoryview(records)
 
-    def _inner(self, records: memoryview) -> Iterator[tuple[int, memoryview, int]]:
+    def _inner(self, records: memoryview) -> Iterator[tuple[int, memoryview]]:
         at = 0
         while at + _HEAD.size <= len(records):
             op, size = _HEAD.unpack_from(records, at)
-            yield op, records[at + _HEAD.size : at + _HEAD.size + size], -1
+            yield op, records[at + _HEAD.size : at + _HEAD.size + size]
             at += _HEAD.size + size
 
 
 def check_bag(bag_dir: Path | str) -> BagCheck:
     """Check the bag in ``bag_dir`` (see the module docstring); BagError if it has no MCAP file."""
     scan = _Scan(mcap_file(Path(bag_dir)))
-    for _ in scan.records():
+    for _ in scan.records(inner=False):
         pass
     check = scan.check
     check.messages = scan.indexed_messages
@@ -182,7 +185,8 @@ def check_bag(bag_dir: Path | str) -> BagCheck:
         check.damage.append("metadata.yaml is missing (the writer did not close the bag)")
         return check
     try:
-        count = int(yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]["message_count"])
+        info = yaml.load(meta.read_text(), Loader=_YAML_LOADER)["rosbag2_bagfile_information"]
+        count = int(info["message_count"])
     except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError) as exc:
         check.damage.append(f"metadata.yaml is unreadable ({type(exc).__name__}: {exc})")
         return check
@@ -216,7 +220,7 @@ def recover_bag(bag_dir: Path | str) -> Recovery:
     writer = None
     written = 0
     try:
-        for op, body, _ in scan.records():
+        for op, body in scan.records(inner=True):
             if op == OP_SCHEMA:
                 schemas[_U16.unpack_from(body)[0]] = _string(body, 2)[0]
             elif op == OP_CHANNEL:
