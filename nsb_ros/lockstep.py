@@ -216,6 +216,36 @@ def wait_for_nodes(
     wait_for_graph(node, executor, wanted, publishers, timeout_s, matched=matched)
 
 
+# The in-process recorder's messages are taken at most every this much wall time [s], before the
+# simulator waits: each rcl wait costs ~2 us per entity waited on, and the recorder has ~45.
+RECORDER_POLL_S = 0.002
+
+
+def run_with_recorder(sim: Node, recorder: Node | None, executor: object, drain_s: float) -> int:
+    """``sim.run(executor)`` (its exit status) with ``recorder`` (a ``RecorderNode`` or None) in
+    the same process: polled (``PollingExecutor``), drained for ``drain_s`` [s] of wall time after
+    the run while rclpy's context is up, and closed whatever happens (complete unless an error
+    other than a signal ended the run)."""
+    if recorder is None:
+        return sim.run(executor)
+    executor.remove_node(recorder)
+    executor = PollingExecutor(executor, recorder, RECORDER_POLL_S)
+    complete = False
+    try:
+        status = sim.run(executor)
+        end = time.monotonic() + drain_s
+        while sim.context.ok() and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        complete = True
+        return status
+    except KeyboardInterrupt:
+        complete = True  # a signal is how a recording ends
+        raise
+    finally:
+        counts = recorder.close(complete=complete)
+        sim.get_logger().info(f"recorded {counts['messages']} messages into {recorder.bag_dir}")
+
+
 class PollingExecutor:
     """``executor`` whose ``spin_once`` first takes the messages of ``polled`` (its own wait
     set, timeout 0) when ``poll_s`` [s] of wall time have passed since the last take (the

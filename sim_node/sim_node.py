@@ -11,7 +11,7 @@ state samples), ``lidar/points`` (new scans), ``state`` and ``cable_force`` (vie
 path end). Parameters: ``PARAMETERS`` and ``wait_for_nodes`` (node names to wait for, e.g.
 /controller, /uav1/adaptation, /recorder); real time: ``command_timeout_s``, ``fallback_hold_s``
 (``realtime.ServoStreams``), ``resync_s`` (``realtime.Pacer``); ``record_bag_dir``: a recorder
-node in this process (``nsb_ros.recorder``), polled every ``RECORDER_POLL_S``, drained for
+node in this process (``nsb_ros.recorder``, ``lockstep.run_with_recorder``), drained for
 ``RECORDER_DRAIN_S`` at the end. summary.json: the embedded runner's keys plus ``graph`` (mode,
 real-time factor, fallback events, wall ms per period publishing / waiting / stepping; in real
 time latency, missed deadlines, late commands, overruns, resyncs, lag).
@@ -23,6 +23,7 @@ import json
 import math
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -49,10 +50,11 @@ PARAMETERS = {
     "lockstep_timeout_s": 10.0, "command_timeout_s": 0.1, "fallback_hold_s": 1.0, "clock_hz": 50.0,
     "resync_s": 0.05, "record_bag_dir": "",
 }  # fmt: skip
-# In-process recorder: wall time [s] it takes the run's last messages (final tick, last status),
-# and the wall time [s] between its takes (each rcl wait costs ~2 us per entity waited on).
-RECORDER_DRAIN_S = 0.5
-RECORDER_POLL_S = 0.002
+VEHICLE_TOPICS = {
+    "state_compact": cv.HelicopterState, "state_telemetry": cv.HelicopterState, "state": cv.Odometry,
+    "cable_force_reading": cv.CableForce, "cable_force": cv.WrenchStamped, "lidar/points": cv.PointCloud2,
+}  # fmt: skip
+RECORDER_DRAIN_S = 0.5  # wall time [s] the in-process recorder takes the run's last messages
 
 
 class SimNode(Node):
@@ -65,18 +67,13 @@ class SimNode(Node):
         self.declare_parameter("wait_for_nodes", Parameter.Type.STRING_ARRAY)
         p = {name: self.get_parameter(name).value for name in PARAMETERS}
         self.mode = p["mode"]
+        finite = "must be a finite number > 0"
         for bad, what in (
             (not p["scenario"], "scenario (a scenario file) is required"),
             (self.mode not in ls.MODES, f"mode must be one of {ls.MODES}, got {self.mode!r}"),
             (not p["duration_s"] >= 0.0, f"duration_s must be >= 0 s, got {p['duration_s']}"),
-            (
-                not 0.0 < p["clock_hz"] < math.inf,
-                f"clock_hz must be a finite number > 0 [Hz], got {p['clock_hz']!r}",
-            ),
-            (
-                not 0.0 < p["resync_s"] < math.inf,
-                f"resync_s must be a finite number > 0 [s], got {p['resync_s']!r}",
-            ),
+            (not 0.0 < p["clock_hz"] < math.inf, f"clock_hz {finite} [Hz], got {p['clock_hz']!r}"),
+            (not 0.0 < p["resync_s"] < math.inf, f"resync_s {finite} [s], got {p['resync_s']!r}"),
         ):
             if bad:
                 raise ValueError(f"sim_node: parameter {what}")
@@ -99,32 +96,27 @@ class SimNode(Node):
 
         qos = ls.graph_qos()
         pub = self.create_publisher
-        vt = ls.vehicle_topic
         self.pub_clock = pub(cv.Clock, ls.CLOCK_TOPIC, qos)
         self.pub_tick = pub(cv.LockstepTick, ls.TICK_TOPIC, qos)
         self.pub_payload = pub(cv.Odometry, ls.PAYLOAD_TOPIC, qos)
         self.pub_markers = pub(MarkerArray, ls.MARKERS_TOPIC, qos)
         self.pub_events = pub(String, ls.EVENTS_TOPIC, qos)
-        r = range(1, n + 1)
-        self.pub_state = [pub(cv.HelicopterState, vt(i, "state_compact"), qos).publish for i in r]
-        self.pub_telemetry = [pub(cv.HelicopterState, vt(i, "state_telemetry"), qos).publish for i in r]
-        self.pub_odom = [pub(cv.Odometry, vt(i, "state"), qos).publish for i in r]
-        self.pub_force = [pub(cv.CableForce, vt(i, "cable_force_reading"), qos).publish for i in r]
-        self.pub_wrench = [pub(cv.WrenchStamped, vt(i, "cable_force"), qos).publish for i in r]
-        self.pub_cloud = [pub(cv.PointCloud2, vt(i, "lidar/points"), qos).publish for i in r]
+        vt, r = ls.vehicle_topic, range(1, n + 1)
+        self.pub = {
+            topic: [pub(kind, vt(i, topic), qos).publish for i in r] for topic, kind in VEHICLE_TOPICS.items()
+        }
 
         self.v_c = np.zeros((n, 4))
         self.status_ns, self.s_m, self.arrived = -1, 0.0, False
         self.servo = ServoStreams(self.engine, p["command_timeout_s"], p["fallback_hold_s"], self._event)
         self.pacer = Pacer(self.engine.adaptation_period_s, p["resync_s"])
         self.busy_s = {"publish": 0.0, "wait": 0.0, "physics": 0.0}  # wall time per phase [s]
+        sub = self.create_subscription
         for i in r:
-            self.create_subscription(
-                cv.ServoCommand, vt(i, "servo_cmd"), self._on_servo(i - 1), qos, raw=True
-            )
-            self.create_subscription(
-                cv.TwistStamped, vt(i, "cmd_vel"), self._on_cmd_vel(i - 1), qos, raw=True
-            )
+            sub(cv.ServoCommand, vt(i, "servo_cmd"), partial(self._on_servo, i - 1), qos, raw=True)
+            sub(cv.TwistStamped, vt(i, "cmd_vel"), partial(self._on_cmd_vel, i - 1), qos, raw=True)
+        self._servo_unpack = [wire.servo_command(i).unpack for i in r]
+        self._cmd_unpack = wire.twist_stamped().unpack
         self.create_subscription(cv.ControllerStatus, ls.STATUS_TOPIC, self._on_status, qos)
         self._store = default_typestore()
         self._path_points = self.scenario.path.position(
@@ -135,24 +127,14 @@ class SimNode(Node):
 
     # -- subscriptions -----------------------------------------------------------------------
 
-    def _on_servo(self, index: int):
-        unpack = wire.servo_command(index + 1).unpack
+    def _on_servo(self, index: int, data: bytes) -> None:
+        values = self._servo_unpack[index](data)
+        self.servo.received(index, wire.stamp_of(values), values[2:7])
 
-        def callback(data: bytes) -> None:
-            values = unpack(data)
-            self.servo.received(index, wire.stamp_of(values), values[2:7])
-
-        return callback
-
-    def _on_cmd_vel(self, index: int):
-        unpack = wire.twist_stamped().unpack
-
-        def callback(data: bytes) -> None:
-            values = unpack(data)
-            self.v_c[index] = cv.cmd_vel_array(values)
-            self.metrics.on_command(wire.stamp_of(values) / cv.NS_PER_S, self.v_c[index], vehicle=index)
-
-        return callback
+    def _on_cmd_vel(self, index: int, data: bytes) -> None:
+        values = self._cmd_unpack(data)
+        self.v_c[index] = cv.cmd_vel_array(values)
+        self.metrics.on_command(wire.stamp_of(values) / cv.NS_PER_S, self.v_c[index], vehicle=index)
 
     def _on_status(self, m: cv.ControllerStatus) -> None:
         ns = cv.time_ns(m.header.stamp)
@@ -173,29 +155,32 @@ class SimNode(Node):
         states = [cv.helicopter_state_bytes(ns, *(column[i] for column in heli)) for i in range(self.n)]
         # The states first and back to back: they are what the adaptation nodes wait for.
         self.servo.sent(ns)
-        for publish, state in zip(self.pub_state, states, strict=True):
+        for publish, state in zip(self.pub["state_compact"], states, strict=True):
             publish(state)
         if period.controller_due:
-            for publish, state in zip(self.pub_telemetry, states, strict=True):
+            for publish, state in zip(self.pub["state_telemetry"], states, strict=True):
                 publish(state)
         if period.scans is not None:
             self._scan_ns = cv.stamp_ns(period.scans[0].stamp_s)
-            for publish, (i, s) in zip(self.pub_cloud, enumerate(period.scans, start=1), strict=True):
+            for publish, (i, s) in zip(
+                self.pub["lidar/points"], enumerate(period.scans, start=1), strict=True
+            ):
                 publish(
                     cv.cloud_bytes(
                         self._scan_ns, i, s.points_sensor, s.range_m, s.azimuth_rad, s.elevation_rad
                     )
                 )
-        force, norm, filtered = (a.tolist() for a in e.cable_forces())
+        if period.controller_due or period.state_sample or period.viewer_sample:
+            force, norm, filtered = (a.tolist() for a in e.cable_forces())
         if period.controller_due or period.state_sample:
-            for i, publish in enumerate(self.pub_force):
+            for i, publish in enumerate(self.pub["cable_force_reading"]):
                 publish(cv.cable_force_bytes(ns, force[i], norm[i], filtered[i]))
             payload = (self.tb.payload_position_enu().tolist(), self.tb.payload_velocity_enu().tolist())
             self.pub_payload.publish(cv.payload_odometry_bytes(ns, *payload))
         if period.viewer_sample:
             for i in range(self.n):
-                self.pub_odom[i](cv.vehicle_odometry_bytes(ns, i + 1, pos[i], quat[i], vel[i], rates[i]))
-                self.pub_wrench[i](cv.wrench_bytes(ns, force[i]))
+                self.pub["state"][i](cv.vehicle_odometry_bytes(ns, i + 1, pos[i], quat[i], vel[i], rates[i]))
+                self.pub["cable_force"][i](cv.wrench_bytes(ns, force[i]))
         if self.clock_due.due(period.time_s):
             self.pub_clock.publish(cv.clock_bytes(ns))
         if period.marker_sample:
@@ -321,26 +306,9 @@ def main(args: list[str] | None = None) -> int:
         return [sim, recorder]
 
     def spin(executor, nodes: list[Node]) -> int:
-        sim, recorder = nodes[0], (nodes[1] if len(nodes) > 1 else None)
-        if recorder is not None:
-            executor.remove_node(recorder)
-            executor = ls.PollingExecutor(executor, recorder, RECORDER_POLL_S)
-        complete = False
-        try:
-            status = sim.run(executor)
-            if recorder is not None and sim.context.ok():
-                end = time.monotonic() + RECORDER_DRAIN_S
-                while time.monotonic() < end:
-                    executor.spin_once(timeout_sec=0.05)
-            complete = True
-            return status
-        except KeyboardInterrupt:
-            complete = True  # a signal is how a recording ends
-            raise
-        finally:
-            if recorder is not None:
-                counts = recorder.close(complete=complete)
-                sim.get_logger().info(f"recorded {counts['messages']} messages into {recorder.bag_dir}")
+        return ls.run_with_recorder(
+            nodes[0], nodes[1] if len(nodes) > 1 else None, executor, RECORDER_DRAIN_S
+        )
 
     return run_nodes("sim_node", args, make_nodes, spin, 130)
 
