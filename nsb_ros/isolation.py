@@ -20,6 +20,7 @@ the external address (seen with rmw_fastrtps_cpp 8.4.3), so the graph runs with
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import os
 import re
@@ -77,11 +78,30 @@ class DomainLock:
             self.fd = -1
 
 
+def _open_lock(path: Path) -> int:
+    """A descriptor of the lock file ``path``, made (with its directory) usable by every user of
+    the machine: the domains are the machine's."""
+    try:
+        path.parent.mkdir(parents=True)
+        path.parent.chmod(0o1777)  # sticky, as /tmp: anyone adds lock files, none removes others'
+    except FileExistsError:
+        pass
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o666)
+        os.fchmod(fd, 0o666)  # past the umask
+        return fd
+    except FileExistsError:
+        pass
+    try:
+        return os.open(path, os.O_RDWR)
+    except PermissionError:  # another user's file made before it was opened to all: flock still works
+        return os.open(path, os.O_RDONLY)
+
+
 def _try_lock(domain_id: int) -> tuple[DomainLock | None, str]:
     """The lock of ``domain_id``, or None and why it is busy."""
-    LOCK_DIR.mkdir(mode=0o1777, parents=True, exist_ok=True)
     path = LOCK_DIR / f"{domain_id}.lock"
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    fd = _open_lock(path)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
@@ -92,8 +112,9 @@ def _try_lock(domain_id: int) -> tuple[DomainLock | None, str]:
     if not bound_udp_ports().isdisjoint(ports):
         os.close(fd)
         return None, f"UDP ports of its range {ports.start}..{ports.stop - 1} are bound by other processes"
-    os.ftruncate(fd, 0)
-    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    with contextlib.suppress(OSError):  # read-only: the holder's pid is just not named
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
     os.set_inheritable(fd, True)
     return DomainLock(domain_id, fd), ""
 
