@@ -28,6 +28,9 @@ controller:
   # (14) as printed: no swing damping (it is for pendulum-like loads, two vehicles; here it
   # costs path accuracy: RMS outside the zones 0.38 m instead of 0.35 m, shares 2.8 pp not 4.3).
   swing_damping_gain_1_s: 0.0
+  # (14) as printed: no integral of the path error (it removes the steady error of a turn; on
+  # this path's alternating lobes it gives RMS outside the zones 0.357 m instead of 0.350 m).
+  path_integral_gain_1_s2: 0.0
 
 payload:
   mass: 4.5                    # kg

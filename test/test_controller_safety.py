@@ -336,7 +336,9 @@ def test_the_payload_slows_before_tight_turns_and_keeps_its_centripetal_accelera
     assert peak[0.0] > 1.5  # the turns at full speed
 
 
-def _two_vehicle_swing(tmp_path: Path, damping_gain_1_s: float) -> tuple[np.ndarray, np.ndarray]:
+def _two_vehicle_swing(
+    tmp_path: Path, damping_gain_1_s: float, integral_gain: float = 0.05
+) -> tuple[np.ndarray, np.ndarray]:
     """Path error [m] over 0-70 s of two helicopters carrying 4.7 kg on 7.4 m cables along a
     calm line (issue 9's sweep sample 62 without its wind), and its times [s]."""
     text = f"""
@@ -348,7 +350,7 @@ rho: [0.566, 0.434]
 payload: {{mass: 4.67}}
 cable: {{length: 7.42}}
 path: {{type: line, start: [0.0, 0.0, 14.3], end: [-73.3, 139.3, 18.8], nu_max: 1.93}}
-controller: {{swing_damping_gain_1_s: {damping_gain_1_s}}}
+controller: {{swing_damping_gain_1_s: {damping_gain_1_s}, path_integral_gain_1_s2: {integral_gain}}}
 """
     scenario_path = tmp_path / f"swing_{damping_gain_1_s}.yaml"
     scenario_path.write_text(text)
@@ -366,9 +368,9 @@ controller: {{swing_damping_gain_1_s: {damping_gain_1_s}}}
 
 def test_two_vehicles_damp_the_payload_swing_that_the_printed_payload_task_pumps(tmp_path):
     """Two vehicles hold the payload as a pendulum about the line through their joints. Without
-    the swing damping the payload task pumps it (the swing grows every period, ~5.5 s); with
-    it the path error settles within a few periods."""
-    t, undamped = _two_vehicle_swing(tmp_path, 0.0)
+    the swing damping the payload task as printed (no integral term) pumps it (the swing grows
+    every period, ~5.5 s); with it the path error settles within a few periods."""
+    t, undamped = _two_vehicle_swing(tmp_path, 0.0, integral_gain=0.0)
     t_damped, damped = _two_vehicle_swing(tmp_path, 1.0)
     early, late = (t > 10.0) & (t < 25.0), t > 55.0
     assert undamped[late].max() > 2.0 * undamped[early].max()  # growing
@@ -428,3 +430,57 @@ def test_swing_damping_acts_only_where_the_payload_can_swing_about_a_line():
         n = formation.n_vehicles
         gains[name] = NsbController(PARAMS, n, line, formation, LoadShares.even(n)).swing_damping_gain_1_s
     assert gains == {"pair": 1.0, "row": 1.0, "square": 0.0, "triangle": 0.0}
+
+
+def _circle_path_errors(tmp_path: Path, integral_gain: float) -> tuple[np.ndarray, np.ndarray]:
+    """Path error [m] over 80 s of two vehicles carrying 5 kg on 6 m cables around a calm 20 m
+    circle at 2 m/s, and its times [s]."""
+    scenario_path = tmp_path / f"circle_{integral_gain}.yaml"
+    scenario_path.write_text(
+        f"""
+name: circle_integral
+duration: 80.0
+vehicles: {{count: 2, yaw: path}}
+formation: {{side: 4.0}}
+payload: {{mass: 5.0}}
+cable: {{length: 6.0}}
+path: {{type: circle, center: [0.0, 0.0, 12.0], radius: 20.0, nu_max: 2.0}}
+controller: {{path_integral_gain_1_s2: {integral_gain}}}
+"""
+    )
+    loop = build_loop(load_scenario(scenario_path))
+    rows = []
+
+    def observe(tick) -> None:
+        if tick.status is not None:
+            rows.append((tick.time_s, tick.status.path_error_m))
+
+    loop.run(80.0, observer=observe)
+    table = np.array(rows)
+    return table[:, 0], table[:, 1]
+
+
+def test_the_path_integral_removes_the_steady_error_of_a_turn(tmp_path):
+    """(14) steers the payload by its error alone: in a steady turn the lagging fleet leaves it
+    outside the circle for the whole lap. The integral across the path removes that error."""
+    t, proportional = _circle_path_errors(tmp_path, 0.0)
+    t_integral, integral = _circle_path_errors(tmp_path, ControllerParams().path_integral_gain_1_s2)
+    late, late_integral = t > 50.0, t_integral > 50.0
+    assert proportional[late].mean() > 0.2  # a steady error of ~0.3 m
+    assert proportional[late].max() < 1.5 * proportional[late].mean()
+    assert integral[late_integral].mean() < 0.25 * proportional[late].mean()
+
+
+def test_path_integral_acts_across_the_path_holds_and_is_bounded():
+    from nsb_transport.control.objectives import PathIntegral
+
+    term = PathIntegral(0.05, 0.5, np.array([0.5, 0.5, 0.5]))
+    heading = 0.5 * math.pi  # along +y: across is -x
+    assert np.allclose(term.update(0.0, np.array([0.3, 0.0, 0.0]), heading, False), 0.0)
+    one = term.update(1.0, np.array([0.3, 5.0, 0.0]), heading, False)  # the along-path 5 m is not integrated
+    assert one == pytest.approx([0.05 * math.tanh(0.15) / 0.5, 0.0, 0.0], abs=1e-12)
+    assert np.allclose(term.update(3.0, np.array([0.3, 0.0, 0.0]), heading, True), one)  # held
+    for t_s in range(4, 400):
+        bounded = term.update(float(t_s), np.array([10.0, 0.0, -10.0]), heading, False)
+    assert bounded == pytest.approx([0.5, 0.0, -0.5])
+    assert np.allclose(PathIntegral(0.0, 0.5, np.ones(3)).update(1.0, np.ones(3), 0.0, False), 0.0)

@@ -141,6 +141,25 @@ def controller_probe(scenario: Scenario) -> np.ndarray:
     return _flat(*out, v_c)
 
 
+def path_integral_probe(scenario: Scenario) -> np.ndarray:
+    """v_c of the scenario's controller over 3 s of updates with no obstacle in view (the
+    integral holds while the avoidance acts, and the controller probe's scans keep it acting),
+    the payload 1 m beside the path under the fleet."""
+    path = scenario.path
+    n = scenario.n_vehicles
+    offsets = scenario.formation.offsets_m(0.0)
+    controller = scenario_controller(scenario)
+    rate_hz = scenario.rates.controller_hz
+    out = []
+    for k in range(int(3.0 * rate_hz)):
+        payload = np.asarray(path.position(20.0), dtype=float) + [0.0, 1.0, 0.0]
+        pos = np.column_stack((payload[:2] + offsets, np.full(n, payload[2] + 5.5)))
+        v_c, _ = controller.update(k / rate_hz, pos, np.zeros((n, 3)), np.zeros(n), payload, np.zeros(3),
+                                   np.full(n, 12.0), None)  # fmt: skip
+        out.append(v_c)
+    return _flat(*out)
+
+
 def adaptation_probe(scenario: Scenario) -> np.ndarray:
     """Servo commands of vehicle 0's adaptation stage over 60 periods of the scenario's rate,
     with a v_c far from the measured motion (tilt limit, integrators, vertical acceleration)."""
@@ -282,6 +301,8 @@ CONTEXT = {
     },
 }
 PROBE_OF = {
+    "controller.path_integral_gain_1_s2": path_integral_probe,
+    "controller.path_integral_limit_m_s": path_integral_probe,
     "controller.rate_hz": loop_probe,
     "adaptation.rate_hz": loop_probe,
     "lidar.rate_hz": loop_probe,
@@ -292,6 +313,7 @@ VALUES = {
     "controller.swing_rate_gain": [0.0, 1.0],
     "controller.load_law": ["paper"],
     "controller.speed_limit_m_s": [1.0],
+    "controller.path_integral_limit_m_s": [0.01],  # 3 s of a 1 m error stay below the default
     "helicopter.inflow_max_iterations": [2],
     # 1.5 x and 0.5 x leave no hover trim (the loader rejects them): 1.1 x.
     "helicopter.nominal_rotor_speed_rad_s": [185.0],

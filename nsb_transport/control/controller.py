@@ -115,6 +115,8 @@ def kernel_constants(
     k[ck.K_TURN_LOOKAHEAD] = p.turn_lookahead_m
     k[ck.K_SWING_DAMPING] = swing_damping_gain_1_s
     k[ck.K_SWING_WASHOUT] = p.swing_washout_s
+    k[ck.K_PATH_INTEGRAL] = p.path_integral_gain_1_s2
+    k[ck.K_PATH_INTEGRAL_LIMIT] = p.path_integral_limit_m_s
     return k
 
 
@@ -219,12 +221,17 @@ class NsbController:
             self._hold_stamp_s = np.zeros((n_vehicles, ck.HOLD_SIZE))
             self._zero_rates = np.zeros((n_vehicles, 2))
             self._no_points = np.zeros((3, 3))
-            self._swing_state = np.zeros(ck.SWING_STATE_SIZE)
+            self._memory = np.zeros(ck.MEMORY_SIZE)
         else:
             self._force_filter = objectives.MovingAverage(n_vehicles, params.force_filter_window)
             # Held per vehicle: varsigma_i (ENU, 3), varsigma_i without F_lon (ENU, 3), F_lon (1).
             self._force_hold = avoidance.ForceHold(n_vehicles, ck.HOLD_SIZE, params.force_hold_s)
             self._swing_low_pass = objectives.SwingLowPass(params.swing_washout_s)
+            self._path_integral = objectives.PathIntegral(
+                params.path_integral_gain_1_s2,
+                params.path_integral_limit_m_s,
+                np.asarray(params.path_gain_2_1_m),
+            )
             self._path_gain = np.asarray(params.path_gain_m_s)
             self._path_gain_2 = np.asarray(params.path_gain_2_1_m)
 
@@ -402,7 +409,7 @@ class NsbController:
             self._filter_counters,
             self._hold_peak,
             self._hold_stamp_s,
-            self._swing_state,
+            self._memory,
             v_c,
             result,
             force_world,
@@ -498,9 +505,11 @@ class NsbController:
             force_lateral_vertical, p.path_offset_gain_m, p.path_offset_force_gain
         )
         reference = path_point + offset
+        avoiding = bool(np.any(force_lateral_vertical != 0.0) or np.any(force_frontal != 0.0))
         payload_demand = (
             objectives.path_velocity(speed, heading_ref, climb_ref)
             + self._path_gain * np.tanh(self._path_gain_2 * (reference - payload))
+            + self._path_integral.update(t_s, reference - payload, heading_ref, avoiding)
             + p.swing_rate_gain * h_rate
             - self.swing_damping_gain_1_s * swing
         )

@@ -29,11 +29,15 @@ K_HOLD, K_FLEX, K_REDUCTION_MAX, K_REDUCTION_SCALE = 33, 34, 35, 36
 K_TRACKER_WINDOW, K_TRACKER_STEP, K_TRACKER_ITERATIONS, K_TRACKER_TOLERANCE = 37, 38, 39, 40
 K_SPEED_LIMIT, K_YAW_RATE_LIMIT, K_TEAMMATE_RADIUS, K_NEAR_WEIGHT = 41, 42, 43, 44
 K_TURN_ACCELERATION, K_TURN_LOOKAHEAD, K_SWING_DAMPING, K_SWING_WASHOUT = 45, 46, 47, 48
-CONSTANTS_SIZE = 49
+K_PATH_INTEGRAL, K_PATH_INTEGRAL_LIMIT = 49, 50
+CONSTANTS_SIZE = 51
 
-# State of the swing damping's low-pass of h_xy (ControllerParams.swing_damping_gain_1_s):
-# the low-passed x, y [m], the time of the last update [s], 1.0 once it has started.
-SWING_STATE_SIZE = 4
+# What an update keeps for the next (MEMORY_SIZE floats): the swing damping's low-passed h_x,
+# h_y [m] (ControllerParams.swing_damping_gain_1_s), the time of the last update [s], 1.0 once
+# started, the path error's integral across the path, horizontal and vertical [m s]
+# (ControllerParams.path_integral_gain_1_s2).
+M_SWING, M_TIME, M_STARTED, M_PATH_INTEGRAL = 0, 2, 3, 4
+MEMORY_SIZE = 6
 
 # Points of the path the turn limit samples, from s to s + turn_lookahead_m (ControllerParams).
 TURN_SAMPLES = 6
@@ -394,7 +398,7 @@ def update(
     filter_counters: np.ndarray,
     peak: np.ndarray,
     stamp_s: np.ndarray,
-    swing_state: np.ndarray,
+    memory: np.ndarray,
     v_c: np.ndarray,
     result: np.ndarray,
     force_world: np.ndarray,
@@ -408,7 +412,7 @@ def update(
     [1/N], formation offsets and their rates
     (n, 2) [m], [m/s] at t. ``mode`` TRACK: s from the tracker in the window around ``s_m``;
     GIVEN: ``s_m`` and ``given_pos``, ``given_tan`` at ``path_arcs``. Updates the force filter
-    (``filter_*``) and ``swing_state`` (SWING_STATE_SIZE,) in place; writes v_c (n, 4)
+    (``filter_*``) and ``memory`` (MEMORY_SIZE,) in place; writes v_c (n, 4)
     (saturated), ``result``, varsigma_i (n, 3) and the flex / active-pair masks.
     """
     n = pos.shape[0]
@@ -429,17 +433,19 @@ def update(
         for i in range(n):
             relative[i, a] = pos[i, a] - mean[a]
     # Swing damping: h_xy less its low-pass (objectives.SwingLowPass).
+    started = memory[M_STARTED] != 0.0
+    since_s = t_s - memory[M_TIME] if started else 0.0
     swing = np.zeros(3)
     for a in range(2):
         h = mean[a] - payload[a]
-        if swing_state[3] == 0.0:
-            swing_state[a] = h
+        if not started:
+            memory[M_SWING + a] = h
         else:
-            step = 1.0 - math.exp(-(t_s - swing_state[2]) / k[K_SWING_WASHOUT])
-            swing_state[a] += step * (h - swing_state[a])
-        swing[a] = h - swing_state[a]
-    swing_state[2] = t_s
-    swing_state[3] = 1.0
+            step = 1.0 - math.exp(-since_s / k[K_SWING_WASHOUT])
+            memory[M_SWING + a] += step * (h - memory[M_SWING + a])
+        swing[a] = h - memory[M_SWING + a]
+    memory[M_TIME] = t_s
+    memory[M_STARTED] = 1.0
 
     # Moving average of the cable force norms (IV-A), as objectives.MovingAverage.
     window = filter_buffer.shape[0]
@@ -467,11 +473,16 @@ def update(
     hold_s = k[K_HOLD]
     lateral_vertical = np.zeros(3)
     frontal = 0.0
+    avoiding = False  # some vehicle's held force is non-zero
     for i in range(n):
         for a in range(3):
             force_world[i, a] = _held(t_s, hold_s, peak[i, a], stamp_s[i, a])
-            lateral_vertical[a] += _held(t_s, hold_s, peak[i, 3 + a], stamp_s[i, 3 + a])
-        frontal += _held(t_s, hold_s, peak[i, 6], stamp_s[i, 6])
+            held = _held(t_s, hold_s, peak[i, 3 + a], stamp_s[i, 3 + a])
+            lateral_vertical[a] += held
+            avoiding = avoiding or held != 0.0
+        held = _held(t_s, hold_s, peak[i, 6], stamp_s[i, 6])
+        frontal += held
+        avoiding = avoiding or held != 0.0
 
     # Path following (IV-C, eq. 8) and headings (IV-D).
     ds = k[K_HEADING_STEP]
@@ -500,17 +511,39 @@ def update(
     c_climb = math.cos(climb_ref)
     direction = (c_climb * math.cos(heading_ref), c_climb * math.sin(heading_ref), math.sin(climb_ref))
     demand = np.empty(4 * n + 3)
+    reference = np.empty(3)
     for a in range(3):
         # (10): xi*_new = xi*(s) + K_xi,1 tanh(K_xi,2 varsigma-bar) (frontal part discarded).
         offset = k[K_OFFSET_GAIN + a] * math.tanh(k[K_OFFSET_FORCE_GAIN + a] * (lateral_vertical[a] / n))
-        reference = points[0, a] + offset
+        reference[a] = points[0, a] + offset
         result[R_PATH_POINT + a] = points[0, a]
         result[R_OFFSET + a] = offset
-        result[R_REFERENCE + a] = reference
-        # Payload rows of (14): v* + K_l,1 tanh(K_l,2 (xi*_new - xi_l)) + swing term.
+        result[R_REFERENCE + a] = reference[a]
+    # Integral of the path error across the path (objectives.PathIntegral): horizontal, normal to
+    # the heading, and vertical; saturated as the proportional term is; held while the avoidance
+    # acts (its offset (10) moves the reference, and what it integrated there would push on).
+    across = (-math.sin(heading_ref), math.cos(heading_ref))
+    errors = (
+        across[0] * (reference[0] - payload[0]) + across[1] * (reference[1] - payload[1]),
+        reference[2] - payload[2],
+    )
+    correction = np.zeros(2)
+    bound = k[K_PATH_INTEGRAL_LIMIT] / k[K_PATH_INTEGRAL] if k[K_PATH_INTEGRAL] > 0.0 else 0.0
+    for j in range(2):
+        scale = k[K_PATH_GAIN_2 + 2 * j]
+        integral = memory[M_PATH_INTEGRAL + j]
+        if not avoiding:
+            integral += since_s * math.tanh(scale * errors[j]) / scale
+        integral = min(bound, max(-bound, integral))
+        memory[M_PATH_INTEGRAL + j] = integral
+        correction[j] = k[K_PATH_INTEGRAL] * integral
+    integral_term = (correction[0] * across[0], correction[0] * across[1], correction[1])
+    for a in range(3):
+        # Payload rows of (14): v* + K_l,1 tanh(K_l,2 (xi*_new - xi_l)) + integral + swing terms.
         demand[3 * n + a] = (
             speed * direction[a]
-            + k[K_PATH_GAIN + a] * math.tanh(k[K_PATH_GAIN_2 + a] * (reference - payload[a]))
+            + k[K_PATH_GAIN + a] * math.tanh(k[K_PATH_GAIN_2 + a] * (reference[a] - payload[a]))
+            + integral_term[a]
             + k[K_SWING] * h_rate[a]
             - k[K_SWING_DAMPING] * swing[a]
         )

@@ -39,6 +39,22 @@ class ControllerParams:
     """Diagonal of K_l,1 [m/s] (14): bound of the path-error correction per axis."""
     path_gain_2_1_m: tuple[float, float, float] = (0.5, 0.5, 0.5)
     """Diagonal of K_l,2 [1/m] (14); small-error gain K_l,1 K_l,2 = 0.5 1/s."""
+    path_integral_gain_1_s2: float = 0.05
+    """K_i [1/s^2]: K_i times the integral of the path error across the path joins the payload
+    demand of (14) (``objectives.PathIntegral``; not in the paper; 0: off, as
+    ``scenarios/paper.yaml`` keeps it). (14) steers the payload by its error alone, so whatever
+    the fleet does not deliver of v* stays as an error: in a steady turn the vehicles' lag leaves
+    the payload outside the curve for the whole lap (two vehicles on a calm 20 m circle at 2 m/s:
+    0.29 m; the sweep's two-vehicle circles and helices in wind 0.5-0.67 m RMS outside the zones,
+    the fleet's mean 0.4-0.5 m out too). The integral removes it (0.02 m; those sweep samples
+    0.33-0.39 m). It is taken in the path's frame, horizontal normal to the heading and vertical,
+    where a turn is a steady error: in world axes the error turns at the lap rate, near the PI
+    zero, and the term made the circle worse (0.35 m). 0.05 puts the zero at K_i / (K_l,1 K_l,2)
+    = 0.1 rad/s, a decade below the payload's pendulum (1-1.8 rad/s on 3-10 m cables)."""
+    path_integral_limit_m_s: float = 0.5
+    """Largest |K_i integral| per axis [m/s] (``path_integral_gain_1_s2``), half the proportional
+    term's bound K_l,1: what a turn or a steady wind asks of it is a few tenths of a m/s; the
+    integral holds while the avoidance acts, so an obstacle leaves nothing to unwind."""
     swing_rate_gain: float = -1.0
     """Factor of h-dot in the payload demand of (14), h = mean position - payload position [-]. The
     paper prints -h-dot (default); inverting (3) exactly would give +h-dot, but with lagging vehicles
@@ -299,6 +315,9 @@ class ControllerParams:
             raise ValueError(
                 f"ControllerParams.swing_damping_gain_1_s must be >= 0, got {self.swing_damping_gain_1_s}"
             )
+        for name in ("path_integral_gain_1_s2", "path_integral_limit_m_s"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"ControllerParams.{name} must be >= 0, got {getattr(self, name)}")
         if not self.swing_washout_s > 0.0:
             raise ValueError(f"ControllerParams.swing_washout_s must be > 0, got {self.swing_washout_s}")
         if not self.turn_acceleration_max_m_s2 >= 0.0:

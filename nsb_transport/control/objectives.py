@@ -215,6 +215,37 @@ class SwingLowPass:
         return h - self._low
 
 
+class PathIntegral:
+    """The integral term of the payload demand (``ControllerParams.path_integral_gain_1_s2``), in
+    the path's frame so that a steady turn is a steady error: K_i times the time integrals of the
+    path error e = xi*_new - xi_l [m] across the path (horizontal, normal to the heading psi*)
+    and vertical, each integrand tanh(K_l,2 e) / K_l,2 (saturated as the proportional term of
+    (14) is; K_l,2 of x across, of z vertical), clamped so that the term stays within
+    ``limit_m_s``, and held while ``hold`` (the avoidance acts). Starts at 0."""
+
+    def __init__(self, gain_1_s2: float, limit_m_s: float, error_gain_1_m: np.ndarray) -> None:
+        self.gain_1_s2 = gain_1_s2
+        gains = np.asarray(error_gain_1_m, dtype=float)
+        self._scale = np.array([gains[0], gains[2]])
+        self._bound = limit_m_s / gain_1_s2 if gain_1_s2 > 0.0 else 0.0
+        self._integral = np.zeros(2)
+        self._t_s: float | None = None
+
+    def update(self, t_s: float, error_m: np.ndarray, heading_rad: float, hold: bool) -> np.ndarray:
+        """The term (3,) [m/s, ENU] at ``t_s`` [s] for the path error ``error_m`` (3,) [m] on a
+        path heading ``heading_rad`` [rad]."""
+        since_s = 0.0 if self._t_s is None else t_s - self._t_s
+        self._t_s = t_s
+        error = np.asarray(error_m, dtype=float)
+        across = np.array([-math.sin(heading_rad), math.cos(heading_rad)])
+        if not hold:
+            errors = np.array([across @ error[:2], error[2]])
+            self._integral = self._integral + since_s * np.tanh(self._scale * errors) / self._scale
+        self._integral = np.clip(self._integral, -self._bound, self._bound)
+        correction = self.gain_1_s2 * self._integral
+        return np.array([correction[0] * across[0], correction[0] * across[1], correction[1]])
+
+
 def turn_sample_distances(lookahead_m: float, samples: int) -> np.ndarray:
     """d_j (samples,) [m]: where the turn limit looks, from 0 to ``lookahead_m`` ahead."""
     return np.linspace(0.0, lookahead_m, samples)
