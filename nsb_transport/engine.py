@@ -9,7 +9,8 @@ physics); period k starts at t_k, the testbed's own time arithmetic. At each per
   taken since its previous run; its filtered cable-force norms (the moving average of (7)) are
   kept for the recording (``filtered_force_n``);
 - each recording stream (states, viewer copies, markers: ``RecordRates``) is due at the first
-  period start at or after its own multiples of 1 / rate, and describes the state at t_k; new
+  period start (or the run's end) at or after its own multiples of 1 / rate, and describes the
+  state at that time; new
   scans are recorded at most at ``record.scans_hz``; a state sample is also the metrics' physics
   sample;
 - the adaptation stage turns the newest v_c and each vehicle's state into servo commands that
@@ -188,12 +189,24 @@ class LoopEngine:
         """What is due at the present period start (schedules advanced), None once the run is
         over. Feeds the force filter at controller ticks and the metrics at state samples."""
         tb = self.testbed
-        t = tb.time_s
-        if self._ending or t >= self._end_s:
+        if self._ending or tb.time_s >= self._end_s:
             return None
-        controller_due = self._controller_due.due(t)
+        controller_due = self._controller_due.due(tb.time_s)
         if controller_due:
             self.filtered_force_n = self._force_filter.update(tb.cable_force_norm_n())
+        return self._period(controller_due)
+
+    def end_sample(self) -> Period | None:
+        """The samples due at the end of the run, after its last period (no controller, no
+        adaptation: the state the run ended in), None if none is; once, after the last period."""
+        period = self._period(False)
+        if period.state_sample or period.viewer_sample or period.marker_sample or period.record_scans:
+            return period
+        return None
+
+    def _period(self, controller_due: bool) -> Period:
+        tb = self.testbed
+        t = tb.time_s
         scans = tb.latest_scans or None
         if scans is not None and scans[0].stamp_s > self._scan_stamp_s:
             self._scan_stamp_s = scans[0].stamp_s
@@ -325,7 +338,8 @@ class LoopEngine:
     ) -> None:
         """Run for ``duration_s`` [s] of simulated time with the controller in-process, calling
         ``observer`` at every period start where something is due (after the controller's
-        update). ``end_when`` returning True for an update's status ends the run one period
+        update) and with the closing samples (``end_sample``). ``end_when`` returning True for
+        an update's status ends the run one period
         later. ``sample_period_s``: as in ``start``."""
         self.start(duration_s, sample_period_s)
         fused = self._fused_arrays()
@@ -343,6 +357,8 @@ class LoopEngine:
             n_ticks = 1 if self._ending else ticks_until(period.time_s, self._next_event_s(), self._adapt_dt)
             tb.step_adapted(self.v_c, fused[0], fused[1], n_ticks, self.steps)
             self.index += n_ticks
+        if observer is not None and (closing := self.end_sample()) is not None:
+            observer(closing)
 
     def _next_event_s(self) -> float:
         """The next time [s] something is due: controller, scan, a recording sample, the end."""

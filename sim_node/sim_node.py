@@ -256,6 +256,8 @@ class SimNode(Node):
             t3 = time.perf_counter()
             for phase, seconds in zip(self.busy_s, (t1 - t0, t2 - t1, t3 - t2), strict=True):
                 self.busy_s[phase] += seconds
+        if (closing := engine.end_sample()) is not None:  # the state the run ended in
+            self._publish(closing, cv.stamp_ns(closing.time_s))
         return self.arrived or not self.scenario.ends_at_path_end
 
     def _wait_answers(self, executor, ns: int, due: bool) -> None:

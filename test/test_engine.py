@@ -54,10 +54,12 @@ def test_period_by_period_as_the_graph_drives_it_equals_the_fused_embedded_run()
                 fresh = [(s.range_m, s.azimuth_rad, s.elevation_rad) for s in scans]
             v_c, _ = controller.update(*stepped.controller_inputs(fresh))
         stepped.end_period(stepped.adapted_commands(v_c))
+    periods.append(stepped.end_sample())  # the state the run ended in
 
     assert np.array_equal(fused.testbed.heli_states, stepped.testbed.heli_states)
     assert np.array_equal(fused.testbed.payload_position_enu(), stepped.testbed.payload_position_enu())
-    assert len(periods) == round(RUN_S / 0.002) and stepped.testbed.time_s == pytest.approx(RUN_S)
+    assert len(periods) == round(RUN_S / 0.002) + 1 and stepped.testbed.time_s == pytest.approx(RUN_S)
+    assert periods[-1].time_s == pytest.approx(RUN_S) and not periods[-1].controller_due
     # The fused run stops at every period where something is due, and only there (or at scans).
     due = [(p.index, p.controller_due, p.state_sample, p.viewer_sample) for p in periods]
     assert [e for e in due if any(e[1:])] == [e for e in events if any(e[1:])]
@@ -82,10 +84,12 @@ def test_samples_at_period_starts_of_each_rate_and_the_controllers_filtered_forc
 
     engine.run(RUN_S, observer=observe)
     for name, hz in (("state", rec.states_hz), ("viewer", rec.viewer_hz), ("marker", rec.markers_hz)):
-        # From the start, at the first period start at or after each multiple; none at the end.
-        expected = [math.ceil(j / hz / 0.002 - 1e-6) * 0.002 for j in range(math.ceil(RUN_S * hz - 1e-9))]
+        # From the start to the end, at the first period start at or after each multiple.
+        expected = [
+            math.ceil(j / hz / 0.002 - 1e-6) * 0.002 for j in range(math.floor(RUN_S * hz + 1e-9) + 1)
+        ]
         assert np.allclose(taken[name], expected, atol=1e-12), name
-    assert np.allclose(taken["scans"], np.arange(0.0, RUN_S - 1e-9, 1.0 / rec.scans_hz), atol=1e-12)
+    assert np.allclose(taken["scans"], np.arange(0.0, RUN_S + 1e-9, 1.0 / rec.scans_hz), atol=1e-12)
     assert len(taken["controller"]) == math.ceil(RUN_S * 60 - 1e-9)
     # The recorded filtered norm is the controller's moving average, not the raw reading.
     assert not np.array_equal(filtered[-1], engine.testbed.cable_force_norm_n())

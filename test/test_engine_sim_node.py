@@ -17,6 +17,11 @@ from nsb_transport.bag import read_run  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "hover_unequal_load.yaml"
 UP_TIMEOUT_S = 180.0  # start of a graph on a loaded 2-core machine [s]
+RUNNING_BAG_BYTES = 200_000  # a bag this big holds ~1 s of the run (its chunks flush each second)
+
+
+def _bag_bytes(run_dir: Path) -> int:
+    return sum(f.stat().st_size for f in (run_dir / "bag").glob("*.mcap"))
 
 
 @pytest.mark.parametrize("mode", ["lockstep", "realtime"])
@@ -29,7 +34,9 @@ def test_ctrl_c_mid_run_leaves_the_whole_summary_and_a_readable_bag(tmp_path, mo
         while "graph up" not in graph.logs["/sim"].read_text():
             assert time.monotonic() < deadline and graph.processes["/sim"].poll() is None
             time.sleep(0.1)
-        time.sleep(2.0)
+        while _bag_bytes(run_dir) < RUNNING_BAG_BYTES:  # the run is under way
+            assert time.monotonic() < deadline and graph.processes["/sim"].poll() is None
+            time.sleep(0.1)
         codes = graph.stop(["/sim"])  # SIGINT, as the launcher's Ctrl-C
     finally:
         graph.stop()

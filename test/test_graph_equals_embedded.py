@@ -144,12 +144,13 @@ def test_graph_records_what_the_embedded_runner_records_field_by_field(bags):
         same = _same_cloud if topic.endswith("/lidar/points") else tuple.__eq__
         for ns, message in messages.items():
             assert same(message, theirs[ns]), f"{topic} at {ns} ns"
-    # Every sample of the recording rates is there: 50 Hz states for 20 s (the commands of a
-    # period are recorded with the state it led to, so the first state has none), 60 Hz v_c.
-    assert len(embedded["/uav1/state_compact"]) == round(DURATION_S * 50)
-    assert len(embedded["/uav1/servo_cmd"]) == round(DURATION_S * 50) - 1
+    # Every sample of the recording rates is there: 50 Hz states from the start to the end
+    # (the commands of a period are recorded with the state it led to, so the first state has
+    # none), 60 Hz v_c; the graph sends every period's state and the one the run ended in.
+    assert len(embedded["/uav1/state_compact"]) == round(DURATION_S * 50) + 1
+    assert len(embedded["/uav1/servo_cmd"]) == round(DURATION_S * 50)
     assert len(embedded["/uav1/cmd_vel"]) == math.ceil(DURATION_S * 60 - 1e-9)
-    assert len(graph["/uav1/state_compact"]) == round(DURATION_S / 0.002)
+    assert len(graph["/uav1/state_compact"]) == round(DURATION_S / 0.002) + 1
 
 
 def test_the_recorded_filtered_force_is_the_controllers_moving_average(bags):

@@ -30,6 +30,11 @@ def _launch(run_dir: Path, domain: int, mode: str, duration_s: float, **kw) -> l
     return launch.start_graph(SCENARIO, run_dir, mode=mode, domain_id=domain, duration_s=duration_s, **kw)
 
 
+def _samples(duration_s: float, rate_hz: float) -> int:
+    """Samples at ``rate_hz`` from the start to the end of a run of ``duration_s``, both included."""
+    return int(np.floor(duration_s * rate_hz + 1e-9)) + 1
+
+
 def _ns(stamps_s: np.ndarray) -> np.ndarray:
     return np.round(stamps_s * 1e9).astype(np.int64)
 
@@ -51,18 +56,20 @@ def test_lockstep_launch_records_every_topic_and_equals_the_embedded_runner(tmp_
     periods = round(duration / 0.002)
     sc = load_scenario(SCENARIO)
     for i in range(1, 5):
-        for topic in ("state_compact", "servo_cmd"):
+        # Every period's state and its answer; the state the run ended in (a 50 Hz sample at
+        # 0.6 s, a controller tick: no answer) closes the states.
+        for topic, count in (("state_compact", periods + 1), ("servo_cmd", periods)):
             series = bag[f"/uav{i}/{topic}"]
-            assert len(series) == periods and np.all(np.diff(_ns(series.stamp_s)) == 2_000_000)
+            assert len(series) == count and np.all(np.diff(_ns(series.stamp_s)) == 2_000_000)
         assert len(bag[f"/uav{i}/cmd_vel"]) == int(np.ceil(duration * 60 - 1e-9))
-        assert len(bag[f"/uav{i}/state"]) == round(duration * sc.record.viewer_hz)
-        assert len(bag[f"/uav{i}/lidar/points"]) == int(np.ceil(duration * sc.lidar.rate_hz - 1e-9))
-    assert len(bag["/clock"]) == int(np.ceil(duration * 50 - 1e-9))  # clock_hz default
+        assert len(bag[f"/uav{i}/state"]) == _samples(duration, sc.record.viewer_hz)
+        assert len(bag[f"/uav{i}/lidar/points"]) == _samples(duration, sc.lidar.rate_hz)
+    assert len(bag["/clock"]) == _samples(duration, 50.0)  # clock_hz default
     for i in range(1, 5):  # the controller's copy of the states: at its ticks only
         assert np.array_equal(_ns(bag[f"/uav{i}/state_telemetry"].stamp_s), _ns(bag["/uav1/cmd_vel"].stamp_s))
     assert len(bag["/controller/status"]) == len(bag["/uav1/cmd_vel"])
-    assert len(bag["/markers"]) == int(np.ceil(duration * sc.record.markers_hz - 1e-9))
-    assert summary["message_counts"]["/uav1/state_compact"] == periods
+    assert len(bag["/markers"]) == _samples(duration, sc.record.markers_hz)
+    assert summary["message_counts"]["/uav1/state_compact"] == periods + 1
 
     embedded = tmp_path / "embedded"
     run_scenario(

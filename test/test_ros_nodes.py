@@ -91,7 +91,7 @@ def test_lockstep_graph_in_one_process_equals_the_embedded_loop(context, executo
     sim, controller, adapters, probe, executor, nodes, received = _graph(context, executor_cls)
     try:
         assert sim.run(executor) == 0
-        for _ in range(20):  # let the probe take the last messages
+        for _ in range(100):  # let the probe take the last messages (one callback a spin)
             executor.spin_once(timeout_sec=0.01)
         # Namespaces and vehicles.
         assert [a.get_fully_qualified_name() for a in adapters] == [
@@ -109,24 +109,28 @@ def test_lockstep_graph_in_one_process_equals_the_embedded_loop(context, executo
         # Rates: states and servo commands every 2 ms period, v_c and status at 60 Hz.
         periods = round(RUN_S / 0.002)
         stamps = np.array([cv.time_ns(m.header.stamp) for m in received["/uav1/state_compact"]])
-        assert len(stamps) == periods and np.all(np.diff(stamps) == 2_000_000)
+        # Every period's state, then the state the run ended in (a sample at 0.2 s).
+        assert len(stamps) == periods + 1 and np.all(np.diff(stamps) == 2_000_000)
         for topic in ("/uav2/servo_cmd", "/uav4/servo_cmd"):
             servo = np.array([cv.time_ns(m.header.stamp) for m in received[topic]])
-            assert np.array_equal(servo, stamps)  # one answer per period, stamped with its state
+            # One answer per period, stamped with its state; none to the end state (0.2 s is
+            # a controller tick: an adaptation node waits for a v_c that never comes).
+            assert np.array_equal(servo, stamps[:-1])
         cmd = np.array([cv.time_ns(m.header.stamp) for m in received["/uav3/cmd_vel"]]) / 1e9
         assert len(cmd) == math.ceil(RUN_S * 60 - 1e-9)
         assert np.all(np.isin(np.round(np.diff(cmd), 9), [0.016, 0.018]))
         assert len(received["/controller/status"]) == len(cmd)
-        assert len(received["/uav1/state"]) == round(RUN_S * sim.scenario.record.viewer_hz)
+        # Samples from the start to the end, both included.
+        assert len(received["/uav1/state"]) == math.floor(RUN_S * sim.scenario.record.viewer_hz + 1e-9) + 1
         # /clock at its 50 Hz default; a tick at every controller period, then the final one.
-        assert len(received["/clock"]) == math.ceil(RUN_S * 50 - 1e-9)
+        assert len(received["/clock"]) == math.floor(RUN_S * 50 + 1e-9) + 1
         ticks = received["/lockstep/tick"]
         assert [cv.time_ns(m.header.stamp) for m in ticks[:-1]] == list(np.round(cmd * 1e9).astype(int))
         assert ticks[-1].final and not any(m.final for m in ticks[:-1])
         # LiDAR clouds carry float64 ranges and stay readable by the bag layer's decoder.
         lidar_hz = sim.scenario.lidar.rate_hz
         clouds = received["/uav1/lidar/points"]
-        assert len(clouds) == math.ceil(RUN_S * lidar_hz - 1e-9)  # at 0, 1/rate, ... before the end
+        assert len(clouds) == math.floor(RUN_S * lidar_hz + 1e-9) + 1  # at 0, 1/rate, ... the end
         rng, az, el = cv.cloud_scan(clouds[-1])
         assert rng.dtype == np.float64 and len(rng) == clouds[-1].width > 0
         assert np.allclose(rng, np.linalg.norm(decode_scan(clouds[-1]).points_m, axis=1), atol=1e-3)
