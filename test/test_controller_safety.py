@@ -484,3 +484,49 @@ def test_path_integral_acts_across_the_path_holds_and_is_bounded():
         bounded = term.update(float(t_s), np.array([10.0, 0.0, -10.0]), heading, False)
     assert bounded == pytest.approx([0.5, 0.0, -0.5])
     assert np.allclose(PathIntegral(0.0, 0.5, np.ones(3)).update(1.0, np.ones(3), 0.0, False), 0.0)
+
+
+def _line_past_a_tower(tmp_path: Path, across: bool) -> dict:
+    """Summary of a run of three vehicles along a 60 m line heading -75 deg past a tower 6.8 m
+    beside it (issue 9's sweep sample 69, shortened)."""
+    from nsb_transport.runner import run_scenario
+
+    scenario_path = tmp_path / f"tower_{across}.yaml"
+    scenario_path.write_text(
+        f"""
+name: line_past_a_tower
+vehicles: {{count: 3, yaw: path}}
+path: {{type: line, start: [0.0, 0.0, 9.0], end: [15.9, -57.8, 9.0], nu_max: 1.6}}
+formation: {{side: 4.5}}
+duration: end_of_path
+payload: {{mass: 5.0}}
+cable: {{length: 5.0}}
+obstacles:
+- cylinder: {{center: [0.07, -25.88], radius: 1.54, height: 27.0}}
+controller: {{path_offset_across_path: {str(across).lower()}}}
+"""
+    )
+    return run_scenario(load_scenario(scenario_path), tmp_path / f"run_{across}", record=False).summary
+
+
+def test_the_path_offset_across_the_path_lets_the_fleet_pass_a_tower(tmp_path):
+    """(10) as printed saturates the avoidance's lateral force per world axis: on a path off the
+    axes part of the offset points back along the path, and the path task holds the fleet back
+    at the tower until the run's time bound. Across the path only, it passes and arrives."""
+    printed = _line_past_a_tower(tmp_path, across=False)
+    across = _line_past_a_tower(tmp_path, across=True)
+    assert printed["checks"]["path_completed"]["status"] == "failed"
+    assert printed["path_end_distance_m"] > 5.0
+    assert across["checks"]["path_completed"]["status"] == "passed"
+    assert across["contacts"]["count"] == 0
+    assert across["time_to_complete_s"] < 0.9 * printed["sim_time_s"]
+
+
+def test_offset_across_path_removes_only_the_along_path_part():
+    from nsb_transport.control.avoidance import offset_across_path
+
+    tangent = np.array([math.cos(-1.3), math.sin(-1.3), 0.0])
+    offset = np.array([3.9, 2.3, -0.1])
+    across = offset_across_path(offset, tangent)
+    assert across @ tangent == pytest.approx(0.0, abs=1e-12)
+    assert np.allclose(offset - across, (offset @ tangent) * tangent)

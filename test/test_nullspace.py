@@ -193,12 +193,13 @@ def test_rank_deficient_task1_gives_finite_moderate_commands(xy):
 
 
 def test_kinematic_closed_loop_on_the_figure_eight():
-    """Perfect vehicles (q' = v_c) and a payload rigidly 6 m below the mean position; (8) as the
-    paper has it, without the turn limit."""
+    """Perfect vehicles (q' = v_c) and a payload rigidly 6 m below the mean position; (8) and
+    (14) as the paper has them, without the turn limit and the path integral (which the 3.6 m
+    start error winds up: 0.13 m of overshoot at 20 s, gone by 50 s)."""
     n, cable_m, dt = 4, 6.0, 1.0 / 60.0
     path = figure_eight_path()
     formation = Formation.regular_polygon(n, 4.0, math.pi / 4)
-    params = dataclasses.replace(PARAMS, turn_acceleration_max_m_s2=0.0)
+    params = dataclasses.replace(PARAMS, turn_acceleration_max_m_s2=0.0, path_integral_gain_1_s2=0.0)
     controller = NsbController(params, n, path, formation, LoadShares.even(n))
     rng = np.random.default_rng(7)
     start = path.position(0.0)

@@ -118,6 +118,14 @@ def path_offset_from_world(
     return np.asarray(offset_gain_m) * np.tanh(np.asarray(force_gain) * mean)
 
 
+def offset_across_path(offset_m: np.ndarray, tangent: np.ndarray) -> np.ndarray:
+    """The offset (3,) [m] of (10) less its component along the path's unit ``tangent`` (3,)
+    (``ControllerParams.path_offset_across_path``)."""
+    offset = np.asarray(offset_m, dtype=float)
+    direction = np.asarray(tangent, dtype=float)
+    return offset - (offset @ direction) * direction
+
+
 def path_offset_m(
     forces_sensor: np.ndarray, yaw_rad: np.ndarray, offset_gain_m: np.ndarray, force_gain: np.ndarray
 ) -> np.ndarray:

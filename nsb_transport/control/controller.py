@@ -117,6 +117,7 @@ def kernel_constants(
     k[ck.K_SWING_WASHOUT] = p.swing_washout_s
     k[ck.K_PATH_INTEGRAL] = p.path_integral_gain_1_s2
     k[ck.K_PATH_INTEGRAL_LIMIT] = p.path_integral_limit_m_s
+    k[ck.K_OFFSET_ACROSS] = 1.0 if p.path_offset_across_path else 0.0
     return k
 
 
@@ -504,6 +505,9 @@ class NsbController:
         offset = avoidance.path_offset_from_world(
             force_lateral_vertical, p.path_offset_gain_m, p.path_offset_force_gain
         )
+        if p.path_offset_across_path:
+            tangent = objectives.path_velocity(1.0, heading_ref, climb_ref)
+            offset = avoidance.offset_across_path(offset, tangent)
         reference = path_point + offset
         avoiding = bool(np.any(force_lateral_vertical != 0.0) or np.any(force_frontal != 0.0))
         payload_demand = (

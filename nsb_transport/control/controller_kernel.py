@@ -29,8 +29,8 @@ K_HOLD, K_FLEX, K_REDUCTION_MAX, K_REDUCTION_SCALE = 33, 34, 35, 36
 K_TRACKER_WINDOW, K_TRACKER_STEP, K_TRACKER_ITERATIONS, K_TRACKER_TOLERANCE = 37, 38, 39, 40
 K_SPEED_LIMIT, K_YAW_RATE_LIMIT, K_TEAMMATE_RADIUS, K_NEAR_WEIGHT = 41, 42, 43, 44
 K_TURN_ACCELERATION, K_TURN_LOOKAHEAD, K_SWING_DAMPING, K_SWING_WASHOUT = 45, 46, 47, 48
-K_PATH_INTEGRAL, K_PATH_INTEGRAL_LIMIT = 49, 50
-CONSTANTS_SIZE = 51
+K_PATH_INTEGRAL, K_PATH_INTEGRAL_LIMIT, K_OFFSET_ACROSS = 49, 50, 51
+CONSTANTS_SIZE = 52
 
 # What an update keeps for the next (MEMORY_SIZE floats): the swing damping's low-passed h_x,
 # h_y [m] (ControllerParams.swing_damping_gain_1_s), the time of the last update [s], 1.0 once
@@ -512,12 +512,19 @@ def update(
     direction = (c_climb * math.cos(heading_ref), c_climb * math.sin(heading_ref), math.sin(climb_ref))
     demand = np.empty(4 * n + 3)
     reference = np.empty(3)
+    offset = np.empty(3)
     for a in range(3):
         # (10): xi*_new = xi*(s) + K_xi,1 tanh(K_xi,2 varsigma-bar) (frontal part discarded).
-        offset = k[K_OFFSET_GAIN + a] * math.tanh(k[K_OFFSET_FORCE_GAIN + a] * (lateral_vertical[a] / n))
-        reference[a] = points[0, a] + offset
+        offset[a] = k[K_OFFSET_GAIN + a] * math.tanh(k[K_OFFSET_FORCE_GAIN + a] * (lateral_vertical[a] / n))
+    # Across the path only (avoidance.offset_across_path): the per-axis tanh turns a force off
+    # the world axes, and the part of the offset along the path held the fleet back.
+    along = offset[0] * direction[0] + offset[1] * direction[1] + offset[2] * direction[2]
+    along *= k[K_OFFSET_ACROSS]
+    for a in range(3):
+        offset[a] -= along * direction[a]
+        reference[a] = points[0, a] + offset[a]
         result[R_PATH_POINT + a] = points[0, a]
-        result[R_OFFSET + a] = offset
+        result[R_OFFSET + a] = offset[a]
         result[R_REFERENCE + a] = reference[a]
     # Integral of the path error across the path (objectives.PathIntegral): horizontal, normal to
     # the heading, and vertical; saturated as the proportional term is; held while the avoidance

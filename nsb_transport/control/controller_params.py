@@ -39,6 +39,16 @@ class ControllerParams:
     """Diagonal of K_l,1 [m/s] (14): bound of the path-error correction per axis."""
     path_gain_2_1_m: tuple[float, float, float] = (0.5, 0.5, 0.5)
     """Diagonal of K_l,2 [1/m] (14); small-error gain K_l,1 K_l,2 = 0.5 1/s."""
+    path_offset_across_path: bool = True
+    """The path offset of (10) keeps only its part across the path (``avoidance.offset_across_path``;
+    not in the paper; false: (10) as printed). (10) saturates
+    the lateral force per world axis, so a force across a path that runs off the world axes
+    gives an offset turned partly along the path: beside a tower on a path heading -75 deg, 1.2 m
+    of a 4.6 m offset pointed back along it, and the path task pulled the payload back toward
+    that reference while nu* drove it on (issue 9's sweep: fleets crawled past obstacles at a
+    third of nu* for 100 s, and four runs ended at their time bound 2-7 m short). A line past a
+    tower (test_controller_safety): the end in 75 s instead of 12 m short at 86 s. On the
+    paper's scenario (whose path runs off the axes too) RMS outside the zones 0.347 m, not 0.350."""
     path_integral_gain_1_s2: float = 0.05
     """K_i [1/s^2]: K_i times the integral of the path error across the path joins the payload
     demand of (14) (``objectives.PathIntegral``; not in the paper; 0: off, as
@@ -50,7 +60,9 @@ class ControllerParams:
     0.33-0.39 m). It is taken in the path's frame, horizontal normal to the heading and vertical,
     where a turn is a steady error: in world axes the error turns at the lap rate, near the PI
     zero, and the term made the circle worse (0.35 m). 0.05 puts the zero at K_i / (K_l,1 K_l,2)
-    = 0.1 rad/s, a decade below the payload's pendulum (1-1.8 rad/s on 3-10 m cables)."""
+    = 0.1 rad/s, a decade below the payload's pendulum (1-1.8 rad/s on 3-10 m cables). A large
+    start error winds it up: perfect vehicles started 3.6 m off the paper's path overshoot by
+    0.13 m at 20 s, gone by 50 s (0.05 m without it)."""
     path_integral_limit_m_s: float = 0.5
     """Largest |K_i integral| per axis [m/s] (``path_integral_gain_1_s2``), half the proportional
     term's bound K_l,1: what a turn or a steady wind asks of it is a few tenths of a m/s; the
