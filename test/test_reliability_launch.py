@@ -105,6 +105,22 @@ def _domain(run_dir: Path) -> int:
     return int(re.search(r"on ROS domain (\d+)", _stderr(run_dir)).group(1))
 
 
+def _assert_released(domain: int, launcher_pid: int, timeout_s: float = 10.0) -> None:
+    """The launch of ``launcher_pid`` lets go of ``domain`` within ``timeout_s`` [s] (a node's
+    descriptors close as its last thread ends, which can trail its main thread's exit; another
+    launch on this shared machine may take the domain since)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            isolation.acquire_domain(domain).release()
+            return
+        except isolation.DomainBusyError as exc:
+            if f"(pid {launcher_pid})" not in str(exc):
+                return
+            assert time.monotonic() < deadline, exc
+        time.sleep(0.2)
+
+
 @pytest.mark.parametrize(
     ("sig", "network"), [(signal.SIGINT, False), (signal.SIGTERM, False), (signal.SIGHUP, True)]
 )
@@ -131,7 +147,7 @@ def test_a_stop_signal_ends_every_node_and_exits_130(tmp_path, sig, network):
     assert not [name for name, pid in pids.items() if _alive(pid)]
     assert json.loads((run_dir / "summary.json").read_text())["complete"] is False
     assert check_bag(run_dir / "bag").damage == []  # closed: index, summary, metadata.yaml
-    isolation.acquire_domain(_domain(run_dir)).release()  # the domain is free again
+    _assert_released(_domain(run_dir), launcher.pid)
 
 
 def test_the_nodes_end_when_the_launcher_is_killed(tmp_path):
@@ -151,7 +167,7 @@ def test_the_nodes_end_when_the_launcher_is_killed(tmp_path):
     assert json.loads((run_dir / "summary.json").read_text())["complete"] is False
     assert check_bag(run_dir / "bag").damage == []
     # The nodes held the domain's lock; with the last of them gone it is free.
-    isolation.acquire_domain(_domain(run_dir)).release()
+    _assert_released(_domain(run_dir), launcher.pid)
 
 
 def _scenario(tmp_path: Path, source: str, duration_s: float) -> Path:
@@ -223,7 +239,9 @@ def test_two_launches_at_once_keep_apart(tmp_path):
         bag = read_run(tmp_path / name / "bag")
         for i in range(1, 5):
             # Another run's commands would show as extra messages (issue 13: 7,629 instead of 4,000).
-            assert len(bag[f"/uav{i}/servo_cmd"]) == len(bag[f"/uav{i}/state_compact"]) == periods
+            # One state per period and the one the run ended in; one answer per period.
+            assert len(bag[f"/uav{i}/state_compact"]) == periods + 1
+            assert len(bag[f"/uav{i}/servo_cmd"]) == periods
             assert len(bag[f"/uav{i}/cmd_vel"]) == int(np.ceil(duration * 60 - 1e-9))
         for topic in ["/payload/state"] + [f"/uav{i}/state_compact" for i in range(1, 5)]:
             stamps = np.round(bag[topic].stamp_s * 1e9).astype(np.int64)

@@ -115,7 +115,7 @@ def test_killed_adaptation_node_in_real_time_falls_back_and_the_run_ends_cleanly
         separate_recorder=True,  # the lockstep test has it in the simulator's process
     )
     try:
-        deadline = time.monotonic() + 60.0
+        deadline = time.monotonic() + 180.0  # a loaded 2-core machine took over 60 s
         while "graph up" not in graph.logs["/sim"].read_text():
             assert time.monotonic() < deadline and graph.processes["/sim"].poll() is None
             time.sleep(0.1)
