@@ -354,6 +354,12 @@ controller: {{swing_damping_gain_1_s: {damping_gain_1_s}, path_integral_gain_1_s
 """
     scenario_path = tmp_path / f"swing_{damping_gain_1_s}.yaml"
     scenario_path.write_text(text)
+    return _path_errors(scenario_path, 70.0)
+
+
+def _path_errors(scenario_path: Path, duration_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Times [s] and payload path errors [m] of each controller update of a run of the scenario
+    file for ``duration_s``."""
     loop = build_loop(load_scenario(scenario_path))
     rows = []
 
@@ -361,7 +367,7 @@ controller: {{swing_damping_gain_1_s: {damping_gain_1_s}, path_integral_gain_1_s
         if tick.status is not None:
             rows.append((tick.time_s, tick.status.path_error_m))
 
-    loop.run(70.0, observer=observe)
+    loop.run(duration_s, observer=observe)
     table = np.array(rows)
     return table[:, 0], table[:, 1]
 
@@ -448,16 +454,7 @@ path: {{type: circle, center: [0.0, 0.0, 12.0], radius: 20.0, nu_max: 2.0}}
 controller: {{path_integral_gain_1_s2: {integral_gain}}}
 """
     )
-    loop = build_loop(load_scenario(scenario_path))
-    rows = []
-
-    def observe(tick) -> None:
-        if tick.status is not None:
-            rows.append((tick.time_s, tick.status.path_error_m))
-
-    loop.run(80.0, observer=observe)
-    table = np.array(rows)
-    return table[:, 0], table[:, 1]
+    return _path_errors(scenario_path, 80.0)
 
 
 def test_the_path_integral_removes_the_steady_error_of_a_turn(tmp_path):
