@@ -379,7 +379,7 @@ def test_replay_into_recorder_round_trip_with_project_types(tiny_run, tmp_path, 
     np.testing.assert_array_equal(
         compact.log_time_s, series_log := original["/uav2/state_compact"].log_time_s
     )
-    assert len(series_log) == 1000
+    assert len(series_log) == 1001  # 2 s of 2 ms periods, and the state the run ends in
 
 
 def test_replay_loop_with_domain_id_option(tmp_path, processes):

@@ -770,8 +770,9 @@ def test_the_node_graph_runs_at_the_scenarios_rates_in_lockstep(rate_file, embed
     status = _stamps_s(run_dir, "/controller/status")
     assert len(status) == 9
     np.testing.assert_allclose(status, _stamps_s(embedded_rate_run, "/controller/status"), atol=1e-9)
-    # The simulator and adaptation nodes step 4 ms periods: 75 states and answers in 0.3 s.
-    for topic in ("/uav1/state_compact", "/uav2/servo_cmd"):
+    # The simulator and adaptation nodes step 4 ms periods: 75 answers in 0.3 s, and 76 states
+    # (the engine also records the state the run ends in).
+    for topic, count in (("/uav1/state_compact", 76), ("/uav2/servo_cmd", 75)):
         stamps = _stamps_s(run_dir, topic)
-        assert len(stamps) == 75
+        assert len(stamps) == count
         np.testing.assert_allclose(np.diff(stamps), 0.004, atol=1e-9)
