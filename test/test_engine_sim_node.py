@@ -47,4 +47,5 @@ def test_ctrl_c_mid_run_leaves_the_whole_summary_and_a_readable_bag(tmp_path, mo
     assert 0.0 < summary["sim_time_s"] < 600.0 and summary["graph"]["mode"] == mode
     assert summary["checks"] and summary["scenario"] == "hover_unequal_load"
     states = read_run(run_dir / "bag")["/uav1/state_compact"]
-    assert len(states) > 0 and states.stamp_s[-1] <= summary["sim_time_s"]
+    # Stamps are k periods summed in floating point: within a nanosecond of the summary's time.
+    assert len(states) > 0 and states.stamp_s[-1] <= summary["sim_time_s"] + 1e-9
