@@ -31,12 +31,15 @@
   <!-- nsb-transport sweep: Dask clusters and the results table -->
   <exec_depend>python3-distributed-pip</exec_depend>
   <exec_depend>python3-pyarrow-pip</exec_depend>
+  <!-- the live view: the Foxglove WebSocket server -->
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-mcap-pip</test_depend>
   <test_depend>mcap-ros2-support</test_depend>
   <test_depend>rcl_interfaces</test_depend>
   <test_depend>rosidl_adapter</test_depend>
+  <test_depend>python3-websockets-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

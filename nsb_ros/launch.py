@@ -52,8 +52,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from nsb_ros import isolation
+from nsb_ros.graph_table import RECORDER_NICE, NodeSpec, graph_nodes
 from nsb_ros.node_main import LAUNCHER_PID_ENV
-from nsb_transport.cli import EXIT_BAD_INPUT, EXIT_CHECKS_FAILED, EXIT_DIVERGED, EXIT_INTERRUPTED, EXIT_OK
+from nsb_transport.cli import (
+    EXIT_BAD_INPUT,
+    EXIT_CHECKS_FAILED,
+    EXIT_DIVERGED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    add_live_arguments,
+)
 from nsb_transport.runner import RunDirError, prepare_run_dir
 from nsb_transport.scenario import load_scenario
 
@@ -64,9 +72,6 @@ PROFILE_NAME = "fastdds_loopback.xml"
 PROCESSES_NAME = "processes.json"  # RUN_DIR/logs/: name -> pid of every node
 POLL_S = 0.1  # the launcher's look at its nodes [s]
 SHM_WATCH_POLLS = 10  # polls between two notes of the nodes' shared-memory files
-# The recorder is on no critical path (its subscriptions keep QOS_DEPTH messages): on a small
-# machine it should take the cores only when the simulator and the adaptation nodes wait.
-RECORDER_NICE = 10
 BENCH_LOCKSTEP_S = 10.0  # default simulated stretch of a lockstep benchmark run [s]
 BENCH_REALTIME_S = 5.0  # simulated (= wall) time of the real-time benchmark run [s]
 DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "SYSTEM_DEFAULT", "OFF")
@@ -124,6 +129,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"niceness of a separate recorder (default {RECORDER_NICE}: it buffers and catches up, "
         "the lockstep chain simulator -> adaptation -> simulator gets the cores first)",
     )
+    add_live_arguments(parser)
 
 
 @dataclass
@@ -301,12 +307,14 @@ def start_graph(
     sim_params: dict | None = None,
     recorder_nice: int = RECORDER_NICE,
     separate_recorder: bool = False,
+    live_port: int = 0,
 ) -> Graph:
     """Start every process of the graph for ``scenario_path`` on ROS domain ``domain_id``
     (None: a free one; DomainBusyError if it is in use) or on the acquired ``domain`` (released
     by ``Graph.close``, also if this fails), on loopback unless ``network``; the
     simulator writes ``run_dir/summary.json`` when it ends. The recorder (``record``) runs in the
-    simulator's process unless ``separate_recorder``."""
+    simulator's process unless ``separate_recorder``; ``live_port`` > 0: it serves the live view
+    there (``nsb_ros.graph_table``)."""
     graph = Graph(domain=domain or isolation.acquire_domain(domain_id))
     try:
         n = len(load_scenario(scenario_path).vehicle_pos_enu)
@@ -315,19 +323,12 @@ def start_graph(
         domain_id = graph.domain.domain_id
         profile = None if network else isolation.write_loopback_profile(run_dir / PROFILE_NAME, domain_id)
         env = graph_environment(domain_id, profile, discovery_range)
-        common = {"scenario": str(Path(scenario_path).resolve()), "mode": mode}
-        nodes = _nodes(n, common, compose_adaptation, record, separate_recorder, run_dir, recorder_nice)
-        sim = {
-            **common,
-            "run_dir": str(run_dir),
-            "wait_for_nodes": ["/controller", *(f"/uav{i}/adaptation" for i in range(1, n + 1))]
-            + (["/recorder"] if record else []),
-            "duration_s": float(duration_s or 0.0),
-        }
-        if record and not separate_recorder:
-            sim["record_bag_dir"] = str(run_dir / "bag")
-        sim |= sim_params or {}
-        for name, argv, nice in [*nodes, ("/sim", node_command("sim_node.sim_node", _params(**sim)), 0)]:
+        nodes = graph_nodes(
+            scenario_path, run_dir, n, mode=mode, compose_adaptation=compose_adaptation,
+            duration_s=duration_s, record=record, separate_recorder=separate_recorder,
+            recorder_nice=recorder_nice, live_port=live_port, sim_params=sim_params,
+        )  # fmt: skip
+        for name, argv, nice in process_commands(nodes):
             graph.start(name, argv, env, log_dir, nice=nice)
     except BaseException:
         graph.close()
@@ -335,32 +336,15 @@ def start_graph(
     return graph
 
 
-def _nodes(
-    n: int,
-    common: dict,
-    compose_adaptation: bool,
-    record: bool,
-    separate_recorder: bool,
-    run_dir: Path,
-    recorder_nice: int,
-) -> list[tuple[str, list[str], int]]:
-    """(name, command line, niceness) of every node but the simulator, which waits for them."""
-    nodes = []
-    if record and separate_recorder:
-        recorder = _params(bag_dir=run_dir / "bag", n_vehicles=n, use_sim_time=True)
-        nodes.append(("/recorder", node_command("nsb_ros.recorder", recorder), recorder_nice))
-    nodes.append(("/controller", node_command("controller_node.controller_node", _params(**common)), 0))
-    if compose_adaptation:
-        vehicles = ",".join(str(i) for i in range(1, n + 1))
-        argv = node_command("adaptation_node.adaptation_node", _params(**common), ["--compose", vehicles])
-        nodes.append(("/adaptation", argv, 0))
-    else:
-        for i in range(1, n + 1):
-            argv = node_command(
-                "adaptation_node.adaptation_node", [*_params(**common), "-r", f"__ns:=/uav{i}"]
-            )
-            nodes.append((f"/uav{i}/adaptation", argv, 0))
-    return nodes
+def process_commands(nodes: list[NodeSpec]) -> list[tuple[str, list[str], int]]:
+    """(name, command line in this interpreter, niceness) of each row of the graph table."""
+    commands = []
+    for spec in nodes:
+        ros_args = _params(**spec.parameters)
+        if spec.namespace:
+            ros_args += ["-r", f"__ns:={spec.namespace}"]
+        commands.append((spec.name, node_command(spec.module, ros_args, list(spec.arguments)), spec.nice))
+    return commands
 
 
 def supervise(graph: Graph, drain_s: float = 1.0) -> int:
@@ -486,6 +470,7 @@ def run(args: argparse.Namespace) -> int:
                 log_dir=args.log_dir,
                 recorder_nice=args.recorder_nice,
                 separate_recorder=args.separate_recorder,
+                live_port=args.live_port if args.live else 0,
             )
             stop.graph = graph
             print(

@@ -28,7 +28,8 @@ Parameters: ``bag_dir`` (string, required, must not exist), ``n_vehicles`` (int,
 fully matches; default all), ``exclude_regex`` (string, default ``/rosout|/parameter_events``),
 ``qos_depth`` (int, 1000), ``discovery_period_s`` (float, 0.1 s wall time), ``compression``
 (``zstd`` or ``none``), ``log_time`` (``stamp`` or ``receive``), ``counts_file`` (string,
-default ``<bag_dir>_counts.json``).
+default ``<bag_dir>_counts.json``), ``live_port`` (int, 0: off; else every recorded message is
+also served to Foxglove on 127.0.0.1:``live_port``, ``nsb_transport.live``).
 """
 
 from __future__ import annotations
@@ -187,6 +188,7 @@ class RecorderNode(Node):
         compression = self.declare_parameter("compression", "zstd").value
         self.log_time = self.declare_parameter("log_time", "stamp").value
         counts_file = self.declare_parameter("counts_file", "").value
+        live_port = self.declare_parameter("live_port", 0).value
         if self.log_time not in LOG_TIMES:
             raise ValueError(
                 f"recorder_node: parameter log_time must be one of {LOG_TIMES}, got {self.log_time!r}"
@@ -208,9 +210,12 @@ class RecorderNode(Node):
         self.bag_dir = Path(bag_dir)
         self.counts_file = Path(counts_file) if counts_file else counts_path(self.bag_dir)
         self.store = make_typestore()
+        self.live = _live_view(self.store, live_port)
         self.writer = RunBagWriter(
             self.bag_dir, n_vehicles, compression=compression, typestore=self.store
         ).open()
+        if self.live is not None:
+            self.writer.add_sink(self.live)
         self.counts: dict[str, int] = {}
         self.types: dict[str, str] = {}
         self.skipped: dict[str, str] = {}
@@ -309,10 +314,26 @@ class RecorderNode(Node):
         try:
             self.writer.close(complete=complete)
         finally:
+            if self.live is not None:
+                self.live.close()
             temporary = self.counts_file.with_suffix(".json.tmp")
             temporary.write_text(json.dumps(summary, indent=2))
             temporary.replace(self.counts_file)
         return summary
+
+
+def _live_view(store: Typestore, port: int) -> object | None:
+    """The live view of the recorded messages on ``port`` (0: none), ``nsb_transport.live``."""
+    if not port:
+        return None
+    from nsb_transport.live import LiveView, LiveViewError
+
+    try:
+        live = LiveView(store, port)
+    except LiveViewError as exc:
+        raise ValueError(f"recorder_node: parameter live_port: {exc}") from exc
+    print(f"recorder_node: live view on {live.url}", file=sys.stderr)
+    return live
 
 
 def main(args: list[str] | None = None) -> int:

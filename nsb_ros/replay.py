@@ -34,7 +34,13 @@ from pathlib import Path
 
 import numpy as np
 
-from nsb_transport.cli import EXIT_BAD_INPUT, EXIT_CHECKS_FAILED, EXIT_INTERRUPTED, EXIT_OK
+from nsb_transport.cli import (
+    EXIT_BAD_INPUT,
+    EXIT_CHECKS_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    add_live_arguments,
+)
 
 CLOCK_TOPIC = "/clock"
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
@@ -77,10 +83,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--wait-subscribers",
         type=float,
-        default=2.0,
         metavar="S",
-        help="wait up to S seconds for every topic to have a subscriber before starting (default 2)",
+        help="wait up to S seconds for every topic to have a subscriber before starting (default 2;"
+        " with --live: for a client to subscribe, default until one does)",
     )
+    add_live_arguments(parser)
     parser.add_argument(
         "--check-controller",
         action="store_true",
@@ -257,7 +264,30 @@ def run(args: argparse.Namespace) -> int:
     elif not args.clock:
         wanted = [t for t in wanted if t != CLOCK_TOPIC]
     topics = {t: present[t] for t in dict.fromkeys(wanted)}
+    if args.live:
+        return _serve_live(args, bag_dir, topics)
     return _publish(args, bag_dir, topics, synth_clock=args.clock and not has_clock)
+
+
+def _serve_live(args: argparse.Namespace, bag_dir: Path, topics: dict[str, str]) -> int:
+    from rosbags.rosbag2 import ReaderError
+
+    from nsb_transport.live import LiveViewError
+    from nsb_transport.live.replay import serve_bag
+
+    wait_s = math.inf if args.wait_subscribers is None else args.wait_subscribers
+    try:
+        counts = serve_bag(
+            bag_dir, topics, port=args.live_port, rate=args.rate, loop=args.loop, wait_s=wait_s,
+            stream=sys.stderr,
+        )  # fmt: skip
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+    except (LiveViewError, ReaderError) as exc:
+        print(f"nsb-transport replay: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(f"served {sum(counts.values())} messages on {len(counts)} topics")
+    return EXIT_OK
 
 
 def _publish(args: argparse.Namespace, bag_dir: Path, topics: dict[str, str], *, synth_clock: bool) -> int:
@@ -277,7 +307,7 @@ def _publish(args: argparse.Namespace, bag_dir: Path, topics: dict[str, str], *,
             topics,
             rate=args.rate,
             synth_clock=synth_clock,
-            wait_subscribers_s=args.wait_subscribers,
+            wait_subscribers_s=2.0 if args.wait_subscribers is None else args.wait_subscribers,
             loop=args.loop,
         )
     except (KeyboardInterrupt, ExternalShutdownException):

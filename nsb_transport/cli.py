@@ -41,6 +41,7 @@ def _default_run_dir(scenario_path: Path) -> Path:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from nsb_transport.live import LiveViewError
     from nsb_transport.runner import run_scenario
     from nsb_transport.scenario import ScenarioError, load_scenario
 
@@ -57,8 +58,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
             progress_stream=None if not args.quiet else _Null(),
             plot=not args.no_plot,
             overwrite=args.overwrite,
+            live_port=args.live_port if args.live else None,
+            live_wait_s=args.live_wait,
         )
-    except FileExistsError as exc:
+    except (FileExistsError, LiveViewError) as exc:
         print(f"nsb-transport: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     _print_summary(result.summary, run_dir)
@@ -203,6 +206,43 @@ def _cmd_recover(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _port(text: str) -> int:
+    value = int(text)
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"must be a TCP port in 0..65535, got {text}")
+    return value
+
+
+def _seconds(text: str) -> float:
+    value = float(text)
+    if not 0.0 <= value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number of seconds >= 0, got {text}")
+    return value
+
+
+def add_live_arguments(parser: argparse.ArgumentParser, *, wait: bool = False) -> None:
+    """``--live`` and ``--live-port`` (and ``--live-wait``): the Foxglove live view."""
+    from nsb_transport.live import LIVE_HOST, LIVE_PORT
+
+    parser.add_argument(
+        "--live",
+        action="store_true",
+        help=f"serve the run to Foxglove over its WebSocket protocol on {LIVE_HOST} "
+        "(Open connection > Foxglove WebSocket > ws://127.0.0.1:PORT)",
+    )
+    parser.add_argument(
+        "--live-port", type=_port, default=LIVE_PORT, help=f"TCP port of --live (default {LIVE_PORT})"
+    )
+    if wait:
+        parser.add_argument(
+            "--live-wait",
+            type=_seconds,
+            default=0.0,
+            metavar="S",
+            help="with --live, wait up to S seconds for a client to subscribe before the run (default 0)",
+        )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``nsb-transport`` (sub-commands run, plot, info, bench)."""
     parser = argparse.ArgumentParser(
@@ -217,6 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
     run.add_argument("--no-plot", action="store_true", help="skip the figures")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_live_arguments(run, wait=True)
     run.set_defaults(func=_cmd_run)
 
     plot = sub.add_parser("plot", help="draw Fig. 5 and Fig. 6 from a run directory")

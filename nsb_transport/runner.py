@@ -319,10 +319,14 @@ def run_scenario(
     plot: bool = True,
     overwrite: bool = False,
     record: bool = True,
+    live_port: int | None = None,
+    live_wait_s: float = 0.0,
 ) -> RunResult:
     """Run ``scenario`` and leave its run directory (see the module docstring). ``record=False``
     writes no bag and no figures (scenario and summary only, as sweeps run), sparing the
-    recording's quarter of the loop's time."""
+    recording's quarter of the loop's time. ``live_port``: serve the bag's messages to Foxglove
+    on that port as they are written (``nsb_transport.live``; 0: a free port), after waiting up
+    to ``live_wait_s`` [s] for a client to subscribe; LiveViewError if it cannot serve."""
     run_dir = Path(run_dir)
     prepare_run_dir(run_dir, overwrite)
     Path(run_dir, "scenario.yaml").write_text(Path(scenario.source).read_text())
@@ -357,7 +361,10 @@ def run_scenario(
     previous_sigterm = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
     t_start = time.perf_counter()
     try:
-        with RunBagWriter(run_dir / "bag", tb.n_vehicles) if record else contextlib.nullcontext() as writer:
+        with (
+            RunBagWriter(run_dir / "bag", tb.n_vehicles) if record else contextlib.nullcontext() as writer,
+            _live_view(writer, live_port, live_wait_s, progress.stream),
+        ):
             recorder = Recorder(writer, scenario, loop) if writer is not None else None
             try:
                 loop.run(scenario.duration_s, observer=observe, end_when=at_path_end)
@@ -391,6 +398,25 @@ def run_scenario(
 
         figures = plot_run(run_dir)
     return RunResult(run_dir, summary, figures, complete, error)
+
+
+@contextlib.contextmanager
+def _live_view(
+    writer: RunBagWriter | None, port: int | None, wait_s: float, stream: TextIO
+) -> Iterator[None]:
+    """The live view of ``writer``'s messages on ``port`` (None: none) while the block runs."""
+    if port is None or writer is None:
+        yield
+        return
+    from nsb_transport.live import LiveView
+
+    with LiveView(writer.store, port) as live:
+        writer.add_sink(live)
+        stream.write(f"live view: {live.url} (Foxglove: Open connection > Foxglove WebSocket)\n")
+        stream.flush()
+        if wait_s > 0.0 and not live.wait_for_subscriber(wait_s):
+            stream.write(f"live view: no client subscribed within {wait_s:g} s; running\n")
+        yield
 
 
 def json_default(value: object) -> object:

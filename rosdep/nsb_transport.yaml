@@ -31,3 +31,17 @@ python3-mcap-pip:
   ubuntu:
     pip:
       packages: [mcap]
+python3-foxglove-sdk-pip:
+  debian:
+    pip:
+      packages: [foxglove-sdk]
+  ubuntu:
+    pip:
+      packages: [foxglove-sdk]
+python3-websockets-pip:
+  debian:
+    pip:
+      packages: [websockets]
+  ubuntu:
+    pip:
+      packages: [websockets]

@@ -37,6 +37,7 @@ PYTHON_KEYS = {
     "backports.zstd": "python3-backports-zstd-pip",
     "dask": "python3-distributed-pip",
     "distributed": "python3-distributed-pip",
+    "foxglove": "python3-foxglove-sdk-pip",
     "matplotlib": "python3-matplotlib",
     "mcap": "python3-mcap-pip",
     "mcap_ros2": "mcap-ros2-support",
@@ -47,6 +48,7 @@ PYTHON_KEYS = {
     "pytest": "python3-pytest",
     "rosbags": "python3-rosbags-pip",
     "scipy": "python3-scipy",
+    "websockets": "python3-websockets-pip",
     "yaml": "python3-yaml",
 }
 # Keys of these modules that rosdistro's rosdep/python.yaml defines (looked up in August 2026);

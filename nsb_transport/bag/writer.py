@@ -45,6 +45,7 @@ from collections.abc import Sequence
 from io import BytesIO
 from pathlib import Path
 from types import TracebackType
+from typing import Protocol
 
 import numpy as np
 from rosbags.interfaces import (
@@ -128,6 +129,17 @@ GRAPH_OFFERED_QOS = (
         False,
     ),
 )
+
+
+class MessageSink(Protocol):
+    """A second consumer of the writer's stream. ``advertise``: a topic the writer may write
+    (each channel has ``topic`` and ``typename``), before its first message; ``write_many``: one
+    call per batch of messages, their channels, log times [ns] and CDR bytes (valid during the
+    call)."""
+
+    def advertise(self, channel: object) -> None: ...
+
+    def write_many(self, channels: Sequence, times_ns: Sequence[int], datas: Sequence) -> None: ...
 
 
 class BagExistsError(BagError, FileExistsError):
@@ -285,6 +297,7 @@ class RunBagWriter:
         self._topics: dict[str, _Channel] = {}
         self._marker_layouts: dict[tuple, FixedLayout] = {}
         self._status_layouts: dict[tuple[int, int], FixedLayout] = {}
+        self._sinks: list[MessageSink] = []
 
         vehicles = range(1, self.n_vehicles + 1)
         self._state = [self._fixed(f"/uav{i}/state", ODOMETRY, vehicle_frame(i)) for i in vehicles]
@@ -316,13 +329,18 @@ class RunBagWriter:
         channel = _Channel(
             topic, typename, FixedLayout(self.store, typename, template, fixed_paths(typename))
         )
-        self._topics[topic] = channel
+        self._add_topic(channel)
         return channel
 
     def _variable(self, topic: str, typename: str) -> _Channel:
         channel = _Channel(topic, typename)
-        self._topics[topic] = channel
+        self._add_topic(channel)
         return channel
+
+    def _add_topic(self, channel: _Channel) -> None:
+        self._topics[channel.topic] = channel
+        for sink in self._sinks:
+            sink.advertise(channel)
 
     def _scan_point_fields(self) -> list:
         point_field = self.store.types["sensor_msgs/msg/PointField"]
@@ -395,6 +413,14 @@ class RunBagWriter:
             raise BagError(f"bag {self.bag_dir} is not open")
         return self._bag
 
+    def add_sink(self, sink: MessageSink) -> None:
+        """Hand every message written from now on also to ``sink`` (e.g. the live view,
+        ``nsb_transport.live``): one place makes the records, the bag and the sinks take them.
+        The sink is told every topic the writer has, and each new one, before its messages."""
+        self._sinks.append(sink)
+        for channel in self._topics.values():
+            sink.advertise(channel)
+
     def _emit(self, channel: _Channel, time_ns: int, data: bytes | bytearray | memoryview) -> None:
         self._emit_many((channel,), (time_ns,), (data,))
 
@@ -402,6 +428,8 @@ class RunBagWriter:
         """Write one message per (channel, time [ns], data), in order, in one append once every
         channel has had its first, checked write."""
         bag = self._open_bag()
+        for sink in self._sinks:
+            sink.write_many(channels, times_ns, datas)
         if all(c.written >= _CHECKED_WRITES for c in channels):
             self._append(channels, times_ns, datas)
             return
