@@ -26,7 +26,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
 
 import numpy as np
 
@@ -38,6 +38,9 @@ from nsb_transport.engine import LoopEngine, Period, Schedule
 from nsb_transport.scenario import Scenario
 from nsb_transport.sensors.lidar import LidarScan
 from nsb_transport.sim.testbed import SimulationDivergedError
+
+if TYPE_CHECKING:
+    from nsb_transport.live import LiveView
 
 PATH_MARKER_POINTS = 600  # samples of the desired path drawn in /markers
 PATH_SUMMARY_POINTS = 2000  # samples of the desired path kept in summary.json for the figures
@@ -325,8 +328,31 @@ def run_scenario(
     """Run ``scenario`` and leave its run directory (see the module docstring). ``record=False``
     writes no bag and no figures (scenario and summary only, as sweeps run), sparing the
     recording's quarter of the loop's time. ``live_port``: serve the bag's messages to Foxglove
-    on that port as they are written (``nsb_transport.live``; 0: a free port), after waiting up
-    to ``live_wait_s`` [s] for a client to subscribe; LiveViewError if it cannot serve."""
+    on that port as they are written (``nsb_transport.live``; 0: a free port; started first, so
+    a client can connect while the kernels compile), after waiting up to ``live_wait_s`` [s] for
+    a client to subscribe; LiveViewError, before anything is written, if it cannot serve."""
+    if live_port is None or not record:
+        return _run_scenario(scenario, run_dir, progress_stream, plot, overwrite, record, None, 0.0)
+    from nsb_transport.bag.types import default_typestore
+    from nsb_transport.live import LiveView
+
+    with LiveView(default_typestore(), live_port) as live:
+        stream = progress_stream or sys.stderr
+        stream.write(f"live view: {live.url} (Foxglove: Open connection > Foxglove WebSocket)\n")
+        stream.flush()
+        return _run_scenario(scenario, run_dir, progress_stream, plot, overwrite, record, live, live_wait_s)
+
+
+def _run_scenario(
+    scenario: Scenario,
+    run_dir: Path,
+    progress_stream: TextIO | None,
+    plot: bool,
+    overwrite: bool,
+    record: bool,
+    live: LiveView | None,
+    live_wait_s: float,
+) -> RunResult:
     run_dir = Path(run_dir)
     prepare_run_dir(run_dir, overwrite)
     Path(run_dir, "scenario.yaml").write_text(Path(scenario.source).read_text())
@@ -363,7 +389,7 @@ def run_scenario(
     try:
         with (
             RunBagWriter(run_dir / "bag", tb.n_vehicles) if record else contextlib.nullcontext() as writer,
-            _live_view(writer, live_port, live_wait_s, progress.stream),
+            _live_view(writer, live, live_wait_s, progress.stream),
         ):
             recorder = Recorder(writer, scenario, loop) if writer is not None else None
             try:
@@ -402,21 +428,15 @@ def run_scenario(
 
 @contextlib.contextmanager
 def _live_view(
-    writer: RunBagWriter | None, port: int | None, wait_s: float, stream: TextIO
+    writer: RunBagWriter | None, live: LiveView | None, wait_s: float, stream: TextIO
 ) -> Iterator[None]:
-    """The live view of ``writer``'s messages on ``port`` (None: none) while the block runs."""
-    if port is None or writer is None:
-        yield
-        return
-    from nsb_transport.live import LiveView
-
-    with LiveView(writer.store, port) as live:
+    """``live`` (None: none) fed with ``writer``'s messages while the block runs, after waiting
+    up to ``wait_s`` [s] for a client to subscribe."""
+    if live is not None and writer is not None:
         writer.add_sink(live)
-        stream.write(f"live view: {live.url} (Foxglove: Open connection > Foxglove WebSocket)\n")
-        stream.flush()
         if wait_s > 0.0 and not live.wait_for_subscriber(wait_s):
             stream.write(f"live view: no client subscribed within {wait_s:g} s; running\n")
-        yield
+    yield
 
 
 def json_default(value: object) -> object:

@@ -103,8 +103,11 @@ def _subscribe(ws: ClientConnection, channels: dict[str, dict], topics: list[str
     return subscriptions
 
 
-def _messages(ws: ClientConnection, subscriptions: dict[int, str], timeout_s: float) -> dict[str, list]:
-    """topic -> [(log time [ns], CDR bytes)] until the server closes or ``timeout_s`` passes."""
+def _messages(
+    ws: ClientConnection, subscriptions: dict[int, str], timeout_s: float, channels: dict | None = None
+) -> dict[str, list]:
+    """topic -> [(log time [ns], CDR bytes)] until the server closes or ``timeout_s`` passes;
+    channels advertised meanwhile are added to ``channels``."""
     received: dict[str, list] = {topic: [] for topic in subscriptions.values()}
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -112,7 +115,11 @@ def _messages(ws: ClientConnection, subscriptions: dict[int, str], timeout_s: fl
             frame = ws.recv(timeout=max(0.1, deadline - time.monotonic()))
         except (ConnectionClosed, TimeoutError):
             break
-        if isinstance(frame, bytes) and frame[0] == MESSAGE_DATA:
+        if isinstance(frame, str) and channels is not None:
+            message = json.loads(frame)
+            if message["op"] == "advertise":
+                channels |= {c["topic"]: c for c in message["channels"]}
+        elif isinstance(frame, bytes) and frame[0] == MESSAGE_DATA:
             subscription, log_time_ns = struct.unpack_from("<IQ", frame, 1)
             received[subscriptions[subscription]].append((log_time_ns, frame[13:]))
     return received
@@ -160,7 +167,7 @@ def live_run(tmp_path_factory):
         with _connect(port, process) as ws:
             channels = _advertised(ws, {TOPIC})
             subscriptions = _subscribe(ws, channels, [TOPIC])
-            received = _messages(ws, subscriptions, timeout_s=240.0)
+            received = _messages(ws, subscriptions, timeout_s=240.0, channels=channels)
         assert process.wait(timeout=120) in (0, 1)  # 1: the short run fails path_completed
     finally:
         process.kill()
@@ -278,3 +285,20 @@ def test_launch_live_streams_the_graphs_bag(tmp_path):
     _assert_physical(
         received[TOPIC], load_scenario(scenario).vehicle_pos_enu[0], speed_m_s=2.0 * PATH_SPEED_M_S
     )
+
+
+def test_a_busy_port_is_refused_before_anything_is_written(tmp_path):
+    scenario = tmp_path / "live.yaml"
+    scenario.write_text(SCENARIO)
+    with socket.socket() as holder:
+        holder.bind(("127.0.0.1", 0))
+        holder.listen()
+        port = holder.getsockname()[1]
+        command = [
+            sys.executable, "-m", "nsb_transport.cli", "run", str(scenario), "--out", str(tmp_path / "run"),
+            "--quiet", "--live", "--live-port", str(port),
+        ]  # fmt: skip
+        result = subprocess.run(command, env=dict(os.environ), capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2
+    assert not (tmp_path / "run").exists()
+    assert len(result.stderr.strip().splitlines()) == 1  # one line naming the port
