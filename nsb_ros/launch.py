@@ -62,6 +62,7 @@ from nsb_transport.cli import (
     EXIT_OK,
     add_live_arguments,
 )
+from nsb_transport.live import LIVE_HOST
 from nsb_transport.runner import RunDirError, prepare_run_dir
 from nsb_transport.scenario import load_scenario
 
@@ -476,7 +477,8 @@ def run(args: argparse.Namespace) -> int:
             print(
                 f"nsb-transport launch: {len(graph.processes)} processes on ROS domain "
                 f"{graph.domain.domain_id} ({'every interface' if args.network else 'loopback only'}), "
-                f"logs in {graph.logs['/sim'].parent}",
+                f"logs in {graph.logs['/sim'].parent}"
+                + (f"; live view ws://{LIVE_HOST}:{args.live_port} (the recorder's)" if args.live else ""),
                 file=sys.stderr,
             )
             status = supervise(graph)
