@@ -50,6 +50,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         print(f"nsb-transport: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    if args.no_bag and args.live:
+        print("nsb-transport: --live serves the bag's messages; it cannot run with --no-bag", file=sys.stderr)
+        return EXIT_BAD_INPUT
     run_dir = Path(args.out) if args.out else _default_run_dir(Path(args.scenario))
     try:
         result = run_scenario(
@@ -58,6 +61,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             progress_stream=None if not args.quiet else _Null(),
             plot=not args.no_plot,
             overwrite=args.overwrite,
+            record=not args.no_bag,
             live_port=args.live_port if args.live else None,
             live_wait_s=args.live_wait,
         )
@@ -256,6 +260,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="run directory to create (default: bags/<scenario>-<date>)")
     run.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
     run.add_argument("--no-plot", action="store_true", help="skip the figures")
+    run.add_argument(
+        "--no-bag",
+        action="store_true",
+        help="write no bag and no figures, only scenario.yaml and summary.json (as sweeps run)",
+    )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     add_live_arguments(run, wait=True)
     run.set_defaults(func=_cmd_run)

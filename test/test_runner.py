@@ -122,6 +122,28 @@ def test_same_scenario_gives_the_same_numbers(short_run, tmp_path):
     assert first["path_error_m"] == second["path_error_m"]
 
 
+def test_no_bag_writes_only_the_summary_with_the_same_metrics(short_run, tmp_path):
+    """``run --no-bag``: no bag, no figures, and the same run (recording does not touch the loop)."""
+    _, run_dir = short_run
+    bare = tmp_path / "bare"
+    code = main(["run", str(_scenario(tmp_path, 4.0)), "--out", str(bare), "--quiet", "--no-bag"])
+    assert code in (0, 1)
+    assert sorted(p.name for p in bare.iterdir()) == ["scenario.yaml", "summary.json"]
+    first = json.loads((run_dir / "summary.json").read_text())
+    second = json.loads((bare / "summary.json").read_text())
+    assert second["complete"] is True
+    assert second["sim_time_s"] == first["sim_time_s"]
+    assert second["path_error_m"] == first["path_error_m"]
+    assert second["checks"] == first["checks"]
+
+
+def test_no_bag_with_live_is_refused(tmp_path, capsys):
+    code = main(["run", str(_scenario(tmp_path, 1.0)), "--out", str(tmp_path / "x"), "--no-bag", "--live"])
+    assert code == EXIT_BAD_INPUT
+    assert not (tmp_path / "x").exists()
+    assert "--no-bag" in capsys.readouterr().err
+
+
 def test_info_and_plot_read_the_run_directory(short_run, capsys):
     _, run_dir = short_run
     assert main(["info", str(run_dir)]) == 0
