@@ -9,14 +9,14 @@ the values, the functions here turn them into library values); the variable-size
 Every field the embedded loop computes in float64 crosses the graph in float64, so a node gets
 the very numbers of the embedded loop: positions, velocities, body rates, the Euler angles of
 ``VehicleState`` (``HelicopterState.roll_rad`` ...), cable forces, servo commands, v_c, and the
-LiDAR ranges and angles (the PointCloud2 carries them twice: float32 ``range``, ``azimuth``,
-``elevation`` as the embedded bag has them, for viewers and ``nsb_transport.bag.decode_scan``,
-and float64 ``range_f64``, ``azimuth_f64``, ``elevation_f64`` for the controller). Stamps are
+LiDAR ranges and angles (the PointCloud2 of ``nsb_transport.bag.clouds``, byte for byte the
+embedded bag's: x, y, z float32 for viewers, range, azimuth, elevation float64). Stamps are
 integer nanoseconds of sim time (``stamp_ns``).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from types import SimpleNamespace
@@ -27,40 +27,19 @@ from geometry_msgs.msg import TwistStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from nsb_transport_msgs.msg import CableForce, ControllerStatus, HelicopterState, LockstepTick, ServoCommand
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import PointCloud2, PointField
+from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 
 from nsb_ros import wire
-from nsb_transport.bag.types import POINT_CLOUD2, default_typestore
+from nsb_transport.bag.clouds import CLOUD_DTYPE, CLOUD_FIELDS, CLOUD_POINT_STEP, ScanClouds
+from nsb_transport.bag.types import default_typestore
 from nsb_transport.bag.writer import _rotate_inverse as rotate_inverse  # the bag's, to the bit
-from nsb_transport.bag.writer import lidar_frame, stamp_ns
+from nsb_transport.bag.writer import stamp_ns
 from nsb_transport.control.adaptation import VehicleState
 from nsb_transport.control.controller import ControllerStatus as LibraryStatus
 
 WORLD_FRAME = "world"
 NS_PER_S = 1_000_000_000
-# PointCloud2 layout: the embedded bag's six float32 fields, then the float64 copies.
-CLOUD_FIELDS = (
-    ("x", 0, PointField.FLOAT32),
-    ("y", 4, PointField.FLOAT32),
-    ("z", 8, PointField.FLOAT32),
-    ("range", 12, PointField.FLOAT32),
-    ("azimuth", 16, PointField.FLOAT32),
-    ("elevation", 20, PointField.FLOAT32),
-    ("range_f64", 24, PointField.FLOAT64),
-    ("azimuth_f64", 32, PointField.FLOAT64),
-    ("elevation_f64", 40, PointField.FLOAT64),
-)
-CLOUD_POINT_STEP = 48
-_CLOUD_DTYPE = np.dtype(
-    {
-        "names": [name for name, _, _ in CLOUD_FIELDS],
-        "formats": ["<f4"] * 6 + ["<f8"] * 3,
-        "offsets": [offset for _, offset, _ in CLOUD_FIELDS],
-        "itemsize": CLOUD_POINT_STEP,
-    }
-)
-
 # The message classes, for subscriptions and publishers (the bytes go to them).
 __all__ = [
     "CableForce",
@@ -224,53 +203,29 @@ def cloud_bytes(
     azimuth_rad: np.ndarray,
     elevation_rad: np.ndarray,
 ) -> bytes:
-    """PointCloud2 (frame uav{i}/lidar, unordered, little-endian) of one scan, serialised by
-    rosbags (~15 us; rclpy takes ~1 ms for the point bytes): x, y, z [m] in the sensor frame,
-    range [m], azimuth, elevation [rad] as float32, and the last three as float64."""
-    store = default_typestore()
-    types = store.types
-    count = len(range_m)
-    table = np.zeros(count, dtype=_CLOUD_DTYPE)
-    points = np.asarray(points_sensor, dtype=float).reshape(count, 3)
-    for k, axis in enumerate("xyz"):
-        table[axis] = points[:, k]
-    for name, values in (("range", range_m), ("azimuth", azimuth_rad), ("elevation", elevation_rad)):
-        table[name] = values
-        table[f"{name}_f64"] = values
-    sec, nanosec = divmod(int(ns), NS_PER_S)
-    msg = types[POINT_CLOUD2](
-        header=types["std_msgs/msg/Header"](
-            stamp=types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec), frame_id=lidar_frame(i)
-        ),
-        height=1,
-        width=count,
-        fields=[
-            types["sensor_msgs/msg/PointField"](name=n, offset=o, datatype=d, count=1)
-            for n, o, d in CLOUD_FIELDS
-        ],
-        is_bigendian=False,
-        point_step=CLOUD_POINT_STEP,
-        row_step=CLOUD_POINT_STEP * count,
-        data=table.view(np.uint8),
-        is_dense=True,
-    )
-    return bytes(store.serialize_cdr(msg, POINT_CLOUD2))
+    """PointCloud2 (frame uav{i}/lidar, unordered, little-endian) of one scan, serialised as the
+    embedded bag writes it (``nsb_transport.bag.clouds``: x, y, z [m] float32 in the sensor
+    frame, range [m], azimuth, elevation [rad] float64; ~15 us, rclpy takes ~1 ms)."""
+    return _clouds().pack(ns, i, points_sensor, range_m, azimuth_rad, elevation_rad)
+
+
+@functools.cache
+def _clouds() -> ScanClouds:
+    return ScanClouds(default_typestore())
 
 
 def cloud_scan(m: PointCloud2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(range [m], azimuth [rad], elevation [rad]) float64 arrays (k,) of a cloud from
-    ``cloud_msg``; ValueError for another layout."""
+    """(range [m], azimuth [rad], elevation [rad]) float64 arrays (k,) of a cloud of
+    ``cloud_bytes``; ValueError for another layout."""
     offsets = {f.name: (f.offset, f.datatype) for f in m.fields}
-    for name, offset, datatype in CLOUD_FIELDS[6:]:
+    for name, offset, datatype in CLOUD_FIELDS[3:]:
         if offsets.get(name) != (offset, datatype) or m.point_step != CLOUD_POINT_STEP or m.is_bigendian:
-            raise ValueError(
-                f"point cloud in {m.header.frame_id} lacks the float64 field {name} of cloud_msg"
-            )
-    table = np.frombuffer(bytes(m.data), dtype=_CLOUD_DTYPE, count=m.width * m.height)
+            raise ValueError(f"point cloud in {m.header.frame_id} lacks the float64 {name} of cloud_bytes")
+    table = np.frombuffer(bytes(m.data), dtype=CLOUD_DTYPE, count=m.width * m.height)
     return (
-        table["range_f64"].astype(float),
-        table["azimuth_f64"].astype(float),
-        table["elevation_f64"].astype(float),
+        table["range"].astype(float),
+        table["azimuth"].astype(float),
+        table["elevation"].astype(float),
     )
 
 

@@ -60,6 +60,7 @@ CLOCK_TOPIC = "/clock"
 PAYLOAD_TOPIC = "/payload/state"
 STATUS_TOPIC = "/controller/status"
 MARKERS_TOPIC = "/markers"
+VIEWER_TOPICS = ("/tf", "/tf_static", MARKERS_TOPIC, "/scene")  # nsb_transport.bag.scene.TOPICS
 EVENTS_TOPIC = "/sim/events"
 
 SIM_NODE = "/sim"
@@ -87,6 +88,17 @@ def graph_qos(depth: int = QOS_DEPTH) -> QoSProfile:
     )
 
 
+def latched_qos() -> QoSProfile:
+    """Reliable, transient local, keep-last 1: the latched topics (/tf_static, /scene), as tf2's
+    static broadcaster publishes; a late subscriber gets the newest message."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=1,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+
+
 def subscriptions_of(node_name: str, n_vehicles: int) -> list[str]:
     """Topics the graph's node ``node_name`` subscribes (what the simulator waits for)."""
     if node_name == CONTROLLER_NODE:
@@ -104,7 +116,7 @@ def subscriptions_of(node_name: str, n_vehicles: int) -> list[str]:
 
 def graph_topics(n_vehicles: int) -> list[str]:
     """Every topic the graph publishes (what a recorder must have subscribed before the start)."""
-    topics = [CLOCK_TOPIC, TICK_TOPIC, PAYLOAD_TOPIC, STATUS_TOPIC, MARKERS_TOPIC]
+    topics = [CLOCK_TOPIC, TICK_TOPIC, PAYLOAD_TOPIC, STATUS_TOPIC, *VIEWER_TOPICS]
     for i in range(1, n_vehicles + 1):
         topics += [
             vehicle_topic(i, t)

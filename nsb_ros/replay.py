@@ -10,7 +10,9 @@ recorded CDR bytes (``Publisher.publish(bytes)``: no (de)serialisation, any mess
 log-time order, message k at ``start + (log_time_k - log_time_0) / rate`` on the monotonic
 clock, so lateness never accumulates. With ``--clock`` (default) /clock is published: the
 recorded /clock messages if the bag has them (whatever ``--topics`` says), else one Clock of
-the log time before every message that advances it. Publishers are reliable, keep-last 1000.
+the log time before every message that advances it. Publishers are reliable, keep-last 1000;
+a topic that the bag says was offered transient local only (/tf_static, /scene) is published
+so again, keep-last 1, as tf2 latches /tf_static: a viewer that starts later still gets it.
 
 ``--check-controller`` runs a fresh NsbController of the run's scenario.yaml (or ``--scenario``)
 in-process on the recorded sim topics and compares its v_c with the recorded /uav{i}/cmd_vel
@@ -149,6 +151,22 @@ def _messages(bag_dir: Path, topics: set[str], synth_clock: bool) -> Iterator[tu
             yield time_ns, connection.topic, bytes(raw)
 
 
+def latched_topics(bag_dir: Path) -> set[str]:
+    """Topics of ``bag_dir`` whose every recorded publisher offered transient-local durability."""
+    from rosbags.interfaces import QosDurability
+    from rosbags.rosbag2 import Reader
+
+    with Reader(bag_dir) as reader:
+        profiles: dict[str, list] = {}
+        for connection in reader.connections:
+            profiles.setdefault(connection.topic, []).extend(connection.ext.offered_qos_profiles)
+    return {
+        topic
+        for topic, offered in profiles.items()
+        if offered and all(q.durability == QosDurability.TRANSIENT_LOCAL for q in offered)
+    }
+
+
 def play(
     node: object,
     bag_dir: Path,
@@ -173,11 +191,19 @@ def play(
         reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.VOLATILE,
     )
+    latched_qos = QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=1,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+    latched = latched_topics(bag_dir)
     all_topics = dict(topics)
     if synth_clock:
         all_topics[CLOCK_TOPIC] = CLOCK_TYPE
     publishers = {
-        t: node.create_publisher(message_class(typename), t, qos) for t, typename in all_topics.items()
+        t: node.create_publisher(message_class(typename), t, latched_qos if t in latched else qos)
+        for t, typename in all_topics.items()
     }
     deadline = time.monotonic() + wait_subscribers_s
     while time.monotonic() < deadline and any(p.get_subscription_count() == 0 for p in publishers.values()):

@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, TextIO
 import numpy as np
 
 from nsb_transport.analysis.metrics import RunMetrics
+from nsb_transport.bag.scene import ViewerSample, ViewerStreams
 from nsb_transport.bag.writer import MODE_ROTOR_SPEED, RunBagWriter
 from nsb_transport.composition import build_loop, run_metrics, warm_up
 from nsb_transport.control.controller import ControllerStatus
@@ -42,7 +43,6 @@ from nsb_transport.sim.testbed import SimulationDivergedError
 if TYPE_CHECKING:
     from nsb_transport.live import LiveView
 
-PATH_MARKER_POINTS = 600  # samples of the desired path drawn in /markers
 PATH_SUMMARY_POINTS = 2000  # samples of the desired path kept in summary.json for the figures
 
 # The recorder writes its samples in blocks of this much sim time [s] (``Recorder``).
@@ -119,19 +119,13 @@ class Recorder:
     ) -> None:
         self.writer = writer
         self.engine = engine
-        path = scenario.path
-        s = np.linspace(0.0, path.length_m, PATH_MARKER_POINTS)
-        self._path_points = path.position(s)
-        self._boxes = scenario.world.boxes
-        self._cylinders = scenario.world.cylinders
-        self._payload_edge_m = scenario.cables.payload.edge_m
-        self._static_written = False
+        self.viewer = ViewerStreams(scenario, engine, writer.store)  # /tf, /tf_static, /markers, /scene
         self._flush_due = Schedule(block_s, start_s=block_s)
         self._ticks: list[tuple[float, np.ndarray, ControllerStatus]] = []
         self._samples: list[tuple] = []
         self._servo: list[tuple[float, np.ndarray]] = []
         self._scans: list[tuple[int, LidarScan]] = []
-        self._markers: list[tuple] = []
+        self._viewer: list[ViewerSample] = []
 
     def record(self, period: Period) -> None:
         """Take what is due at this period start: the controller's update, and the state the
@@ -158,8 +152,8 @@ class Recorder:
                 self._servo.append((t - e.adaptation_period_s, tb.servo_cmd.copy()))
         if period.record_scans:
             self._scans += enumerate(period.scans, start=1)
-        if tb.cables is not None and period.marker_sample:
-            self._markers.append((t, e.cable_chains(), tb.payload_position_enu()))
+        if (sample := self.viewer.sample(period)) is not None:
+            self._viewer.append(sample)
         if self._flush_due.due(t):
             self.flush()
 
@@ -180,24 +174,14 @@ class Recorder:
                         scan.azimuth_rad,
                         scan.elevation_rad,
                     )
-                for t, chains, payload in self._markers:
-                    static = not self._static_written
-                    w.write_markers(
-                        t,
-                        chains,
-                        payload,
-                        self._payload_edge_m,
-                        self._path_points if static else None,
-                        self._boxes if static else None,
-                        self._cylinders if static else None,
-                    )
-                    self._static_written = True
+                for sample in self._viewer:
+                    w.write_viewer(self.viewer.messages(sample))
             finally:  # held samples are written once, whatever happens
                 self._ticks.clear()
                 self._samples.clear()
                 self._servo.clear()
                 self._scans.clear()
-                self._markers.clear()
+                self._viewer.clear()
 
     def _write_ticks(self, w: RunBagWriter) -> None:
         if not self._ticks:

@@ -2,7 +2,7 @@
 # Creates (once) the project-local virtual environment .venv with the pinned versions of
 # requirements.lock and the project installed in it (editable), then builds the interface
 # package msg_defs/nsb_transport_msgs from the ROS 2 Jazzy wheels into it (no ROS install
-# needed); silent when both are up to date.
+# needed), and tf2_msgs where no ROS install provides it; silent when all are up to date.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="$ROOT/.venv"
@@ -23,26 +23,39 @@ if [[ ! -f "$STAMP" ]] || [[ "$(cat "$STAMP")" != "$WANTED" ]]; then
     done
     echo "$WANTED" > "$STAMP"
 fi
-# nsb_transport_msgs: CMake (the pinned PyPI cmake; ament_cmake, rosidl) configured against the
-# wheels in the venv and installed into it (needs the machine's C/C++ compiler and make); rebuilt only when its sources or the installed packages changed.
-MSG_SRC="$ROOT/msg_defs/nsb_transport_msgs"
-MSG_BUILD="$VENV/build/nsb_transport_msgs"
-MSG_STAMP="$VENV/.msgs-stamp"
-MSG_WANTED="$( (cd "$MSG_SRC" && cat CMakeLists.txt package.xml msg/*.msg; echo "$WANTED") | sha256sum | cut -d' ' -f1)"
-if [[ ! -f "$MSG_STAMP" ]] || [[ "$(cat "$MSG_STAMP")" != "$MSG_WANTED" ]]; then
-    echo "nsb_transport: building the nsb_transport_msgs interface package" >&2
-    mkdir -p "$MSG_BUILD"
+# Interface packages: CMake (the pinned PyPI cmake; ament_cmake, rosidl) configured against the
+# wheels in the venv and installed into it (needs the machine's C/C++ compiler and make); each
+# rebuilt only when its sources or the installed packages changed.
+build_msgs() {  # build_msgs PACKAGE PYTHON_IMPORT_CHECK
+    local pkg="$1" check="$2"
+    local src="$ROOT/msg_defs/$pkg" build="$VENV/build/$pkg" stamp="$VENV/.msgs-stamp-$pkg"
+    [[ "$pkg" == nsb_transport_msgs ]] && stamp="$VENV/.msgs-stamp"
+    local wanted
+    wanted="$( (cd "$src" && cat CMakeLists.txt package.xml msg/*.msg; echo "$WANTED") | sha256sum | cut -d' ' -f1)"
+    if [[ -f "$stamp" ]] && [[ "$(cat "$stamp")" == "$wanted" ]]; then
+        return
+    fi
+    echo "nsb_transport: building the $pkg interface package" >&2
+    mkdir -p "$build"
     if ! {
-        "$VENV/bin/cmake" -S "$MSG_SRC" -B "$MSG_BUILD" -DCMAKE_INSTALL_PREFIX="$VENV" \
+        "$VENV/bin/cmake" -S "$src" -B "$build" -DCMAKE_INSTALL_PREFIX="$VENV" \
             -DPython3_EXECUTABLE="$VENV/bin/python" -DBUILD_TESTING=OFF \
             -DCMAKE_BUILD_TYPE=Release &&
-            "$VENV/bin/cmake" --build "$MSG_BUILD" -j "$(nproc)" &&
-            "$VENV/bin/cmake" --install "$MSG_BUILD"
-    } >"$MSG_BUILD.log" 2>&1; then
-        tail -n 40 "$MSG_BUILD.log" >&2
-        echo "nsb_transport: building nsb_transport_msgs failed (full log: $MSG_BUILD.log)" >&2
+            "$VENV/bin/cmake" --build "$build" -j "$(nproc)" &&
+            "$VENV/bin/cmake" --install "$build"
+    } >"$build.log" 2>&1; then
+        tail -n 40 "$build.log" >&2
+        echo "nsb_transport: building $pkg failed (full log: $build.log)" >&2
         exit 1
     fi
-    "$VENV/bin/python" -c "from nsb_transport_msgs.msg import ServoCommand" >&2
-    echo "$MSG_WANTED" > "$MSG_STAMP"
+    "$VENV/bin/python" -c "$check" >&2
+    echo "$wanted" > "$stamp"
+}
+build_msgs nsb_transport_msgs "from nsb_transport_msgs.msg import ServoCommand"
+# tf2_msgs (/tf, /tf_static) has no PyPI wheel: its TFMessage is built from its Jazzy definition
+# (msg_defs/tf2_msgs) only where none is installed; a ROS install's own (or one this set-up did
+# not build) is left alone.
+TF2_CHECK="from tf2_msgs.msg import TFMessage"
+if [[ -f "$VENV/.msgs-stamp-tf2_msgs" ]] || ! "$VENV/bin/python" -c "$TF2_CHECK" 2>/dev/null; then
+    build_msgs tf2_msgs "$TF2_CHECK"
 fi

@@ -2,19 +2,21 @@
 (``nsb_transport.engine.LoopEngine``) speaking the ``nsb_ros.lockstep`` protocol.
 
 Each period it publishes what the engine's ``Period`` says is due (the embedded runner records
-the same): ``/uav{i}/state_compact`` (every period), ``state_telemetry`` (the same at controller
-ticks, for the controller), ``cable_force_reading`` and /payload/state (controller ticks and
-state samples), ``lidar/points`` (new scans), ``state`` and ``cable_force`` (viewer samples),
-/markers, /clock (``clock_hz``), /lockstep/tick (controller ticks, then a final one), /sim/events
-(real-time fallback events, JSON); fixed-size messages as CDR bytes (``nsb_ros.wire``). It takes
-``/uav{i}/servo_cmd``, ``/uav{i}/cmd_vel`` (metrics, fallback) and /controller/status (metrics,
-path end). Parameters: ``PARAMETERS`` and ``wait_for_nodes`` (node names to wait for, e.g.
-/controller, /uav1/adaptation, /recorder); real time: ``command_timeout_s``, ``fallback_hold_s``
-(``realtime.ServoStreams``), ``resync_s`` (``realtime.Pacer``); ``record_bag_dir``: a recorder
-node in this process (``nsb_ros.recorder``, ``lockstep.run_with_recorder``), drained for
-``RECORDER_DRAIN_S`` at the end. summary.json: the embedded runner's keys plus ``graph`` (mode,
-real-time factor, fallback events, wall ms per period publishing / waiting / stepping; in real
-time latency, missed deadlines, late commands, overruns, resyncs, lag).
+the same): ``/uav{i}/state_compact`` (every period), ``state_telemetry`` (the same at
+controller ticks, for the controller), ``cable_force_reading`` and /payload/state (controller
+ticks and state samples), ``lidar/points`` (new scans), ``state`` and ``cable_force`` (viewer
+samples), /tf, /tf_static, /markers and /scene (``nsb_transport.bag.scene``; the latched ones
+transient local, as tf2 publishes /tf_static), /clock (``clock_hz``), /lockstep/tick
+(controller ticks, then a final one), /sim/events (real-time fallback events, JSON); fixed-size
+messages as CDR bytes (``nsb_ros.wire``). It takes ``/uav{i}/servo_cmd``, ``/uav{i}/cmd_vel``
+(metrics, fallback) and /controller/status (metrics, path end). Parameters: ``PARAMETERS`` and
+``wait_for_nodes`` (node names to wait for, e.g. /controller, /uav1/adaptation, /recorder);
+real time: ``command_timeout_s``, ``fallback_hold_s`` (``realtime.ServoStreams``), ``resync_s``
+(``realtime.Pacer``); ``record_bag_dir``: a recorder node in this process
+(``nsb_ros.recorder``, ``lockstep.run_with_recorder``), drained for ``RECORDER_DRAIN_S`` at the
+end. summary.json: the embedded runner's keys plus ``graph`` (mode, real-time factor, fallback
+events, wall ms per period publishing / waiting / stepping; in real time latency, missed
+deadlines, late commands, overruns, resyncs, lag).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
+from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from nsb_ros import convert as cv
@@ -37,11 +40,11 @@ from nsb_ros import lockstep as ls
 from nsb_ros import wire
 from nsb_ros.node_main import run_nodes
 from nsb_ros.realtime import Pacer, ServoStreams
-from nsb_transport.bag import markers as mk
+from nsb_transport.bag import scene
 from nsb_transport.bag.types import default_typestore
 from nsb_transport.composition import build_loop, run_metrics, warm_up
 from nsb_transport.engine import Period, Schedule
-from nsb_transport.runner import PATH_MARKER_POINTS, json_default, run_summary
+from nsb_transport.runner import json_default, run_summary
 from nsb_transport.scenario import load_scenario
 from nsb_transport.sim.testbed import SimulationDivergedError
 
@@ -54,6 +57,7 @@ VEHICLE_TOPICS = {
     "state_compact": cv.HelicopterState, "state_telemetry": cv.HelicopterState, "state": cv.Odometry,
     "cable_force_reading": cv.CableForce, "cable_force": cv.WrenchStamped, "lidar/points": cv.PointCloud2,
 }  # fmt: skip
+VIEWER_CLASSES = {scene.TF_MESSAGE: TFMessage, scene.MARKER_ARRAY: MarkerArray}
 RECORDER_DRAIN_S = 0.5  # wall time [s] the in-process recorder takes the run's last messages
 
 
@@ -99,7 +103,11 @@ class SimNode(Node):
         self.pub_clock = pub(cv.Clock, ls.CLOCK_TOPIC, qos)
         self.pub_tick = pub(cv.LockstepTick, ls.TICK_TOPIC, qos)
         self.pub_payload = pub(cv.Odometry, ls.PAYLOAD_TOPIC, qos)
-        self.pub_markers = pub(MarkerArray, ls.MARKERS_TOPIC, qos)
+        latched = ls.latched_qos()
+        self.pub_viewer = {
+            topic: pub(VIEWER_CLASSES[typename], topic, latched if is_latched else qos).publish
+            for topic, (typename, is_latched) in scene.TOPICS.items()
+        }
         self.pub_events = pub(String, ls.EVENTS_TOPIC, qos)
         vt, r = ls.vehicle_topic, range(1, n + 1)
         self.pub = {
@@ -118,11 +126,7 @@ class SimNode(Node):
         self._servo_unpack = [wire.servo_command(i).unpack for i in r]
         self._cmd_unpack = wire.twist_stamped().unpack
         self.create_subscription(cv.ControllerStatus, ls.STATUS_TOPIC, self._on_status, qos)
-        self._store = default_typestore()
-        self._path_points = self.scenario.path.position(
-            np.linspace(0.0, self.scenario.path.length_m, PATH_MARKER_POINTS)
-        )
-        self._static_markers_sent = False
+        self.viewer = scene.ViewerStreams(self.scenario, self.engine, default_typestore())
         self._scan_ns: int | None = None
 
     # -- subscriptions -----------------------------------------------------------------------
@@ -183,23 +187,11 @@ class SimNode(Node):
                 self.pub["cable_force"][i](cv.wrench_bytes(ns, force[i]))
         if self.clock_due.due(period.time_s):
             self.pub_clock.publish(cv.clock_bytes(ns))
-        if period.marker_sample:
-            self.pub_markers.publish(self._markers_bytes(ns))
+        if (sample := self.viewer.sample(period)) is not None:
+            for message in self.viewer.messages(sample):
+                self.pub_viewer[message.topic](message.data)
         if period.controller_due:
             self.pub_tick.publish(cv.tick_msg(ns, period.index, True, self._scan_ns))
-
-    def _markers_bytes(self, ns: int) -> bytes:
-        """/markers as CDR bytes built by the bag layer's marker code (rosbags)."""
-        stamp, payload = divmod(ns, cv.NS_PER_S), self.tb.cables.payload_pos_enu
-        markers = mk.cable_markers(self.engine.cable_chains(), stamp, self._store)
-        markers.append(mk.payload_marker(payload, self.scenario.cables.payload.edge_m, stamp, self._store))
-        if not self._static_markers_sent:
-            markers.append(mk.path_marker(self._path_points, self._store))
-            markers += mk.box_markers(self.scenario.world.boxes, self._store)
-            markers += mk.cylinder_markers(self.scenario.world.cylinders, self._store)
-            self._static_markers_sent = True
-        array = mk.marker_array(markers, self._store)
-        return bytes(self._store.serialize_cdr(array, "visualization_msgs/msg/MarkerArray"))
 
     def _event(self, event: dict) -> None:
         self.get_logger().warning(

@@ -37,6 +37,7 @@ from nsb_transport.bag import (
     make_typestore,
     read_run,
 )
+from nsb_transport.bag.clouds import CLOUD_DTYPE, CLOUD_FIELDS
 from nsb_transport.bag.types import FIXED_FIELDS, OWN_TYPES, FixedLayout, default_message, fixed_paths
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -282,11 +283,17 @@ def test_scans_markers_and_status_decode_to_what_was_written(run, decoded):
             sent[f"/uav{i}/lidar/points"], messages[f"/uav{i}/lidar/points"], strict=True
         ):
             assert cloud.header.frame_id == f"uav{i}/lidar"
-            assert [f.name for f in cloud.fields] == ["x", "y", "z", "range", "azimuth", "elevation"]
-            assert cloud.width == len(points) and cloud.height == 1 and cloud.point_step == 24
-            table = np.frombuffer(bytes(cloud.data), dtype="<f4").reshape(len(points), 6)
-            expected = np.column_stack((points, rng_m, az, el))
-            assert np.allclose(table, expected, rtol=1e-6, atol=1e-5)
+            assert [(f.name, f.offset, f.datatype) for f in cloud.fields] == [
+                ("x", 0, 7), ("y", 4, 7), ("z", 8, 7),
+                ("range", 16, 8), ("azimuth", 24, 8), ("elevation", 32, 8),
+            ]  # fmt: skip
+            assert cloud.width == len(points) and cloud.height == 1 and cloud.point_step == 40
+            table = np.frombuffer(bytes(cloud.data), dtype=CLOUD_DTYPE)
+            xyz = np.column_stack([table[a] for a in "xyz"])
+            assert np.array_equal(xyz, np.asarray(points, dtype=np.float32))
+            # The beams' range and angles exactly, as the controller gets them.
+            for name, values in (("range", rng_m), ("azimuth", az), ("elevation", el)):
+                assert np.array_equal(table[name], values)
     for (_, cables, payload_pos, static), (_, _, array) in zip(
         sent["/markers"], messages["/markers"], strict=True
     ):
@@ -684,7 +691,10 @@ def test_status_and_scan_bytes_equal_rosbags_serialisation(tmp_path):
             expected, "nsb_transport_msgs/msg/ControllerStatus", little_endian=True
         )
         assert raw["/controller/status"][k][1] == bytes(serialized)
-        table = np.column_stack((points, rng_m, az, el)).astype("<f4")
+        table = np.zeros(len(points), dtype=CLOUD_DTYPE)
+        for name, values in zip(("x", "y", "z"), points.T, strict=True):
+            table[name] = values
+        table["range"], table["azimuth"], table["elevation"] = rng_m, az, el
         field = types["sensor_msgs/msg/PointField"]
         cloud = types["sensor_msgs/msg/PointCloud2"](
             header=types["std_msgs/msg/Header"](
@@ -692,13 +702,10 @@ def test_status_and_scan_bytes_equal_rosbags_serialisation(tmp_path):
             ),
             height=1,
             width=len(points),
-            fields=[
-                field(name, 4 * j, field.FLOAT32, 1)
-                for j, name in enumerate(("x", "y", "z", "range", "azimuth", "elevation"))
-            ],
+            fields=[field(name, offset, kind, 1) for name, offset, kind in CLOUD_FIELDS],
             is_bigendian=False,
-            point_step=24,
-            row_step=24 * len(points),
+            point_step=40,
+            row_step=40 * len(points),
             data=table.view(np.uint8).ravel(),
             is_dense=True,
         )

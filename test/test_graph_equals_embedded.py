@@ -1,6 +1,7 @@
 """A lockstep node-graph run (separate processes, real DDS) records the same bag as the embedded
-runner (issue 10, item 1): every field of every message of every topic both record, over 20 s of
-the paper's scenario, each bag read back with the independent `mcap` reader and its decoder."""
+runner (issue 10, item 1): every field of every message of every topic both record (LiDAR clouds,
+transforms and scene included), over 20 s of the paper's scenario, each bag read back with the
+independent `mcap` reader and its decoder."""
 
 import dataclasses
 import io
@@ -35,11 +36,6 @@ GRAPH_ONLY = {
         for i in range(1, N + 1)
     },
 }
-# Fields of the graph's LiDAR clouds that the embedded bag's lack: float64 copies of range,
-# azimuth and elevation, which the controller in its own process needs to compute the embedded
-# runner's numbers (the bag writer stores float32); their point_step, row_step and data differ
-# by them only (``_same_cloud``).
-CLOUD_F64_FIELDS = ("range_f64", "azimuth_f64", "elevation_f64")
 # Topics the graph sends more often than the recording rate, because other nodes need them: the
 # embedded bag holds them at the recording rate, each message also in the graph's bag.
 SUBSAMPLED = {
@@ -61,40 +57,15 @@ def _plain(value: object) -> object:
     return value
 
 
-def _points(cloud: dict) -> np.ndarray:
-    """The point table of a PointCloud2 (plain data) by its own field descriptions."""
-    fields = [dict(f) for f in cloud["fields"]]
-    formats = {7: "<f4", 8: "<f8"}
-    dtype = np.dtype(
-        {
-            "names": [f["name"] for f in fields],
-            "formats": [formats[f["datatype"]] for f in fields],
-            "offsets": [f["offset"] for f in fields],
-            "itemsize": cloud["point_step"],
-        }
-    )
-    return np.frombuffer(bytes(cloud["data"]), dtype=dtype, count=cloud["width"])
-
-
-def _same_cloud(embedded: tuple, graph: tuple) -> bool:
-    """Every field of the embedded cloud equal in the graph's, the point table field by field;
-    the graph's float64 copies round to its float32 values."""
-    ours, theirs = dict(embedded), dict(graph)
-    layout = {"fields", "point_step", "row_step", "data"}
-    if any(ours[k] != theirs[k] for k in ours if k not in layout):
-        return False
-    a, b = _points(ours), _points(theirs)
-    if set(b.dtype.names) != set(a.dtype.names) | set(CLOUD_F64_FIELDS):
-        return False
-    if not all(np.array_equal(a[name], b[name]) for name in a.dtype.names):
-        return False
-    return all(np.array_equal(b[name].astype(np.float32), b[name[:-4]]) for name in CLOUD_F64_FIELDS)
-
-
 def _stamp_ns(message: object) -> int:
     stamp = message.clock if hasattr(message, "clock") else None
     if stamp is None:
-        header = message.markers[0].header if hasattr(message, "markers") else message.header
+        if hasattr(message, "markers"):
+            header = message.markers[0].header
+        elif hasattr(message, "transforms"):
+            header = message.transforms[0].header
+        else:
+            header = message.header
         stamp = header.stamp
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
@@ -141,9 +112,8 @@ def test_graph_records_what_the_embedded_runner_records_field_by_field(bags):
             assert set(messages) <= set(theirs), topic
         else:
             assert set(messages) == set(theirs), topic
-        same = _same_cloud if topic.endswith("/lidar/points") else tuple.__eq__
         for ns, message in messages.items():
-            assert same(message, theirs[ns]), f"{topic} at {ns} ns"
+            assert message == theirs[ns], f"{topic} at {ns} ns"
     # Every sample of the recording rates is there: 50 Hz states from the start to the end
     # (the commands of a period are recorded with the state it led to, so the first state has
     # none), 60 Hz v_c; the graph sends every period's state and the one the run ended in.
@@ -151,6 +121,11 @@ def test_graph_records_what_the_embedded_runner_records_field_by_field(bags):
     assert len(embedded["/uav1/servo_cmd"]) == round(DURATION_S * 50)
     assert len(embedded["/uav1/cmd_vel"]) == math.ceil(DURATION_S * 60 - 1e-9)
     assert len(graph["/uav1/state_compact"]) == round(DURATION_S / 0.002) + 1
+    # The viewer's streams: /tf at 20 Hz and at each new scan (10 Hz, on the same samples), the
+    # scene and the static transforms at 0.5 Hz, cables and payload at 5 Hz.
+    assert len(embedded["/tf"]) == round(DURATION_S * 20) + 1
+    assert len(embedded["/scene"]) == len(embedded["/tf_static"]) == round(DURATION_S * 0.5) + 1
+    assert len(embedded["/markers"]) == round(DURATION_S * 5) + 1
 
 
 def test_the_recorded_filtered_force_is_the_controllers_moving_average(bags):

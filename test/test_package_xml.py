@@ -30,6 +30,7 @@ ROS_PACKAGES = {
     "rosidl_adapter",
     "sensor_msgs",
     "std_msgs",
+    "tf2_msgs",  # msg_defs/tf2_msgs where no ROS install has it (scripts/env.sh)
     "visualization_msgs",
 }
 # Python modules (a dotted prefix for a namespace package) -> rosdep key.

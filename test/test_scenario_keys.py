@@ -560,6 +560,7 @@ STRUCTURAL = {
     "record.viewer_hz": ({}, {"record": {"viewer_hz": 10.0}}, run_probe),
     "record.scans_hz": ({}, {"record": {"scans_hz": 5.0}}, run_probe),
     "record.markers_hz": ({}, {"record": {"markers_hz": 2.5}}, run_probe),
+    "record.scene_hz": ({}, {"record": {"scene_hz": 5.0}}, run_probe),
     "path.type": ({}, {"path": Replace(LINE)}, path_probe),
     "path.nu_max": ({}, {"path": {"nu_max": 1.5}}, controller_probe),
     "path.figure_eight.r": (*_paths({"type": "figure_eight"}, r=40.0), path_probe),

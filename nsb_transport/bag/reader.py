@@ -152,18 +152,21 @@ class Scan(NamedTuple):
 
 
 def decode_scan(cloud: object) -> Scan:
-    """The arrays of a sensor_msgs/PointCloud2 with float32 fields x, y, z, range, azimuth and
-    elevation (as RunBagWriter.write_scan writes). BagError if a field is missing."""
-    offsets = {f.name: f.offset for f in cloud.fields if f.datatype == 7 and f.count == 1}  # 7: FLOAT32
-    missing = [n for n in ("x", "y", "z", "range", "azimuth", "elevation") if n not in offsets]
+    """The arrays of a sensor_msgs/PointCloud2 with fields x, y, z, range, azimuth and elevation,
+    each float32 or float64 (``clouds.CLOUD_FIELDS``; bags before it had all six float32), as
+    float64. BagError if a field is missing."""
+    sizes = {7: 4, 8: 8}  # PointField FLOAT32, FLOAT64
+    fields = {f.name: (f.offset, f.datatype) for f in cloud.fields if f.datatype in sizes and f.count == 1}
+    missing = [n for n in ("x", "y", "z", "range", "azimuth", "elevation") if n not in fields]
     if missing:
-        raise BagError(f"point cloud in {cloud.header.frame_id} lacks float32 fields {missing}")
+        raise BagError(f"point cloud in {cloud.header.frame_id} lacks float fields {missing}")
     order = ">" if cloud.is_bigendian else "<"
     rows = np.asarray(cloud.data, dtype=np.uint8).reshape(cloud.height * cloud.width, cloud.point_step)
 
     def column(name: str) -> np.ndarray:
-        start = offsets[name]
-        return rows[:, start : start + 4].copy().view(order + "f4")[:, 0].astype(np.float64)
+        start, datatype = fields[name]
+        size = sizes[datatype]
+        return rows[:, start : start + size].copy().view(f"{order}f{size}")[:, 0].astype(np.float64)
 
     points = np.stack([column("x"), column("y"), column("z")], axis=1)
     return Scan(points, column("range"), column("azimuth"), column("elevation"))

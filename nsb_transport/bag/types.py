@@ -36,6 +36,7 @@ TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
 WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
 POINT_CLOUD2 = "sensor_msgs/msg/PointCloud2"
 MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 CLOCK = "rosgraph_msgs/msg/Clock"
 
 OWN_TYPES = (CABLE_FORCE, CONTROLLER_STATUS, HELICOPTER_STATE, LOCKSTEP_TICK, SERVO_COMMAND)

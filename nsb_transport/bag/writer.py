@@ -63,7 +63,11 @@ from rosbags.rosbag2.storage_mcap import Channel, McapWriter, write_channel, wri
 from rosbags.typesys.store import Typestore
 
 from nsb_transport.bag import markers as mk
+from nsb_transport.bag import scene
+from nsb_transport.bag.clouds import ScanClouds
 from nsb_transport.bag.mcap_append import MessageAppender, set_zstd_level
+from nsb_transport.bag.scene import ViewerMessage
+from nsb_transport.bag.transforms import PAYLOAD_FRAME, WORLD_FRAME, vehicle_frame
 from nsb_transport.bag.types import (
     CABLE_FORCE,
     CLOCK,
@@ -84,16 +88,12 @@ from nsb_transport.bag.types import (
 )
 
 BAG_VERSION = 9
-WORLD_FRAME = "world"
-PAYLOAD_FRAME = "payload"
 COMPRESSIONS = ("none", "zstd")
 ZSTD_LEVEL = 1  # chunk compression level: as small as rosbags' default 3 within 1 %, 2.4x faster
 MODE_THROTTLE, MODE_ROTOR_SPEED = 0, 1  # ServoCommand.mode values
-SCAN_FIELDS = ("x", "y", "z", "range", "azimuth", "elevation")  # PointCloud2 float32 fields
 COMPLETE_KEY = "nsb_transport.complete"
 VEHICLES_KEY = "nsb_transport.n_vehicles"
 _NS_PER_S = 1_000_000_000
-_MARKER_LAYOUTS_KEPT = 8
 _STATUS_LAYOUTS_KEPT = 64  # (active pair, obstacle vehicle) counts seen: few in a run
 # ControllerStatus fields after the header, in message order.
 STATUS_FIELDS = (
@@ -129,6 +129,21 @@ GRAPH_OFFERED_QOS = (
         False,
     ),
 )
+# What a recorder is offered on a latched topic of the graph (/tf_static, /scene: reliable,
+# transient local, keep-last 1, as tf2's static broadcaster).
+LATCHED_OFFERED_QOS = (
+    Qos(
+        QosHistory.UNKNOWN,
+        0,
+        QosReliability.RELIABLE,
+        QosDurability.TRANSIENT_LOCAL,
+        QOS_INFINITE,
+        QOS_INFINITE,
+        QosLiveliness.AUTOMATIC,
+        QOS_INFINITE,
+        False,
+    ),
+)
 
 
 class MessageSink(Protocol):
@@ -144,16 +159,6 @@ class MessageSink(Protocol):
 
 class BagExistsError(BagError, FileExistsError):
     """The bag directory to write exists already."""
-
-
-def vehicle_frame(i: int) -> str:
-    """Body frame id of vehicle ``i`` (from 1): ``uav{i}/base_link``."""
-    return f"uav{i}/base_link"
-
-
-def lidar_frame(i: int) -> str:
-    """LiDAR frame id of vehicle ``i`` (from 1): ``uav{i}/lidar``."""
-    return f"uav{i}/lidar"
 
 
 def stamp_ns(t_s: float) -> int:
@@ -295,7 +300,6 @@ class RunBagWriter:
         self.store = typestore or default_typestore()
         self._bag: _Rosbag2Writer | None = None
         self._topics: dict[str, _Channel] = {}
-        self._marker_layouts: dict[tuple, FixedLayout] = {}
         self._status_layouts: dict[tuple[int, int], FixedLayout] = {}
         self._sinks: list[MessageSink] = []
 
@@ -313,8 +317,8 @@ class RunBagWriter:
         self._status = self._variable("/controller/status", CONTROLLER_STATUS)
         self._markers = self._variable("/markers", MARKER_ARRAY)
         self._clock = self._fixed("/clock", CLOCK)
-        self._point_fields = self._scan_point_fields()
-        self._cloud_layouts = [self._cloud_layout(i) for i in vehicles]
+        self._clouds = ScanClouds(self.store)
+        self._cable_markers = mk.CableMarkerLayouts(self.store)
 
     # -- set-up ---------------------------------------------------------------------------------
 
@@ -341,10 +345,6 @@ class RunBagWriter:
         self._topics[channel.topic] = channel
         for sink in self._sinks:
             sink.advertise(channel)
-
-    def _scan_point_fields(self) -> list:
-        point_field = self.store.types["sensor_msgs/msg/PointField"]
-        return [point_field(name, 4 * k, point_field.FLOAT32, 1) for k, name in enumerate(SCAN_FIELDS)]
 
     def open(self) -> RunBagWriter:
         """Create ``bag_dir`` and start the MCAP file."""
@@ -700,11 +700,6 @@ class RunBagWriter:
 
     # -- variable-size topics -----------------------------------------------------------------
 
-    def _header(self, ns: int, frame: str) -> object:
-        types = self.store.types
-        sec, nanosec = divmod(ns, _NS_PER_S)
-        return types["std_msgs/msg/Header"](types["builtin_interfaces/msg/Time"](sec, nanosec), frame)
-
     def write_scan(
         self,
         t_s: float,
@@ -715,86 +710,11 @@ class RunBagWriter:
         elevation_rad: np.ndarray,
     ) -> None:
         """/uav{i}/lidar/points (PointCloud2, frame uav{i}/lidar): k hits with x, y, z [m] in the
-        sensor frame and range [m], azimuth, elevation [rad], all float32, 24 bytes a point."""
+        sensor frame as float32 and range [m], azimuth, elevation [rad] as float64
+        (``clouds.CLOUD_FIELDS``, 40 bytes a point)."""
         channel = self._vehicle(self._scan, i)
         ns = stamp_ns(t_s)
-        points = np.asarray(points_sensor, dtype=np.float32)
-        if points.ndim != 2 or points.shape[1] != 3:
-            raise ValueError(f"points_sensor must have shape (k, 3) [m], got {points.shape}")
-        count = points.shape[0]
-        table = np.empty((count, len(SCAN_FIELDS)), dtype="<f4")
-        table[:, :3] = points
-        for column, (name, values) in enumerate(
-            (("range_m", range_m), ("azimuth_rad", azimuth_rad), ("elevation_rad", elevation_rad)), start=3
-        ):
-            array = np.asarray(values, dtype=np.float32).ravel()
-            if array.shape != (count,):
-                raise ValueError(f"{name} must have shape ({count},) like points_sensor, got {array.shape}")
-            table[:, column] = array
-        data = table.tobytes()
-        prefix = self._cloud_layouts[i - 1].pack((*divmod(ns, _NS_PER_S), count, len(data)))
-        # The template ends with the empty data's length word and is_dense: splice the data in.
-        self._emit(channel, ns, b"".join((prefix[:-5], len(data).to_bytes(4, "little"), data, prefix[-1:])))
-
-    def _cloud_layout(self, i: int) -> FixedLayout:
-        """Layout of vehicle i's PointCloud2 without data: stamp, width and row_step packed."""
-        step = 4 * len(SCAN_FIELDS)
-        cloud = self.store.types[POINT_CLOUD2](
-            header=self._header(0, lidar_frame(i)),
-            height=1,
-            width=0,
-            fields=self._point_fields,
-            is_bigendian=False,
-            point_step=step,
-            row_step=0,
-            data=np.zeros(0, dtype=np.uint8),
-            is_dense=True,
-        )
-        return FixedLayout(self.store, POINT_CLOUD2, cloud, (*STAMP_PATHS, "width", "row_step"))
-
-    def _marker_layout(
-        self,
-        cables: np.ndarray,
-        payload_edge: float,
-        path_points: np.ndarray | None,
-        boxes: np.ndarray | None,
-        cylinders: np.ndarray | None,
-    ) -> FixedLayout:
-        """Layout of a MarkerArray with this many cables and points, this payload size and these
-        static parts; the stamps, cable points and payload position are its packed fields."""
-        statics = [
-            None if a is None else np.ascontiguousarray(a, dtype=float)
-            for a in (path_points, boxes, cylinders)
-        ]
-        key = (
-            cables.shape,
-            float(payload_edge),
-            *(None if a is None else (a.shape, a.tobytes()) for a in statics),
-        )
-        layout = self._marker_layouts.get(key)
-        if layout is not None:
-            return layout
-        path, box_rows, cylinder_rows = statics
-        markers = [
-            *mk.cable_markers(cables, (0, 0), store=self.store),
-            mk.payload_marker(np.zeros(3), payload_edge, (0, 0), store=self.store),
-            *([] if path is None else [mk.path_marker(path, store=self.store)]),
-            *([] if box_rows is None else mk.box_markers(box_rows, store=self.store)),
-            *([] if cylinder_rows is None else mk.cylinder_markers(cylinder_rows, store=self.store)),
-        ]
-        paths = []
-        for k, cable in enumerate(cables):
-            paths += [f"markers[{k}].header.stamp.sec", f"markers[{k}].header.stamp.nanosec"]
-            for j in range(len(cable)):
-                paths += [f"markers[{k}].points[{j}].{axis}" for axis in "xyz"]
-        payload = f"markers[{len(cables)}]"
-        paths += [f"{payload}.header.stamp.sec", f"{payload}.header.stamp.nanosec"]
-        paths += [f"{payload}.pose.position.{axis}" for axis in "xyz"]
-        if len(self._marker_layouts) >= _MARKER_LAYOUTS_KEPT:  # static parts that keep changing
-            self._marker_layouts.clear()
-        layout = FixedLayout(self.store, MARKER_ARRAY, mk.marker_array(markers, store=self.store), paths)
-        self._marker_layouts[key] = layout
-        return layout
+        self._emit(channel, ns, self._clouds.pack(ns, i, points_sensor, range_m, azimuth_rad, elevation_rad))
 
     def write_markers(
         self,
@@ -811,19 +731,25 @@ class RunBagWriter:
         optionally the path (k, 3) [m] as a LINE_STRIP and obstacles as CUBEs (boxes (b, 6)
         ``[min xyz, max xyz]``) and CYLINDERs (cylinders (c, 5) ``[cx, cy, r, z_min, z_max]``),
         stamped 0. Pass None to leave a static part out of this message (viewers keep showing
-        it). The message bytes come from a layout built once per distinct static content, so
-        repeating the same path and obstacles costs nothing extra."""
+        it). The bytes come from ``markers.CableMarkerLayouts`` (a template per static content).
+        A run records its path and obstacles on /scene instead (``write_viewer``)."""
         ns = stamp_ns(t_s)
-        sec, nanosec = divmod(ns, _NS_PER_S)
-        cables = np.asarray(cables, dtype=float)
-        if cables.ndim != 3 or cables.shape[2] != 3:
-            raise ValueError(f"cables must have shape (n, m, 3) [m], got {cables.shape}")
-        layout = self._marker_layout(cables, payload_edge, path_points, boxes, cylinders)
-        values: list = []
-        for cable in cables.reshape(len(cables), -1).tolist():
-            values += (sec, nanosec, *cable)
-        values += (sec, nanosec, *_table(1, ("payload_pos", payload_pos, 3))[0])
-        self._emit(self._markers, ns, layout.pack(values))
+        data = self._cable_markers.pack(ns, cables, payload_pos, payload_edge, path_points, boxes, cylinders)
+        self._emit(self._markers, ns, data)
+
+    def write_viewer(self, messages: Sequence[ViewerMessage]) -> None:
+        """Write the viewer streams' messages (``scene.ViewerStreams``: /tf, /tf_static,
+        /markers, /scene), the latched topics with the transient-local QoS their publishers
+        offer in the node graph."""
+        for message in messages:
+            channel = self._topics.get(message.topic)
+            if channel is None:
+                channel = self._channel(message.topic, message.typename)
+                if scene.TOPICS.get(message.topic, (None, False))[1]:
+                    channel.offered_qos = LATCHED_OFFERED_QOS
+            elif channel.typename != message.typename:
+                raise BagError(f"topic {message.topic} has type {channel.typename}, not {message.typename}")
+            self._emit(channel, message.time_ns, message.data)
 
     def write_status(
         self,

@@ -169,6 +169,7 @@ RECORD_FIELDS = {
     "viewer_hz": "viewer_hz",
     "scans_hz": "scans_hz",
     "markers_hz": "markers_hz",
+    "scene_hz": "scene_hz",
 }
 
 
@@ -1065,6 +1066,7 @@ def _check_sample_rates(record: RecordRates, lidar: LidarParams, rates: LoopRate
         ("record.viewer_hz", record.viewer_hz, "record.states_hz", record.states_hz),
         ("record.states_hz", record.states_hz, "adaptation.rate_hz", rates.adaptation_hz),
         ("record.markers_hz", record.markers_hz, "adaptation.rate_hz", rates.adaptation_hz),
+        ("record.scene_hz", record.scene_hz, "record.markers_hz", record.markers_hz),
     )
     for key, value, limit_key, limit in limits:
         if value > limit:

@@ -97,16 +97,21 @@ class RecordRates:
     """What the bag records, and how often [Hz]: compact vehicle states, the payload state,
     cable-force readings and servo commands at ``states_hz``; the standard nav_msgs/Odometry and
     geometry_msgs/WrenchStamped copies for viewers (Foxglove, RViz) at ``viewer_hz``; LiDAR
-    scans (at most the LiDAR rate); visualisation markers (cables, payload, path, obstacles).
-    v_c and the controller status are recorded at every controller update (``controller.rate_hz``)."""
+    scans (at most the LiDAR rate); visualisation markers of cables and payload at ``markers_hz``;
+    the static scene (path, obstacles, vehicle bodies, /tf_static) again at the first marker
+    sample at or after each multiple of 1 / ``scene_hz`` (default every 2 s), so that a viewer
+    seeking in the bag finds it. The transforms (/tf) go with the viewer copies and every new
+    scan. v_c and the controller status are recorded at every controller update
+    (``controller.rate_hz``)."""
 
     states_hz: float = 50.0
     viewer_hz: float = 20.0
     scans_hz: float = 10.0
     markers_hz: float = 5.0
+    scene_hz: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("states_hz", "viewer_hz", "scans_hz", "markers_hz"):
+        for name in ("states_hz", "viewer_hz", "scans_hz", "markers_hz", "scene_hz"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be a finite number > 0 [Hz], got {value!r}")
