@@ -277,3 +277,25 @@ def test_the_graph_sends_the_embedded_runners_transforms(embedded, graph):
         theirs = {_first_stamp(m): _transforms(m) for _, m, _ in graph[topic]}
         assert ours == theirs, topic
     assert len(ours) == int(DURATION_S * SCENE_HZ + 1e-9) + 1
+
+
+def test_each_vehicle_kind_draws_its_own_body():
+    """The body marker is chosen per kind: the X-Cell's main and tail rotor discs, the
+    quadrotor's four discs at its hubs; an unknown kind is refused by name."""
+    from nsb_transport.bag.markers import BODY_SHAPES, body_markers
+    from nsb_transport.vehicles.quadrotor.params import QuadrotorParams
+    from nsb_transport.vehicles.xcell60_params import XCellParams
+
+    xcell = body_markers(3, "xcell60", XCellParams(), (1, 0))
+    quad_params = QuadrotorParams()
+    quad = body_markers(3, "quadrotor", quad_params, (1, 0))
+    for markers in (xcell, quad):
+        assert all(m.header.frame_id == "uav3/base_link" and m.frame_locked for m in markers)
+        assert len({(m.ns, m.id) for m in markers}) == len(markers)
+    assert [m.scale.x for m in xcell if m.type == CYLINDER] == pytest.approx([1.55, 0.26])
+    hubs = sorted((m.pose.position.x, m.pose.position.y) for m in quad if m.type == CYLINDER)
+    ax, ay = quad_params.rotor_arm_x_m, quad_params.rotor_arm_y_m
+    assert hubs == pytest.approx(sorted([(ax, ay), (-ax, -ay), (ax, -ay), (-ax, ay)]))
+    assert set(BODY_SHAPES) == {"xcell60", "quadrotor"}
+    with pytest.raises(ValueError, match="'glider'"):
+        body_markers(1, "glider", None, (0, 0))

@@ -366,11 +366,10 @@ def test_replay_into_recorder_round_trip_with_project_types(tiny_run, tmp_path, 
     assert {t: len(s) for t, s in copy.items()} == {t: len(s) for t, s in original.items()}
     for topic, series in original.items():
         assert copy[topic].msgtype == series.msgtype
-        if topic == "/markers":  # no header: logged at its receive time on the sim clock
+        np.testing.assert_array_equal(copy[topic].stamp_s, series.stamp_s)
+        if topic in ("/markers", "/scene", "/tf", "/tf_static"):  # no header: logged when received
             received_s = copy[topic].log_time_s
             assert np.all(np.diff(received_s) >= 0.0) and received_s[0] >= 0.0 and received_s[-1] <= 2.0
-        else:
-            np.testing.assert_array_equal(copy[topic].stamp_s, series.stamp_s)
         for name, values in series.fields.items():
             np.testing.assert_array_equal(copy[topic][name], values, err_msg=f"{topic} {name}")
         assert all(_fields_equal(a, b) for a, b in zip(copy[topic].messages, series.messages, strict=True))

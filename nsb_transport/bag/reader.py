@@ -72,7 +72,8 @@ class TopicNotFoundError(BagError, KeyError):
 class TopicSeries:
     """All messages of one topic.
 
-    stamp_s: header stamp (the clock value for /clock) of each message (n,) [s].
+    stamp_s: header stamp of each message (n,) [s]: the clock value for /clock, the first
+        transform's or marker's for TFMessage and MarkerArray, else the bag time.
     log_time_s: bag (receive) time of each message (n,) [s].
     fields: arrays by name, first axis n (see the module table).
     messages: the deserialised messages for types without a fixed layout, else empty.
@@ -230,13 +231,23 @@ _STATUS_SCALARS = ("path_error_m", "s_m", "nu_m_s", "min_distance_m", "min_obsta
 _STATUS_VECTORS = ("formation_error_m", "load_share", "load_share_target")
 
 
+def _content_header(message: object) -> object | None:
+    """The header that stamps a message: its own, or that of the first transform of a
+    TFMessage or the first marker of a MarkerArray; None if it has none."""
+    header = getattr(message, "header", None)
+    if header is None:
+        items = getattr(message, "transforms", None) or getattr(message, "markers", None)
+        header = items[0].header if items else None
+    return header
+
+
 def _message_series(
     store: Typestore, topic: str, typename: str, raws: list[bytes], log_ns: np.ndarray
 ) -> TopicSeries:
     messages = tuple(store.deserialize_cdr(r, typename) for r in raws)
-    header = getattr(messages[0], "header", None)
-    if header is not None:
-        stamp_s = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in messages])
+    headers = [_content_header(m) for m in messages]
+    if all(h is not None for h in headers):
+        stamp_s = np.array([h.stamp.sec + 1e-9 * h.stamp.nanosec for h in headers])
     else:
         stamp_s = log_ns * 1e-9
     fields: dict[str, np.ndarray] = {}
