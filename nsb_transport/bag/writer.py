@@ -16,7 +16,9 @@ topic                           type                                  method
 /uav{i}/lidar/points            sensor_msgs/PointCloud2               write_scan
 /payload/state                  nav_msgs/Odometry                     write_payload_state
 /controller/status              nsb_transport_msgs/ControllerStatus   write_status
-/markers                        visualization_msgs/MarkerArray        write_markers
+/markers                        visualization_msgs/MarkerArray        write_viewer, _markers
+/scene                          visualization_msgs/MarkerArray        write_viewer
+/tf, /tf_static                 tf2_msgs/TFMessage                    write_viewer
 /clock                          rosgraph_msgs/Clock                   write_clock
 ==============================  ====================================  =========================
 
@@ -24,6 +26,7 @@ A connection is added on the first message of its topic, so topics never written
 metadata.yaml and the MCAP channels hold what ``ros2 bag record`` (Jazzy) writes for the same
 messages: start, duration and counts over every message, the type hashes, and per topic the
 QoS its publishers offer as a recorder sees them (``GRAPH_OFFERED_QOS`` for the run's topics,
+``LATCHED_OFFERED_QOS`` for /tf_static and /scene,
 the QoS of every topic of the node graph; ``declare_topic`` for others); the MCAP channels also
 carry ``topic_type_hash`` as rosbag2's MCAP plugin writes it.
 The fixed-size messages are not built as objects: their bytes come from a per-topic template
@@ -73,7 +76,6 @@ from nsb_transport.bag.types import (
     CLOCK,
     CONTROLLER_STATUS,
     HELICOPTER_STATE,
-    MARKER_ARRAY,
     ODOMETRY,
     POINT_CLOUD2,
     SERVO_COMMAND,
@@ -315,7 +317,13 @@ class RunBagWriter:
         self._scan = [self._variable(f"/uav{i}/lidar/points", POINT_CLOUD2) for i in vehicles]
         self._payload = self._fixed("/payload/state", ODOMETRY, PAYLOAD_FRAME)
         self._status = self._variable("/controller/status", CONTROLLER_STATUS)
-        self._markers = self._variable("/markers", MARKER_ARRAY)
+        # The viewer's streams (scene.TOPICS), known from the start like every run topic.
+        for topic, (typename, latched) in scene.TOPICS.items():
+            channel = _Channel(topic, typename)
+            if latched:
+                channel.offered_qos = LATCHED_OFFERED_QOS
+            self._add_topic(channel)
+        self._markers = self._topics[scene.MARKERS_TOPIC]
         self._clock = self._fixed("/clock", CLOCK)
         self._clouds = ScanClouds(self.store)
         self._cable_markers = mk.CableMarkerLayouts(self.store)
@@ -742,14 +750,7 @@ class RunBagWriter:
         /markers, /scene), the latched topics with the transient-local QoS their publishers
         offer in the node graph."""
         for message in messages:
-            channel = self._topics.get(message.topic)
-            if channel is None:
-                channel = self._channel(message.topic, message.typename)
-                if scene.TOPICS.get(message.topic, (None, False))[1]:
-                    channel.offered_qos = LATCHED_OFFERED_QOS
-            elif channel.typename != message.typename:
-                raise BagError(f"topic {message.topic} has type {channel.typename}, not {message.typename}")
-            self._emit(channel, message.time_ns, message.data)
+            self._emit(self._channel(message.topic, message.typename), message.time_ns, message.data)
 
     def write_status(
         self,
