@@ -32,7 +32,7 @@ from rosbags.typesys.store import Typestore
 
 from nsb_transport.bag import markers as mk
 from nsb_transport.bag.transforms import FleetTransforms, rotate_inverse
-from nsb_transport.bag.types import MARKER_ARRAY, TF_MESSAGE, default_typestore
+from nsb_transport.bag.types import MARKER_ARRAY, TF_MESSAGE, FixedLayout, default_typestore
 
 if TYPE_CHECKING:  # the engine and scenario import numba; the bag layer alone does not
     from nsb_transport.engine import LoopEngine, Period
@@ -114,6 +114,7 @@ class ViewerStreams:
 
         self._scene_due = Schedule(1.0 / scenario.record.scene_hz, tb.time_s)
         self._cable_layouts = mk.CableMarkerLayouts(self.store)
+        self._scene_layout: FixedLayout | None = None
 
     def sample(self, period: Period) -> ViewerSample | None:
         """What the engine's ``Period`` (at the testbed's present state) gives the viewer, None if
@@ -156,11 +157,20 @@ class ViewerStreams:
         return out
 
     def scene_bytes(self, time_ns: int) -> bytes:
-        """/scene stamped ``time_ns`` [ns], serialised: path, obstacles, vehicle bodies."""
-        stamp, store = divmod(int(time_ns), _NS_PER_S), self.store
-        markers: list = [mk.path_marker(self._path_points, store, stamp)]
-        markers += mk.box_markers(self._boxes, store, stamp)
-        markers += mk.cylinder_markers(self._cylinders, store, stamp)
-        for i, (kind, params) in enumerate(self._bodies, start=1):
-            markers += mk.body_markers(i, kind, params, stamp, store)
-        return bytes(store.serialize_cdr(mk.marker_array(markers, store), MARKER_ARRAY))
+        """/scene stamped ``time_ns`` [ns], serialised: path, obstacles, vehicle bodies (built
+        once; each message packs only the stamps)."""
+        if self._scene_layout is None:
+            store = self.store
+            markers: list = [mk.path_marker(self._path_points, store)]
+            markers += mk.box_markers(self._boxes, store)
+            markers += mk.cylinder_markers(self._cylinders, store)
+            for i, (kind, params) in enumerate(self._bodies, start=1):
+                markers += mk.body_markers(i, kind, params, (0, 0), store)
+            paths = [
+                f"markers[{k}].header.stamp.{part}"
+                for k in range(len(markers))
+                for part in ("sec", "nanosec")
+            ]
+            self._scene_layout = FixedLayout(store, MARKER_ARRAY, mk.marker_array(markers, store), paths)
+        stamp = divmod(int(time_ns), _NS_PER_S)
+        return bytes(self._scene_layout.pack(stamp * (len(self._scene_layout.paths) // 2)))

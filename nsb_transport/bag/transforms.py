@@ -16,11 +16,12 @@ Frame tree (world ENU, bodies FLU as REP 103; vehicles numbered from 1)::
   offset each vehicle kind's model uses, measured from the testbed); /tf_static.
 - world -> ``payload``: the payload's centre, parallel to world (a point mass); /tf.
 
-The messages are packed into per-fleet templates (``FixedLayout``): ~10 us for a fleet's /tf.
+The messages are packed into per-fleet templates (``FixedLayout``).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -55,15 +56,13 @@ def cable_joint_frame(i: int) -> str:
     return f"uav{i}/cable_joint"
 
 
-def gimbal_rotation(quat_wxyz: np.ndarray, yaw_rad: np.ndarray) -> np.ndarray:
-    """Rotations (n, 4) (w, x, y, z) base_link -> gimbal: conj(q_body) * q_z(yaw), for body
-    attitudes ``quat_wxyz`` (n, 4) (FLU -> ENU) and headings ``yaw_rad`` (n,) [rad, ENU]."""
-    q = np.asarray(quat_wxyz, dtype=float).reshape(-1, 4)
-    half = 0.5 * np.asarray(yaw_rad, dtype=float).reshape(-1)
-    c, s = np.cos(half), np.sin(half)
-    w, x, y, z = q[:, 0], -q[:, 1], -q[:, 2], -q[:, 3]  # the conjugate
-    # (w, x, y, z) * (c, 0, 0, s)
-    return np.column_stack((w * c - z * s, x * c + y * s, y * c - x * s, w * s + z * c))
+def gimbal_rotation(quat_wxyz: Sequence[float], yaw_rad: float) -> tuple[float, float, float, float]:
+    """The rotation (w, x, y, z) base_link -> gimbal, conj(q_body) * q_z(yaw), for a body attitude
+    ``quat_wxyz`` (FLU -> ENU) and heading ``yaw_rad`` [rad, ENU]."""
+    w, x, y, z = quat_wxyz
+    c, s = math.cos(0.5 * yaw_rad), math.sin(0.5 * yaw_rad)
+    # (w, -x, -y, -z) * (c, 0, 0, s)
+    return (w * c + z * s, -x * c - y * s, x * s - y * c, w * s - z * c)
 
 
 def rotate_inverse(quat_wxyz: np.ndarray, vectors: np.ndarray) -> np.ndarray:
@@ -137,7 +136,6 @@ class FleetTransforms:
         if self.payload:
             pairs.append((WORLD_FRAME, PAYLOAD_FRAME))
         self._dynamic = TransformLayout(pairs, store)
-        self._zeros = np.zeros((self.n, 3))
 
     @property
     def static_pairs(self) -> tuple[tuple[str, str], ...]:
@@ -162,11 +160,26 @@ class FleetTransforms:
         payload_enu: np.ndarray | None,
     ) -> bytes:
         """/tf stamped ``time_ns`` [ns], serialised: vehicle positions (n, 3) [m, ENU], attitudes
-        (n, 4) (w, x, y, z, FLU -> ENU), headings (n,) [rad, ENU], the payload position (3,) [m]."""
-        quat = np.asarray(quat_wxyz, dtype=float).reshape(self.n, 4)
-        translations = [np.asarray(position_enu, dtype=float).reshape(self.n, 3), self._zeros]
-        rotations = [quat, gimbal_rotation(quat, yaw_rad)]
+        (n, 4) (w, x, y, z, FLU -> ENU), headings (n,) [rad, ENU], the payload position (3,) [m].
+        Plain floats, no numpy on the way: a handful of numbers a vehicle."""
+        sec, nanosec = divmod(int(time_ns), _NS_PER_S)
+        positions = np.asarray(position_enu, dtype=float).reshape(self.n, 3).tolist()
+        attitudes = np.asarray(quat_wxyz, dtype=float).reshape(self.n, 4).tolist()
+        yaws = np.asarray(yaw_rad, dtype=float).reshape(self.n).tolist()
+        values: list = []
+        for (x, y, z), (qw, qx, qy, qz) in zip(positions, attitudes, strict=True):
+            values += (sec, nanosec, x, y, z, qx, qy, qz, qw)
+        for q, yaw in zip(attitudes, yaws, strict=True):
+            gw, gx, gy, gz = gimbal_rotation(q, yaw)
+            values += (sec, nanosec, 0.0, 0.0, 0.0, gx, gy, gz, gw)
         if self.payload:
-            translations.append(np.asarray(payload_enu, dtype=float).reshape(1, 3))
-            rotations.append(np.array([[1.0, 0.0, 0.0, 0.0]]))
-        return self._dynamic.pack(time_ns, np.vstack(translations), np.vstack(rotations))
+            values += (
+                sec,
+                nanosec,
+                *np.asarray(payload_enu, dtype=float).reshape(3).tolist(),
+                0.0,
+                0.0,
+                0.0,
+                1.0,
+            )
+        return bytes(self._dynamic.layout.pack(values))
