@@ -456,6 +456,9 @@ CASES = {
     "markers faster than the adaptation": (
         lambda d: set_in(d, ("record", "markers_hz"), 600), "record.markers_hz", "adaptation.rate_hz"
     ),
+    "scene more often than the markers": (
+        lambda d: set_in(d, ("record", "scene_hz"), 10), "record.scene_hz", "record.markers_hz"
+    ),
     "lidar faster than the adaptation": (
         lambda d: d.update(lidar={"rate_hz": 1000}), "lidar.rate_hz", "adaptation.rate_hz"
     ),
