@@ -12,6 +12,8 @@ the independent `mcap` reader and its ROS 2 decoder:
 """
 
 import io
+import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -145,11 +147,16 @@ def scenario_file(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def embedded(scenario_file, tmp_path_factory) -> dict:
+def embedded_run(scenario_file, tmp_path_factory) -> Path:
     run_dir = tmp_path_factory.mktemp("tf_embedded") / "run"
     result = run_scenario(load_scenario(scenario_file), run_dir, plot=False, progress_stream=io.StringIO())
     assert result.error is None
-    return _read(run_dir / "bag")
+    return run_dir
+
+
+@pytest.fixture(scope="module")
+def embedded(embedded_run) -> dict:
+    return _read(embedded_run / "bag")
 
 
 @pytest.fixture(scope="module")
@@ -299,3 +306,44 @@ def test_each_vehicle_kind_draws_its_own_body():
     assert set(BODY_SHAPES) == {"xcell60", "quadrotor"}
     with pytest.raises(ValueError, match="'glider'"):
         body_markers(1, "glider", None, (0, 0))
+
+
+def test_replay_latches_the_static_transforms_and_the_scene(embedded_run):
+    """``replay`` publishes /tf_static and /scene transient local (the bag says their publishers
+    offered that), so a viewer that subscribes after the replay sent them still gets the last."""
+    rclpy = pytest.importorskip("rclpy")
+    pytest.importorskip("tf2_msgs.msg")
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    from nsb_ros.recorder import message_class
+    from nsb_ros.replay import latched_topics, play
+
+    bag_dir = embedded_run / "bag"
+    assert latched_topics(bag_dir) == {"/tf_static", "/scene"}
+    topics = {"/tf_static": "tf2_msgs/msg/TFMessage", "/scene": "visualization_msgs/msg/MarkerArray"}
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=150 + os.getpid() % 50)
+    try:
+        publisher = rclpy.create_node("replay_probe", context=context)
+        playback = play(publisher, bag_dir, topics, rate=50.0)
+        assert playback.counts == {t: int(DURATION_S * SCENE_HZ + 1e-9) + 1 for t in topics}
+        late = rclpy.create_node("late_viewer", context=context)
+        qos = QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+        )
+        received: dict[str, list] = {t: [] for t in topics}
+        for topic, typename in topics.items():
+            late.create_subscription(message_class(typename), topic, received[topic].append, qos)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(late)
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and not all(received.values()):
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        rclpy.shutdown(context=context)
+    last_ns = round(int(DURATION_S * SCENE_HZ + 1e-9) / SCENE_HZ * 1e9)
+    for topic, messages in received.items():
+        assert len(messages) == 1, topic  # the last one only: keep-last 1, as tf2 latches
+        first = messages[0].transforms[0] if topic == "/tf_static" else messages[0].markers[0]
+        assert first.header.stamp.sec * 1_000_000_000 + first.header.stamp.nanosec == last_ns, topic
