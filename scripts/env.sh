@@ -59,3 +59,12 @@ TF2_CHECK="from tf2_msgs.msg import TFMessage"
 if [[ -f "$VENV/.msgs-stamp-tf2_msgs" ]] || ! "$VENV/bin/python" -c "$TF2_CHECK" 2>/dev/null; then
     build_msgs tf2_msgs "$TF2_CHECK"
 fi
+# Numba kernels: compiled into their on-disk caches (the __pycache__ folders) here, once per change
+# of the library's sources, so that the first run after set-up goes at warm speed (issue 12).
+WARM_STAMP="$VENV/.numba-warm-stamp"
+WARM_WANTED="$( (cd "$ROOT" && find nsb_transport -name '*.py' -print0 | sort -z | xargs -0 cat; echo "$WANTED") | sha256sum | cut -d' ' -f1)"
+if [[ ! -f "$WARM_STAMP" ]] || [[ "$(cat "$WARM_STAMP")" != "$WARM_WANTED" ]]; then
+    echo "nsb_transport: compiling the numba kernels into their caches (once per source change)" >&2
+    (cd "$ROOT" && "$VENV/bin/python" -m nsb_transport.warm scenarios/paper.yaml)
+    echo "$WARM_WANTED" > "$WARM_STAMP"
+fi
