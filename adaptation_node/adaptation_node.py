@@ -39,10 +39,10 @@ from nsb_ros.realtime import CommandWatchdog
 from nsb_transport.bag.writer import MODE_ROTOR_SPEED
 from nsb_transport.composition import scenario_adapter
 from nsb_transport.control.adaptation import VehicleState
-from nsb_transport.control.xcell_adaptation import XCellAdaptation
 from nsb_transport.engine import Schedule
 from nsb_transport.scenario import load_scenario
-from nsb_transport.vehicles.trim import hover_trim
+from nsb_transport.vehicles.xcell60.adaptation import XCellAdaptation
+from nsb_transport.vehicles.xcell60.trim import hover_trim
 
 LINK_CHECK_S = 0.05  # wall-time period [s] of the check that the v_c link has matched
 END_CHECK_S = 0.5  # wall-time period [s] of the check that the simulator is gone

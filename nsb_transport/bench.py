@@ -114,7 +114,7 @@ def run_config(
 def _snapshot(testbed: Testbed) -> tuple:
     c = testbed.cables
     return (
-        testbed.heli_states.copy(),
+        testbed.states.copy(),
         testbed.cable_force_enu.copy(),
         c.mass_pos_enu.copy(),
         c.mass_vel_enu.copy(),
@@ -127,7 +127,7 @@ def _restore(testbed: Testbed, snap: tuple) -> None:
     c = testbed.cables
     for target, value in zip(
         (
-            testbed.heli_states,
+            testbed.states,
             testbed.cable_force_enu,
             c.mass_pos_enu,
             c.mass_vel_enu,

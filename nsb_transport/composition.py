@@ -12,15 +12,13 @@ import time
 
 import numpy as np
 
-from nsb_transport import frames
 from nsb_transport.analysis.metrics import RunMetrics
 from nsb_transport.cables.load_stiffness import load_stiffness
 from nsb_transport.control import NsbController
-from nsb_transport.control.xcell_adaptation import XCellAdaptation
-from nsb_transport.engine import LoopEngine
+from nsb_transport.engine import LoopEngine, stack_fused_arrays
 from nsb_transport.scenario import Scenario
 from nsb_transport.sim.testbed import Testbed
-from nsb_transport.vehicles.trim import hover_trim
+from nsb_transport.vehicles.kind import FusedAdapter
 
 
 def run_metrics(scenario: Scenario) -> RunMetrics:
@@ -45,7 +43,7 @@ def build_loop(scenario: Scenario) -> LoopEngine:
     testbed = Testbed.hovering(
         scenario.vehicle_pos_enu,
         scenario.vehicle_yaw_enu_rad,
-        heli=scenario.heli,
+        vehicles=scenario.vehicles,
         cables=scenario.cables,
         world=scenario.world,
         lidar=scenario.lidar,
@@ -81,15 +79,17 @@ def scenario_controller(scenario: Scenario) -> NsbController:
     )
 
 
-def scenario_adapter(scenario: Scenario, i: int, cable_force_enu: np.ndarray) -> XCellAdaptation:
-    """The adaptation stage of vehicle ``i`` (from 0) of ``scenario``, its feed-forward the hover
-    trim under its start heading and the cable force ``cable_force_enu`` (3,) [N, ENU]."""
-    trim = hover_trim(
-        scenario.heli,
-        load_force_ned=frames.enu_to_ned(np.asarray(cable_force_enu, dtype=float)),
-        yaw_ned_rad=frames.yaw_enu_to_ned(float(scenario.vehicle_yaw_enu_rad[i])),
+def scenario_adapter(scenario: Scenario, i: int, cable_force_enu: np.ndarray) -> FusedAdapter:
+    """The adaptation stage of vehicle ``i`` (from 0) of ``scenario``, its kind's, its
+    feed-forward the hover trim under its start heading and the cable force
+    ``cable_force_enu`` (3,) [N, ENU]."""
+    vehicle = scenario.vehicles[i]
+    return vehicle.spec.adapter(
+        scenario.vehicle_adaptation[vehicle.kind],
+        vehicle.params,
+        float(scenario.vehicle_yaw_enu_rad[i]),
+        np.asarray(cable_force_enu, dtype=float),
     )
-    return XCellAdaptation(scenario.adaptation, trim=trim, heli=scenario.heli)
 
 
 def warm_up(loop: LoopEngine, metrics: RunMetrics | None = None) -> float:
@@ -99,9 +99,9 @@ def warm_up(loop: LoopEngine, metrics: RunMetrics | None = None) -> float:
     if metrics is not None:
         metrics.warm_up()
     tb = loop.testbed
-    memory = np.array([a.memory for a in loop.adapters])
-    constants = np.array([a.constants for a in loop.adapters])
-    tb.step_adapted(loop.v_c.copy(), memory, constants, 0, 1)
+    arrays = stack_fused_arrays([copy.deepcopy(a) for a in loop.adapters], tb)
+    if arrays is not None:
+        tb.step_adapted(loop.v_c.copy(), *arrays, 0, 1)
     scans = [(s.range_m, s.azimuth_rad, s.elevation_rad) for s in tb.scan()]
     if loop.controller is not None:
         # A throwaway copy: the run's controller keeps its state (filters, tracker, holds).

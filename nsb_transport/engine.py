@@ -19,8 +19,9 @@ physics); period k starts at t_k, the testbed's own time arithmetic. At each per
 The run ends at its duration, or one period after a controller update that ``end_when`` accepts
 (the payload at an open path's end: ``at_path_end``; that update's commands act for one period).
 
-Embedded (``run``): the controller runs in-process, and with X-Cell adapters the adaptation stage
-runs inside the physics kernel (``Testbed.step_adapted``), one call up to the next period where
+Embedded (``run``): the controller runs in-process, and with each vehicle's own kind's adapter
+(``vehicles.kind.FusedAdapter``) the adaptation stage runs inside the physics kernel
+(``Testbed.step_adapted``), one call up to the next period where
 something is due: the same arithmetic as one call per period. Node graph (``begin_period``,
 ``end_period``): the simulator publishes what the ``Period`` says is due, the controller and the
 adaptation stages answer from their processes, and their servo commands step the physics.
@@ -39,12 +40,11 @@ from nsb_transport.analysis.metrics import RunMetrics
 from nsb_transport.control.adaptation import VehicleAdapter, vehicle_states
 from nsb_transport.control.controller import ControllerStatus, NsbController
 from nsb_transport.control.objectives import MovingAverage
-from nsb_transport.control.xcell_adaptation import XCellAdaptation
 from nsb_transport.scenario.schema import RecordRates
 from nsb_transport.sensors.lidar import LidarScan
 from nsb_transport.sim.closed_loop import TIME_TOLERANCE_S, LoopRates, ticks_until
 from nsb_transport.sim.testbed import Testbed
-from nsb_transport.vehicles import xcell60_kernel as xk
+from nsb_transport.vehicles.kind import FusedAdapter
 
 # Velocity commands from somewhere other than the NSB controller (tests, manual flight):
 # (time [s], testbed) -> v_c (n, 4) [m/s, m/s, m/s, rad/s].
@@ -259,7 +259,7 @@ class LoopEngine:
         euler = tb.euler_ned()  # roll, pitch, yaw of the model (NED/FRD)
         euler[:, 1] *= -1.0  # FLU pitch: the FRD one, sign turned
         euler[:, 2] = tb.yaw_enu()
-        flaps = tb.heli_states[:, (xk.I_A1, xk.I_B1)]
+        flaps = tb.flapping_rad()
         return HelicopterStates(
             tb.position_enu(),
             tb.velocity_enu(),
@@ -372,13 +372,25 @@ class LoopEngine:
         )
 
     def _fused_arrays(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """The adapters' memory and constants stacked (n, .) for the kernel; each adapter's own
-        arrays become rows of them, so the kernel updates the adapters in place."""
-        if not all(isinstance(a, XCellAdaptation) for a in self.adapters):
-            return None
-        memory = np.array([a.memory for a in self.adapters])
-        constants = np.array([a.constants for a in self.adapters])
-        for i, adapter in enumerate(self.adapters):
-            adapter.memory = memory[i]
-            adapter.constants = constants[i]
-        return memory, constants
+        """The adapters' memory and constants stacked (n, .) for the kernel, rows as long as the
+        longest adapter's (None unless every adapter is its vehicle kind's fused one); each
+        adapter's own arrays become views of its row, so the kernel updates the adapters in place."""
+        return stack_fused_arrays(self.adapters, self.testbed)
+
+
+def stack_fused_arrays(
+    adapters: Sequence[VehicleAdapter], testbed: Testbed
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """``LoopEngine._fused_arrays`` for ``adapters`` on ``testbed``'s fleet."""
+    kinds = [v.kind for v in testbed.vehicles]
+    if not all(isinstance(a, FusedAdapter) and a.kind == k for a, k in zip(adapters, kinds, strict=True)):
+        return None
+    fused = [a for a in adapters if isinstance(a, FusedAdapter)]
+    memory = np.zeros((len(fused), max(a.memory.size for a in fused)))
+    constants = np.zeros((len(fused), max(a.constants.size for a in fused)))
+    for i, adapter in enumerate(fused):
+        memory[i, : adapter.memory.size] = adapter.memory
+        constants[i, : adapter.constants.size] = adapter.constants
+        adapter.memory = memory[i, : adapter.memory.size]
+        adapter.constants = constants[i, : adapter.constants.size]
+    return memory, constants

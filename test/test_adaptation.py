@@ -10,11 +10,11 @@ import pytest
 
 from nsb_transport import frames
 from nsb_transport.control.adaptation import VehicleAdapter, VehicleState, heading_frame, vehicle_states
-from nsb_transport.control.xcell_adaptation import XCellAdaptation, XCellAdaptationParams
 from nsb_transport.sim.testbed import Testbed
-from nsb_transport.vehicles import xcell60_kernel as xk
-from nsb_transport.vehicles.trim import hover_trim
-from nsb_transport.vehicles.xcell60_params import XCellParams
+from nsb_transport.vehicles.xcell60 import dynamics_kernel as xk
+from nsb_transport.vehicles.xcell60.adaptation import XCellAdaptation, XCellAdaptationParams
+from nsb_transport.vehicles.xcell60.params import XCellParams
+from nsb_transport.vehicles.xcell60.trim import hover_trim
 
 HELI = XCellParams()
 TRIM = hover_trim(HELI)
@@ -162,8 +162,8 @@ def test_vertical_acceleration_derivative():
 def test_vehicle_states_from_the_testbed():
     tb = Testbed.hovering(np.array([[1.0, 2.0, 10.0]]), np.array([0.0]), carry_payload=False, lidar=None)
     roll, pitch_ned, yaw_ned = 0.1, 0.2, 0.3
-    tb.heli_states[0, xk.I_QUAT : xk.I_QUAT + 4] = frames.euler_to_quat(roll, pitch_ned, yaw_ned)
-    tb.heli_states[0, xk.I_RATES : xk.I_RATES + 3] = (0.01, 0.02, 0.03)  # FRD
+    tb.states[0, xk.I_QUAT : xk.I_QUAT + 4] = frames.euler_to_quat(roll, pitch_ned, yaw_ned)
+    tb.states[0, xk.I_RATES : xk.I_RATES + 3] = (0.01, 0.02, 0.03)  # FRD
     (s,) = vehicle_states(tb)
     assert s.position_m == pytest.approx((1.0, 2.0, 10.0))
     assert (s.roll_rad, s.pitch_rad, s.yaw_rad) == pytest.approx((roll, -pitch_ned, 0.5 * math.pi - yaw_ned))

@@ -9,11 +9,11 @@ import pytest
 from nsb_transport import frames
 from nsb_transport.cables.load_stiffness import load_stiffness
 from nsb_transport.control import ControllerParams, Formation, LoadShares, NsbController
-from nsb_transport.control.xcell_adaptation import XCellAdaptation
 from nsb_transport.engine import LoopEngine
 from nsb_transport.paths import LinePath
 from nsb_transport.sim.testbed import Testbed
-from nsb_transport.vehicles.trim import hover_trim
+from nsb_transport.vehicles.xcell60.adaptation import XCellAdaptation
+from nsb_transport.vehicles.xcell60.trim import hover_trim
 
 RHO_CHANGE_S = 25.0
 RUN_S = 60.0
@@ -39,7 +39,7 @@ def hover_run():
         params, 4, path, formation, LoadShares(_shares, 4), load_stiffness_n_m=stiffness
     )
     adapters = [
-        XCellAdaptation(trim=hover_trim(testbed.heli, load_force_ned=frames.enu_to_ned(f)))
+        XCellAdaptation(trim=hover_trim(XCellParams(), load_force_ned=frames.enu_to_ned(f)))
         for f in testbed.cable_force_enu
     ]
     loop = LoopEngine(testbed, adapters, controller=controller)
@@ -105,7 +105,7 @@ def test_fused_adaptation_kernel_equals_the_per_vehicle_adapters():
         path = LinePath(payload, payload + np.array([5.0, 1.0, 0.5]))
         controller = NsbController(ControllerParams(), 4, path, formation, LoadShares.even(4))
         adapters = [
-            XCellAdaptation(trim=hover_trim(testbed.heli, load_force_ned=frames.enu_to_ned(f)))
+            XCellAdaptation(trim=hover_trim(XCellParams(), load_force_ned=frames.enu_to_ned(f)))
             for f in testbed.cable_force_enu
         ]
         if wrap:
@@ -115,7 +115,7 @@ def test_fused_adaptation_kernel_equals_the_per_vehicle_adapters():
         loop = LoopEngine(testbed, adapters, controller=controller)
         loop.run(1.5, sample_period_s=0.01, end_when=lambda status: status.t_s >= 1.0 - 1e-9)
         assert testbed.time_s == pytest.approx(1.002, abs=1e-12)
-        runs.append((testbed.heli_states.copy(), testbed.payload_position_enu()))
+        runs.append((testbed.states.copy(), testbed.payload_position_enu()))
     assert np.abs(runs[0][0] - runs[1][0]).max() < 1e-9
     assert np.abs(runs[0][1] - runs[1][1]).max() < 1e-9
 

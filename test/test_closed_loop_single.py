@@ -13,10 +13,10 @@ import pytest
 
 from nsb_transport import frames
 from nsb_transport.control.adaptation import vehicle_states
-from nsb_transport.control.xcell_adaptation import XCellAdaptation
 from nsb_transport.sim.testbed import Testbed
-from nsb_transport.vehicles.trim import hover_trim
-from nsb_transport.vehicles.xcell60_params import XCellParams
+from nsb_transport.vehicles.xcell60.adaptation import XCellAdaptation
+from nsb_transport.vehicles.xcell60.params import XCellParams
+from nsb_transport.vehicles.xcell60.trim import hover_trim
 from nsb_transport.wind import ConstantWind
 
 DT_S = 0.002  # adaptation period: 500 Hz, two 1 ms physics steps

@@ -56,7 +56,7 @@ def test_period_by_period_as_the_graph_drives_it_equals_the_fused_embedded_run()
         stepped.end_period(stepped.adapted_commands(v_c))
     periods.append(stepped.end_sample())  # the state the run ended in
 
-    assert np.array_equal(fused.testbed.heli_states, stepped.testbed.heli_states)
+    assert np.array_equal(fused.testbed.states, stepped.testbed.states)
     assert np.array_equal(fused.testbed.payload_position_enu(), stepped.testbed.payload_position_enu())
     assert len(periods) == round(RUN_S / 0.002) + 1 and stepped.testbed.time_s == pytest.approx(RUN_S)
     assert periods[-1].time_s == pytest.approx(RUN_S) and not periods[-1].controller_due

@@ -137,7 +137,7 @@ def test_lockstep_graph_in_one_process_equals_the_embedded_loop(context, executo
 
         loop = build_loop(load_scenario(SCENARIO))
         loop.run(RUN_S, sample_period_s=0.01)
-        assert np.abs(loop.testbed.heli_states - sim.tb.heli_states).max() < 1e-9
+        assert np.abs(loop.testbed.states - sim.tb.states).max() < 1e-9
         assert np.abs(loop.testbed.payload_position_enu() - sim.tb.payload_position_enu()).max() < 1e-9
         assert controller.updates == len(cmd)
     finally:

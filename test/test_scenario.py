@@ -14,9 +14,7 @@ import yaml
 
 from nsb_transport.cables.cable_params import AirGroundParams, CableParams, CableSystemParams, PayloadParams
 from nsb_transport.control.controller_params import ControllerParams
-from nsb_transport.control.xcell_adaptation import XCellAdaptationParams
 from nsb_transport.scenario import RecordRates, ScenarioError, load_scenario
-from nsb_transport.scenario.loader import THRUST_USABLE_FRACTION, main_rotor_thrust_max_n
 from nsb_transport.scenario.schema import (
     END_OF_PATH_MARGIN_S,
     END_OF_PATH_TIME_FACTOR,
@@ -26,7 +24,9 @@ from nsb_transport.scenario.schema import (
 from nsb_transport.sensors.lidar import LidarParams
 from nsb_transport.sim.closed_loop import LoopRates
 from nsb_transport.sim.testbed import TestbedParams
-from nsb_transport.vehicles.xcell60_params import XCellParams
+from nsb_transport.vehicles.xcell60.adaptation import XCellAdaptationParams
+from nsb_transport.vehicles.xcell60.kind import THRUST_USABLE_FRACTION, main_rotor_thrust_max_n
+from nsb_transport.vehicles.xcell60.params import XCellParams
 from nsb_transport.wind.wind import NoWind
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"

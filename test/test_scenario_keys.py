@@ -29,7 +29,6 @@ from nsb_transport.cables.cable_params import AirGroundParams
 from nsb_transport.composition import build_loop, scenario_adapter, scenario_controller
 from nsb_transport.control.adaptation import VehicleState
 from nsb_transport.control.controller_params import ControllerParams
-from nsb_transport.control.xcell_adaptation import XCellAdaptationParams
 from nsb_transport.frames import euler_to_quat
 from nsb_transport.runner import run_scenario
 from nsb_transport.scenario import Scenario, ScenarioError, load_scenario
@@ -37,8 +36,9 @@ from nsb_transport.scenario import loader as ld
 from nsb_transport.sensors.lidar import Lidar, LidarParams
 from nsb_transport.sim.closed_loop import LoopRates
 from nsb_transport.sim.testbed import SimulationDivergedError, TestbedParams
-from nsb_transport.vehicles import xcell60_kernel as xk
-from nsb_transport.vehicles.xcell60_params import XCellParams
+from nsb_transport.vehicles.xcell60 import dynamics_kernel as xk
+from nsb_transport.vehicles.xcell60.adaptation import XCellAdaptationParams
+from nsb_transport.vehicles.xcell60.params import XCellParams
 from nsb_transport.world.obstacles import Box, Cylinder, World
 
 # The base scenario of every case: four vehicles on 5-mass cables along a curved 40 m path.
@@ -270,7 +270,7 @@ def loop_probe(scenario: Scenario) -> np.ndarray:
     except SimulationDivergedError as error:
         return np.array([len(str(error)), math.nan])
     tb = loop.testbed
-    return _flat(counts["controller"], counts["scans"], tb.time_s, tb.heli_states, tb.payload_position_enu())
+    return _flat(counts["controller"], counts["scans"], tb.time_s, tb.states, tb.payload_position_enu())
 
 
 PROBES: dict[str, Callable[[Scenario], np.ndarray]] = {

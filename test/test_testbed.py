@@ -9,7 +9,7 @@ from nsb_transport.bench import regular_polygon
 from nsb_transport.cables.cable_params import CableParams, CableSystemParams
 from nsb_transport.sensors.lidar import LidarParams
 from nsb_transport.sim.testbed import SimulationDivergedError, Testbed, TestbedParams, max_link_stretch
-from nsb_transport.vehicles import xcell60_kernel as xk
+from nsb_transport.vehicles.xcell60 import dynamics_kernel as xk
 from nsb_transport.wind import ConstantWind
 from nsb_transport.world import Box, World
 

@@ -11,9 +11,9 @@ import pytest
 from numba import njit
 
 from nsb_transport.frames import euler_to_quat, quat_to_rotmat
-from nsb_transport.vehicles import xcell60_kernel as xk
-from nsb_transport.vehicles.trim import hover_trim
-from nsb_transport.vehicles.xcell60_params import XCellParams
+from nsb_transport.vehicles.xcell60 import dynamics_kernel as xk
+from nsb_transport.vehicles.xcell60.params import XCellParams
+from nsb_transport.vehicles.xcell60.trim import hover_trim
 
 ZERO3 = np.zeros(3)
 

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from nsb_transport.frames import quat_to_euler
-from nsb_transport.vehicles import xcell60_kernel as xk
-from nsb_transport.vehicles.trim import forward_trim, hover_trim
-from nsb_transport.vehicles.xcell60_params import XCellParams
+from nsb_transport.vehicles.xcell60 import dynamics_kernel as xk
+from nsb_transport.vehicles.xcell60.params import XCellParams
+from nsb_transport.vehicles.xcell60.trim import forward_trim, hover_trim
 
 ZERO3 = np.zeros(3)
 SEA_LEVEL = {"air_density_kg_m3": 1.225, "gravity_m_s2": 9.81}

@@ -25,12 +25,10 @@ from typing import Any
 import numpy as np
 import yaml
 
-from nsb_transport import frames
 from nsb_transport.cables.cable import hanging_equilibrium
 from nsb_transport.cables.cable_params import AirGroundParams, CableParams, CableSystemParams, PayloadParams
 from nsb_transport.control.controller_params import ControllerParams
 from nsb_transport.control.objectives import Formation, LoadShares, traversal_time_s
-from nsb_transport.control.xcell_adaptation import XCellAdaptationParams
 from nsb_transport.paths.paths import HelixPath, LinePath, Path, circle_path, figure_eight_path, waypoint_path
 from nsb_transport.scenario.limits import (
     BYTES_PER_CABLE_MASS,
@@ -83,8 +81,10 @@ from nsb_transport.scenario.schema import (
 from nsb_transport.sensors.lidar import LidarParams
 from nsb_transport.sim.closed_loop import LoopRates
 from nsb_transport.sim.testbed import Testbed, TestbedParams
-from nsb_transport.vehicles.trim import hover_trim
-from nsb_transport.vehicles.xcell60_params import XCellParams
+from nsb_transport.vehicles.kind import Vehicle
+from nsb_transport.vehicles.registry import KIND_MODULES, vehicle_kind
+from nsb_transport.vehicles.xcell60.adaptation import XCellAdaptationParams
+from nsb_transport.vehicles.xcell60.params import XCellParams
 from nsb_transport.wind.wind import ConstantWind, DiscreteGust, NoWind, WindSum
 from nsb_transport.world.obstacles import Box, Cylinder, World
 
@@ -101,15 +101,6 @@ Steeper cables pull their vehicle inward by more than 1.2x their share of the we
 formation task (14) does not know the cable as a constraint, and a vehicle pulled inward and up
 along its taut cable cannot return outward (seen at 68 deg: 8 vehicles, 4.4 m from the centroid
 on 4.8 m cables, held 3 m inside the formation until they collided)."""
-THRUST_USABLE_FRACTION = 0.65
-"""Share of the main rotor's thrust limit T_max a vehicle may need to hover with its load [-].
-T_max = C_T,max rho (Omega_nom R)^2 pi R^2 ([H] Eq. 15.7; xcell60-model.md 1.2: 2.5 m g; 200 N
-with Table 15.1 at the paper's air, ``main_rotor_thrust_max_n``). The model runs out earlier: in
-hover the collective (0.183 rad) saturates and the engine (2000 W) reaches full throttle at
-~165-170 N, 0.82-0.85 T_max (computed with ``vehicles.trim.hover_trim`` under a vertical load).
-0.65 (130 N: 50 N of load on an 8.2 kg X-Cell) keeps ~20 % of T_max and ~20 % of collective for
-climbs, turns, gusts and load-share transients."""
-
 TOP_LEVEL_KEYS = (
     "name",
     "duration",
@@ -125,6 +116,8 @@ TOP_LEVEL_KEYS = (
     "controller",
     "adaptation",
     "helicopter",
+    *(vehicle_kind(name).params_section for name in KIND_MODULES if name != "xcell60"),
+    *(vehicle_kind(name).adaptation_section for name in KIND_MODULES if name != "xcell60"),
     "environment",
     "testbed",
     "record",
@@ -152,7 +145,7 @@ REJECTED_KEYS = {
     "seed": "has no effect (nothing in the simulation is random); remove it",
 }
 """Keys a scenario file once took that do nothing, with the reason given when one is used."""
-VEHICLES_KEYS = ("count", "positions", "height_above_payload", "yaw")
+VEHICLES_KEYS = ("count", "type", "positions", "height_above_payload", "yaw")
 FORMATION_KEYS = ("side", "orientation", "offsets", "changes")
 FORMATION_CHANGE_KEYS = ("at", "ramp", "side", "orientation", "offsets")
 RHO_KEYS = ("shares", "changes")
@@ -801,12 +794,12 @@ def _vehicles_start(
     path: Path,
     formation_offsets: np.ndarray,
     cable: CableParams,
-    heli: XCellParams,
+    joint: np.ndarray,
     d_min_m: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
-    """(vehicle c.g. (n, 3), yaw (n,), payload (3,), key of the start) [m, rad], ENU."""
+    """(vehicle c.g. (n, 3), yaw (n,), payload (3,), key of the start) [m, rad], ENU; ``joint``
+    (n,): each vehicle's cable joint below its c.g. [m]."""
     length = cable.length_m
-    joint = heli.joint_offset_m
     if "positions" in value:
         if "height_above_payload" in value:
             raise _InvalidError(
@@ -840,16 +833,18 @@ def _vehicles_start(
         payload = np.asarray(path.position(0.0), dtype=float)
         start_key = "path"
         horizontal_max = float(np.max(np.linalg.norm(formation_offsets, axis=1)))
+        # Each c.g. its own joint offset above the cable's reach (a mixed fleet's differ).
         hang_m = math.sqrt(max(length**2 - horizontal_max**2, 0.0)) + joint
         if "height_above_payload" in value:
             key = "vehicles.height_above_payload"
             height = _length(value["height_above_payload"], key)
-            if height > hang_m + 1e-9:
+            lowest = int(np.argmin(hang_m))
+            if height > hang_m[lowest] + 1e-9:
                 raise _InvalidError(
                     key,
-                    f"{height:g} m is beyond the cables' reach: at most {hang_m:.3g} m (cable.length "
-                    f"{length:g} m, {horizontal_max:.3g} m from the centroid, joint {joint:g} m under "
-                    "the c.g.)",
+                    f"{height:g} m is beyond the cables' reach: at most {hang_m[lowest]:.3g} m "
+                    f"(cable.length {length:g} m, {horizontal_max:.3g} m from the centroid, joint "
+                    f"{joint[lowest]:g} m under the c.g.)",
                 )
         else:
             height = hang_m
@@ -911,7 +906,12 @@ def _obstacles(value: Any, ground_m: float) -> tuple[list[Box | Cylinder], list[
 
 
 def _check_start(
-    world: World, vehicles: np.ndarray, payload: np.ndarray, joint_m: float, edge_m: float, start_key: str
+    world: World,
+    vehicles: np.ndarray,
+    payload: np.ndarray,
+    joint_m: np.ndarray,
+    edge_m: float,
+    start_key: str,
 ) -> None:
     """No vehicle, cable (straight, joint to payload) or payload inside an obstacle or the ground."""
     ground = world.ground_height_m
@@ -923,7 +923,7 @@ def _check_start(
         )
     if not world.obstacles:
         return
-    joints = vehicles - np.array([0.0, 0.0, joint_m])
+    joints = vehicles - np.column_stack((np.zeros((len(vehicles), 2)), joint_m))
     u = np.linspace(0.0, 1.0, CABLE_CHECK_SAMPLES)[:, None]
     labels = [f"vehicle {i}" for i in range(len(vehicles))] + ["the payload"]
     points = [vehicles, payload[None, :]]
@@ -1073,39 +1073,29 @@ def _check_sample_rates(record: RecordRates, lidar: LidarParams, rates: LoopRate
             raise _InvalidError(key, f"must not exceed {limit_key} ({limit:g} Hz), got {value:g}")
 
 
-def main_rotor_thrust_max_n(heli: XCellParams) -> float:
-    """T_max = C_T,max rho (Omega_nom R)^2 pi R^2 [N] ([H] Eq. 15.7: the kernel's C_T clip at the
-    nominal rotor speed; 200 N, 2.5 m g, with Table 15.1 at the paper's air)."""
-    tip_speed_m_s = heli.nominal_rotor_speed_rad_s * heli.main_rotor_radius_m
-    disc_area_m2 = math.pi * heli.main_rotor_radius_m**2
-    return heli.main_rotor_ct_max * heli.air_density_kg_m3 * tip_speed_m_s**2 * disc_area_m2
-
-
 def _check_thrust(
-    heli: XCellParams,
+    vehicles: tuple[Vehicle, ...],
     cable: CableParams,
     payload: PayloadParams,
     env: AirGroundParams,
     rho_timed: TimedValue,
-    n: int,
 ) -> None:
-    """The most loaded vehicle (its largest share of payload and cables over the run, plus its
-    own weight) must hover within THRUST_USABLE_FRACTION of T_max. Blends are linear, so the
-    largest share is one of the shares set."""
+    """Each vehicle, with its largest share of payload and cables over the run, must hover
+    within the thrust its kind may use (``VehicleKind.thrust_need_and_usable_n``). Blends are
+    linear, so the largest share is one of the shares set."""
     shares = np.vstack((rho_timed.initial, *(c.value for c in rho_timed.changes)))
-    share_max = float(shares.max())
-    load_n = (payload.mass_kg + n * cable.mass_kg) * env.gravity_m_s2
-    need_n = share_max * load_n + heli.mass_kg * heli.gravity_m_s2
-    usable_n = THRUST_USABLE_FRACTION * main_rotor_thrust_max_n(heli)
-    if need_n > usable_n:
-        vehicle = int(np.unravel_index(np.argmax(shares), shares.shape)[1])
-        raise _InvalidError(
-            "payload.mass",
-            f"{payload.mass_kg:g} kg is beyond the fleet's thrust: vehicle {vehicle} carries up to "
-            f"{share_max:.3g} of {load_n:.4g} N (payload and cables) and needs {need_n:.4g} N to hover, "
-            f"more than {THRUST_USABLE_FRACTION:g} x T_max = {usable_n:.4g} N (a lighter payload, "
-            "more vehicles or more even shares)",
-        )
+    load_n = (payload.mass_kg + len(vehicles) * cable.mass_kg) * env.gravity_m_s2
+    for i, vehicle in enumerate(vehicles):
+        share_max = float(shares[:, i].max())
+        need_n, usable_n = vehicle.spec.thrust_need_and_usable_n(vehicle.params, share_max * load_n)
+        if need_n > usable_n:
+            raise _InvalidError(
+                "payload.mass",
+                f"{payload.mass_kg:g} kg is beyond the fleet's thrust: vehicle {i} ({vehicle.kind}) carries "
+                f"up to {share_max:.3g} of {load_n:.4g} N (payload and cables) and needs {need_n:.4g} N to "
+                f"hover, more than the {usable_n:.4g} N its kind may use (a lighter payload, more "
+                "vehicles or more even shares)",
+            )
 
 
 STIFFNESS_KEYS = (
@@ -1221,7 +1211,8 @@ def _check_memory(memory: dict[str, tuple[float, str]]) -> None:
 
 
 def _check_setup(
-    heli: XCellParams,
+    vehicles: tuple[Vehicle, ...],
+    adaptation: dict[str, Any],
     cables: CableSystemParams,
     testbed: TestbedParams,
     vehicle_pos: np.ndarray,
@@ -1229,35 +1220,82 @@ def _check_setup(
     start_key: str,
 ) -> None:
     """What the runner's set-up solves first, solved here so that it cannot fail there: the
-    payload's hanging equilibrium under the start joints (taken under the c.g.) and, for a
-    helicopter other than the default (whose trims the thrust check covers), the set-up itself:
-    ``Testbed.hovering`` iterating the hover trims and the equilibrium, then the trim of each
-    adaptation stage's feed-forward under the final cable force, as ``composition.build_loop`` does
+    payload's hanging equilibrium under the start joints (taken under the c.g.) and, for a fleet
+    other than default X-Cells (whose trims the thrust check covers), the set-up itself:
+    ``Testbed.hovering`` iterating the hover trims and the equilibrium, then each adaptation
+    stage's feed-forward trim under the final cable force, as ``composition.build_loop`` does
     (~0.2 s, and ~1 s to load the kernels in a new process; only the runner's own sequence is
     exact: such a trim can fail by 1e-8 at the force of the next iterate)."""
-    joints = vehicle_pos - np.array([0.0, 0.0, heli.joint_offset_m])
+    joint = np.array([v.spec.joint_offset_m(v.params) for v in vehicles])
+    joints = vehicle_pos - np.column_stack((np.zeros((len(vehicles), 2)), joint))
     try:
         hanging_equilibrium(joints, cables.cable, cables.payload, cables.env)
     except (ValueError, RuntimeError) as error:
         raise _InvalidError(
             "cable", f"no hanging equilibrium under the start ({start_key}): {error}"
         ) from None
-    if heli == XCellParams():
+    if all(v == Vehicle("xcell60", XCellParams()) for v in vehicles):
         return
+    sections = sorted({v.spec.params_section for v in vehicles})
     try:
-        start = Testbed.hovering(vehicle_pos, vehicle_yaw, heli=heli, cables=cables, params=testbed)
+        start = Testbed.hovering(vehicle_pos, vehicle_yaw, vehicles=vehicles, cables=cables, params=testbed)
         for i, force_enu in enumerate(start.cable_force_enu):  # the adaptation stages' feed-forward
-            hover_trim(
-                heli,
-                load_force_ned=frames.enu_to_ned(force_enu),
-                yaw_ned_rad=frames.yaw_enu_to_ned(vehicle_yaw[i]),
-            )
+            v = vehicles[i]
+            v.spec.adapter(adaptation[v.kind], v.params, float(vehicle_yaw[i]), force_enu)
     except (ValueError, RuntimeError, ArithmeticError) as error:
         raise _InvalidError(
-            "helicopter",
-            f"the vehicles cannot hover at the start with these helicopter and environment parameters: "
-            f"{error}",
+            sections[0] if len(sections) == 1 else "vehicles.type",
+            f"the vehicles cannot hover at the start with these vehicle and environment parameters: {error}",
         ) from None
+
+
+def _vehicle_types(value: Any, n: int) -> list[str]:
+    """``vehicles.type``: one kind for all (default xcell60) or a list of n kinds."""
+    key = "vehicles.type"
+    names = list(KIND_MODULES)
+    if isinstance(value, list):
+        if len(value) != n:
+            raise _InvalidError(key, f"{len(value)} types for count {n}")
+        types = [(_join(key, i), v) for i, v in enumerate(value)]
+    else:
+        types = [(key, value)] * n
+    for item_key, item in types:
+        if item not in names:
+            raise _InvalidError(
+                item_key, f"must be one of {', '.join(names)} (or a list of {n} of them), got {_shown(item)}"
+            )
+    return [item for _, item in types]
+
+
+def _vehicle_sections(
+    top: dict, types: list[str], heli: XCellParams, adaptation: Any, shared: dict[str, float]
+) -> tuple[tuple[Vehicle, ...], dict[str, Any]]:
+    """The fleet and each kind's adaptation parameters: every kind's model and adaptation from
+    its own sections (the X-Cell's ``helicopter`` and ``adaptation``, read before); a section of
+    a kind the fleet does not have is an error (it would change nothing)."""
+    params: dict[str, Any] = {"xcell60": heli}
+    stages: dict[str, Any] = {"xcell60": adaptation}
+    for name in KIND_MODULES:
+        kind = vehicle_kind(name)
+        if name in types or name == "xcell60":
+            continue
+        for section in (kind.params_section, kind.adaptation_section):
+            if section in top:
+                raise _InvalidError(section, f"sets the {name} vehicles, but vehicles.type has none")
+    if "helicopter" in top and "xcell60" not in types:
+        raise _InvalidError("helicopter", "sets the xcell60 vehicles, but vehicles.type has none")
+    for name in dict.fromkeys(types):
+        if name == "xcell60":
+            continue
+        kind = vehicle_kind(name)
+        params[name] = _dataclass_section(
+            kind.params_type, top.get(kind.params_section), kind.params_section, extra=shared
+        )
+        stages[name] = _dataclass_section(
+            kind.adaptation_params_type, top.get(kind.adaptation_section), kind.adaptation_section
+        )
+    vehicles = tuple(Vehicle(name, params[name]) for name in types)
+    return vehicles, {name: stages[name] for name in dict.fromkeys(types)}
 
 
 # --------------------------------------------------------------------------- entry point
@@ -1335,15 +1373,8 @@ def _load(file_path: FilePath) -> Scenario:
         )
     load_shares, rho_timed = _load_shares(top.get("rho"), n)
 
-    vehicle_pos, vehicle_yaw, payload_start, start_key = _vehicles_start(
-        vehicles, n, path, formation_timed.initial, cable, heli, controller.distance_min_m
-    )
-    obstacles, obstacle_names = _obstacles(top.get("obstacles"), env.ground_height_m)
-    world = World(tuple(obstacles), env.ground_height_m)
-    _check_start(world, vehicle_pos, payload_start, heli.joint_offset_m, payload.edge_m, start_key)
-
-    wind, wind_onsets = _wind(top.get("wind"))
-    lidar = _dataclass_section(LidarParams, top.get("lidar"), "lidar")
+    types = _vehicle_types(vehicles.get("type", "xcell60"), n)
+    # The X-Cell's adaptation section also holds the loop's rate_hz: read for every fleet.
     adaptation_fields = [f.name for f in dataclasses.fields(XCellAdaptationParams) if f.init]
     adaptation_section = dict(
         _mapping(top.get("adaptation"), "adaptation", adaptation_fields + list(ADAPTATION_LOOP_KEYS))
@@ -1352,16 +1383,27 @@ def _load(file_path: FilePath) -> Scenario:
         adaptation_section.pop("rate_hz", LoopRates.adaptation_hz), "adaptation.rate_hz", 0.0, low_open=True
     )
     adaptation = _dataclass_section(XCellAdaptationParams, adaptation_section, "adaptation")
+    fleet, fleet_adaptation = _vehicle_sections(top, types, heli, adaptation, shared)
+    joint = np.array([v.spec.joint_offset_m(v.params) for v in fleet])
+    vehicle_pos, vehicle_yaw, payload_start, start_key = _vehicles_start(
+        vehicles, n, path, formation_timed.initial, cable, joint, controller.distance_min_m
+    )
+    obstacles, obstacle_names = _obstacles(top.get("obstacles"), env.ground_height_m)
+    world = World(tuple(obstacles), env.ground_height_m)
+    _check_start(world, vehicle_pos, payload_start, joint, payload.edge_m, start_key)
+
+    wind, wind_onsets = _wind(top.get("wind"))
+    lidar = _dataclass_section(LidarParams, top.get("lidar"), "lidar")
     testbed = _dataclass_section(TestbedParams, top.get("testbed"), "testbed")
     rates = _loop_rates(adaptation_hz, controller.rate_hz, testbed.physics_step_s)
     record = _dataclass_section(RecordRates, top.get("record"), "record", names=RECORD_FIELDS)
     _check_sample_rates(record, lidar, rates)
-    _check_thrust(heli, cable, payload, env, rho_timed, n)
+    _check_thrust(fleet, cable, payload, env, rho_timed)
     cables = CableSystemParams(cable, payload, env)
     _check_costs(cables, testbed, lidar, controller, path, n)
     duration_s, ends_at_path_end = _duration(top.get("duration"), path, path_type, controller)
     _check_memory(run_memory_bytes(duration_s, n, cable, lidar, rates, record))
-    _check_setup(heli, cables, testbed, vehicle_pos, vehicle_yaw, start_key)
+    _check_setup(fleet, fleet_adaptation, cables, testbed, vehicle_pos, vehicle_yaw, start_key)
 
     return Scenario(
         name=name,
@@ -1389,4 +1431,6 @@ def _load(file_path: FilePath) -> Scenario:
         rates=rates,
         record=record,
         raw=copy.deepcopy(raw),
+        vehicles=fleet,
+        vehicle_adaptation=fleet_adaptation,
     )

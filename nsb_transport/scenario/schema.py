@@ -10,7 +10,8 @@ headings from +x counter-clockwise [rad], times [s]. Angles in the YAML file are
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -22,7 +23,8 @@ from nsb_transport.paths.paths import Path
 from nsb_transport.sensors.lidar import LidarParams
 from nsb_transport.sim.closed_loop import LoopRates
 from nsb_transport.sim.testbed import TestbedParams
-from nsb_transport.vehicles.xcell60_params import XCellParams
+from nsb_transport.vehicles.kind import Vehicle
+from nsb_transport.vehicles.xcell60.params import XCellParams
 from nsb_transport.wind.wind import WindModel
 from nsb_transport.world.obstacles import World
 
@@ -128,7 +130,7 @@ class Scenario:
     vehicle_yaw_enu_rad (n,) [rad]: initial headings.
     payload_start_enu (3,) [m, ENU]: nominal initial payload position (the path start for a
         ``start_formation``); the testbed's hanging equilibrium sets the exact one.
-    cables: cable, payload and air/ground parameters. heli: X-Cell parameters (all vehicles).
+    cables: cable, payload and air/ground parameters. heli: X-Cell parameters (every X-Cell).
     world: ground and obstacles; obstacle_names (len = obstacles): labels for figures/metrics.
     lidar: LiDAR parameters. wind: wind model (``velocity_enu(t)``); wind_onsets_s: start
         times [s] of the constant wind and of each gust, for marking wind zones.
@@ -138,11 +140,15 @@ class Scenario:
     transitions_s: (start, end) [s] of every formation and load-share change, sorted, so
         metrics can skip them when judging steady segments.
     controller: controller parameters, ``speed_max_m_s`` = the path's nu_max [m/s].
-    adaptation: the helicopter adaptation-stage parameters (``XCellAdaptationParams``).
+    adaptation: the X-Cell adaptation-stage parameters (``XCellAdaptationParams``).
     testbed: integration and safety settings (its ``physics_step_s`` is the physics rate).
     rates: adaptation and controller rates [Hz] (``adaptation.rate_hz``, ``controller.rate_hz``).
     record: recording rates.
     raw: the file's mapping as loaded (for summary.json).
+    vehicles: the fleet (``vehicles.type``): each vehicle's kind and model parameters (default:
+        n X-Cells with ``heli``).
+    vehicle_adaptation: kind name -> its adaptation-stage parameters (default: the X-Cell's
+        ``adaptation``), for every kind of the fleet.
     """
 
     name: str
@@ -170,8 +176,15 @@ class Scenario:
     rates: LoopRates
     record: RecordRates
     raw: dict
+    vehicles: tuple[Vehicle, ...] = ()
+    vehicle_adaptation: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        if not self.vehicles:
+            n = len(self.vehicle_pos_enu)
+            object.__setattr__(self, "vehicles", tuple(Vehicle("xcell60", self.heli) for _ in range(n)))
+        if not self.vehicle_adaptation:
+            object.__setattr__(self, "vehicle_adaptation", {"xcell60": self.adaptation})
         for name in ("vehicle_pos_enu", "vehicle_yaw_enu_rad", "payload_start_enu"):
             array = np.array(getattr(self, name), dtype=float)
             array.setflags(write=False)
@@ -179,7 +192,7 @@ class Scenario:
 
     @property
     def n_vehicles(self) -> int:
-        """Number of helicopters."""
+        """Number of vehicles."""
         return self.vehicle_pos_enu.shape[0]
 
     @property

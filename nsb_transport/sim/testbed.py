@@ -1,25 +1,28 @@
-"""The physics testbed of the paper's Section VI: n X-Cell helicopters carrying one payload on
-flexible cables, in wind, over the ground, among obstacles, each with a gimbaled 3D LiDAR.
+"""The physics testbed of the paper's Section VI: n vehicles (X-Cell helicopters, quadrotors,
+any mix: ``vehicles.registry``) carrying one payload on flexible cables, in wind, over the
+ground, among obstacles, each with a gimbaled 3D LiDAR.
 
-Everything the testbed exposes is in the ENU world frame (FLU body axes); the helicopter model
-keeps its own NED/FRD axes inside (``nsb_transport.frames`` converts at the boundary).
+Everything the testbed exposes is in the ENU world frame (FLU body axes); the vehicle models
+keep their own NED/FRD axes inside (``nsb_transport.frames`` converts at the boundary).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from types import ModuleType
 
 import numpy as np
 
-from nsb_transport import frames
 from nsb_transport.cables.cable import CableSystem
 from nsb_transport.cables.cable_params import CableSystemParams
 from nsb_transport.sensors.lidar import Lidar, LidarParams, LidarScan
 from nsb_transport.sim import testbed_kernel as tk
-from nsb_transport.vehicles import xcell60_kernel as xk
-from nsb_transport.vehicles.trim import hover_trim
-from nsb_transport.vehicles.xcell60_params import XCellParams
+from nsb_transport.sim.fused import fused_loop, kinds_in_order
+from nsb_transport.vehicles import rigid_body_kernel as rb
+from nsb_transport.vehicles.kind import Vehicle
+from nsb_transport.vehicles.registry import vehicle_kind
 from nsb_transport.wind import NoWind, WindModel, sample_wind
 from nsb_transport.world.obstacles import World
 
@@ -101,39 +104,80 @@ _HEALTH_QUANTITY = {
 }
 
 
+class FleetLayout:
+    """How a fleet sits in the fused loop: its kinds in registry order (``kinds``), each
+    vehicle's index among them (``kind_index``), one kernel parameter set per kind
+    (``kernel_params``), the row widths of states and commands and the joint offsets [m]."""
+
+    def __init__(self, vehicles: tuple[Vehicle, ...]) -> None:
+        self.vehicles = vehicles
+        self.n_vehicles = len(vehicles)
+        self.kinds = kinds_in_order([v.kind for v in vehicles])
+        self.kind_index = np.array([self.kinds.index(v.kind) for v in vehicles], dtype=np.int64)
+        params = []
+        for name in self.kinds:
+            sets = {v.params for v in vehicles if v.kind == name}
+            if len(sets) != 1:
+                raise ValueError(f"the {name} vehicles of a fleet share one parameter set, got {len(sets)}")
+            params.append(vehicle_kind(name).kernel_params(sets.pop()))
+        self.kernel_params = tuple(params)
+        self.state_width = max(v.spec.state_size for v in vehicles) if vehicles else 0
+        self.command_width = max(v.spec.command_size for v in vehicles) if vehicles else 0
+        self.joint_offsets_m = np.array([v.spec.joint_offset_m(v.params) for v in vehicles])
+        self.loop: ModuleType = fused_loop(self.kinds)
+
+    def joint_positions_enu(self, states: np.ndarray) -> np.ndarray:
+        """Cable-joint positions (n, 3) [m, ENU] of the fleet's ``states``."""
+        out = np.empty((self.n_vehicles, 3))
+        self.loop.joint_positions_enu(states, self.kind_index, *self.kernel_params, out)
+        return out
+
+
 @dataclass
 class Testbed:
-    """n helicopters, optionally carrying the payload, advanced in fixed steps.
+    """n vehicles, optionally carrying the payload, advanced in fixed steps.
 
     Build it with ``Testbed.hovering`` (every vehicle at hover trim, the payload hanging at rest
-    in static equilibrium) or from explicit states. ``step`` advances the physics holding the
-    servo commands; LiDAR scans are taken at their rate and kept in ``latest_scans``.
+    in static equilibrium) or from explicit states. ``vehicles``: the fleet, any mix of kinds
+    (``vehicles.registry``; default n X-Cells), one parameter set per kind; ``states`` (n, S)
+    and ``servo_cmd`` (n, C): each row its vehicle's kernel state (NED/FRD) and actuator
+    commands, S and C the fleet's longest kind's, a row zero past its own kind's length. ``step``
+    advances the physics holding the commands (the fused loop of the fleet's kinds,
+    ``sim.fused``); LiDAR scans are taken at their rate and kept in ``latest_scans``.
     """
 
     __test__ = False
 
-    heli_states: np.ndarray  # (n, STATE_SIZE) model states (NED/FRD inside)
+    states: np.ndarray
     cables: CableSystem | None
-    heli: XCellParams = field(default_factory=XCellParams)
+    vehicles: tuple[Vehicle, ...] = ()
     world: World = field(default_factory=World)
     lidar: LidarParams | None = field(default_factory=LidarParams)
     wind: WindModel = field(default_factory=NoWind)
     params: TestbedParams = field(default_factory=TestbedParams)
     time_s: float = 0.0
-    servo_cmd: np.ndarray = field(default=None)  # (n, 5), held between steps
+    servo_cmd: np.ndarray = field(default=None)  # (n, C), held between steps
     latest_scans: list[LidarScan] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        self.heli_states = np.ascontiguousarray(self.heli_states, dtype=float)
-        n = self.heli_states.shape[0]
-        if self.heli_states.ndim != 2 or self.heli_states.shape[1] != xk.STATE_SIZE or n < 1:
-            raise ValueError(f"heli_states must be (n >= 1, {xk.STATE_SIZE}), got {self.heli_states.shape}")
+        self.states = np.ascontiguousarray(self.states, dtype=float)
+        n = self.states.shape[0] if self.states.ndim == 2 else 0
+        self.vehicles = tuple(self.vehicles) or tuple(Vehicle() for _ in range(n))
+        if n < 1 or len(self.vehicles) != n:
+            raise ValueError(
+                f"states must be (n >= 1, S) for {len(self.vehicles)} vehicles, got {self.states.shape}"
+            )
+        fleet = FleetLayout(self.vehicles)
+        if self.states.shape[1] != fleet.state_width:
+            raise ValueError(
+                f"states must be (n, {fleet.state_width}) for this fleet, got {self.states.shape}"
+            )
         if self.cables is not None and self.cables.n_cables != n:
             raise ValueError(f"{self.cables.n_cables} cables for {n} vehicles: need one cable per vehicle")
         if self.servo_cmd is None:
-            self.servo_cmd = np.zeros((n, xk.CMD_SIZE))
-        self.servo_cmd = np.array(self.servo_cmd, dtype=float).reshape(n, xk.CMD_SIZE)
-        self._heli_p = self.heli.kernel()
+            self.servo_cmd = np.zeros((n, fleet.command_width))
+        self.servo_cmd = np.array(self.servo_cmd, dtype=float).reshape(n, fleet.command_width)
+        self.fleet = fleet
         self._limits = self.params.limits(self.world.ground_height_m)
         dt = self.params.physics_step_s
         if self.cables is not None:
@@ -153,7 +197,7 @@ class Testbed:
         self._next_scan_s = self.time_s
         # Time is kept as a whole number of steps (no drift); a non-zero start time counts too.
         self._step_count = round(self.time_s / dt)
-        self._obs = np.zeros((n, tk.OBS_SIZE))
+        self._obs = np.zeros((n, rb.OBS_SIZE))
         self._obs_step = -1
 
     # -- construction -------------------------------------------------------------------------
@@ -164,7 +208,7 @@ class Testbed:
         vehicle_pos_enu: np.ndarray,
         vehicle_yaw_enu_rad: np.ndarray | None = None,
         *,
-        heli: XCellParams | None = None,
+        vehicles: Sequence[Vehicle] | None = None,
         cables: CableSystemParams | None = None,
         carry_payload: bool = True,
         world: World | None = None,
@@ -173,11 +217,11 @@ class Testbed:
         params: TestbedParams | None = None,
         trim_iterations: int = 3,
     ) -> Testbed:
-        """Vehicles with their c.g. at ``vehicle_pos_enu`` (n, 3) [m, ENU] and headings
-        ``vehicle_yaw_enu_rad`` (n,) [rad], each at hover trim; with ``carry_payload`` the payload
-        hangs in static equilibrium under their joints and every trim includes its cable force.
-        The trim and the equilibrium depend on each other (the joint moves with the trim
-        attitude), so they are iterated ``trim_iterations`` times."""
+        """Vehicles (default X-Cells) with their c.g. at ``vehicle_pos_enu`` (n, 3) [m, ENU] and
+        headings ``vehicle_yaw_enu_rad`` (n,) [rad], each at hover trim; with ``carry_payload``
+        the payload hangs in static equilibrium under their joints and every trim includes its
+        cable force. The trim and the equilibrium depend on each other (the joint moves with the
+        trim attitude), so they are iterated ``trim_iterations`` times."""
         pos = np.asarray(vehicle_pos_enu, dtype=float)
         if pos.ndim != 2 or pos.shape[1] != 3 or pos.shape[0] < 1 or not np.all(np.isfinite(pos)):
             raise ValueError(f"vehicle_pos_enu must be finite with shape (n >= 1, 3), got {pos.shape}")
@@ -185,34 +229,32 @@ class Testbed:
         yaw = np.zeros(n) if vehicle_yaw_enu_rad is None else np.asarray(vehicle_yaw_enu_rad, dtype=float)
         if yaw.shape != (n,):
             raise ValueError(f"vehicle_yaw_enu_rad must have shape ({n},), got {yaw.shape}")
-        heli = heli or XCellParams()
+        fleet = FleetLayout(tuple(vehicles) if vehicles is not None else tuple(Vehicle() for _ in range(n)))
+        if fleet.n_vehicles != n:
+            raise ValueError(f"{fleet.n_vehicles} vehicles for {n} positions: need one each")
         cable_params = cables or CableSystemParams()
-        heli_p = heli.kernel()
         load_enu = np.zeros((n, 3))
-        states = np.zeros((n, xk.STATE_SIZE))
-        cmds = np.zeros((n, xk.CMD_SIZE))
+        states = np.zeros((n, fleet.state_width))
+        cmds = np.zeros((n, fleet.command_width))
         system = None
         for _ in range(max(1, trim_iterations) if carry_payload else 1):
-            for i in range(n):
-                trim = hover_trim(
-                    heli,
-                    load_force_ned=frames.enu_to_ned(load_enu[i]),
-                    yaw_ned_rad=frames.yaw_enu_to_ned(yaw[i]),
-                )
-                state = np.array(trim.state, dtype=float)
-                state[xk.I_POS : xk.I_POS + 3] = frames.enu_to_ned(pos[i])
-                states[i] = state
-                cmds[i] = trim.cmd
+            for i, vehicle in enumerate(fleet.vehicles):
+                kind = vehicle.spec
+                state, cmd = kind.hover(vehicle.params, pos[i], float(yaw[i]), load_enu[i])
+                states[i, : kind.state_size] = state
+                cmds[i, : kind.command_size] = cmd
             if carry_payload:
-                anchors = np.array([frames.ned_to_enu(xk.joint_position_ned(s, heli_p)) for s in states])
                 system = CableSystem.hanging(
-                    anchors, cable_params.cable, cable_params.payload, cable_params.env
+                    fleet.joint_positions_enu(states),
+                    cable_params.cable,
+                    cable_params.payload,
+                    cable_params.env,
                 )
                 load_enu = system.cable_force_n.copy()
         return cls(
-            heli_states=states,
+            states=states,
             cables=system,
-            heli=heli,
+            vehicles=fleet.vehicles,
             world=world or World(),
             lidar=lidar,
             wind=wind or NoWind(),
@@ -224,11 +266,11 @@ class Testbed:
 
     @property
     def n_vehicles(self) -> int:
-        """Number of helicopters."""
-        return self.heli_states.shape[0]
+        """Number of vehicles."""
+        return self.states.shape[0]
 
     def step(self, servo_cmd: np.ndarray | None = None, n_steps: int = 1) -> None:
-        """Advance ``n_steps`` physics steps holding ``servo_cmd`` (n, 5) (default: the last
+        """Advance ``n_steps`` physics steps holding ``servo_cmd`` (n, C) (default: the last
         ones). Raises SimulationDivergedError on a non-finite or runaway state, naming the vehicle."""
         if servo_cmd is not None:
             cmd = np.asarray(servo_cmd, dtype=float)
@@ -237,9 +279,10 @@ class Testbed:
                     f"servo_cmd must be finite with shape {self.servo_cmd.shape}, got {cmd.shape}"
                 )
             self.servo_cmd[:] = cmd
-        code, index, done = tk.advance(
-            self.heli_states, self.servo_cmd, self._winds(n_steps), self.cable_force_enu,
-            *self._cable_arrays(), self._heli_p, self._cable_p, self.params.physics_step_s,
+        f = self.fleet
+        code, index, done = f.loop.advance(
+            self.states, f.kind_index, self.servo_cmd, self._winds(n_steps), self.cable_force_enu,
+            *self._cable_arrays(), *f.kernel_params, self._cable_p, self.params.physics_step_s,
             self._substeps, self._limits, self._rest_length_m,
         )  # fmt: skip
         self._finish_steps(code, index, done)
@@ -252,14 +295,15 @@ class Testbed:
         n_ticks: int,
         steps_per_tick: int,
     ) -> None:
-        """Advance ``n_ticks`` adaptation periods of ``steps_per_tick`` physics steps with the X-Cell
-        adaptation stage in the loop (``xcell_adaptation_kernel``): v_c (n, 4) held, memory
-        (n, MEMORY_SIZE) updated in place, constants (n, CONSTANTS_SIZE). The last servo commands
-        are left in ``servo_cmd``."""
-        code, index, done = tk.advance_adapted(
-            self.heli_states, v_c, adapt_memory, adapt_constants, steps_per_tick,
+        """Advance ``n_ticks`` adaptation periods of ``steps_per_tick`` physics steps with each
+        vehicle's adaptation kernel in the loop (its kind's ``loop_kernel.adaptation_update``):
+        v_c (n, 4) held, memory (n, .) updated in place, constants (n, .), each row as long as
+        the fleet's longest kind's. The last commands are left in ``servo_cmd``."""
+        f = self.fleet
+        code, index, done = f.loop.advance_adapted(
+            self.states, f.kind_index, v_c, adapt_memory, adapt_constants, steps_per_tick,
             self._winds(n_ticks * steps_per_tick), self.cable_force_enu, *self._cable_arrays(),
-            self._heli_p, self._cable_p, self.params.physics_step_s, self._substeps, self._limits,
+            *f.kernel_params, self._cable_p, self.params.physics_step_s, self._substeps, self._limits,
             self._rest_length_m, self.servo_cmd,
         )  # fmt: skip
         self._finish_steps(code, index, done)
@@ -328,41 +372,48 @@ class Testbed:
     def _observation(self) -> np.ndarray:
         """(n, OBS_SIZE) world-frame view of the helicopter states, computed once per step."""
         if self._obs_step != self._step_count:
-            tk.observe(self.heli_states, self._obs, self._heli_p.joint_offset_m)
+            self.fleet.loop.observe(self.states, self.fleet.kind_index, self._obs, self.fleet.joint_offsets_m)
             self._obs_step = self._step_count
         return self._obs
 
     def position_enu(self) -> np.ndarray:
         """Helicopter c.g. positions (n, 3) [m, ENU]."""
-        return self._observation()[:, tk.OBS_POS : tk.OBS_POS + 3].copy()
+        return self._observation()[:, rb.OBS_POS : rb.OBS_POS + 3].copy()
 
     def velocity_enu(self) -> np.ndarray:
         """Helicopter c.g. velocities (n, 3) [m/s, ENU]."""
-        return self._observation()[:, tk.OBS_VEL : tk.OBS_VEL + 3].copy()
+        return self._observation()[:, rb.OBS_VEL : rb.OBS_VEL + 3].copy()
 
     def attitude_enu(self) -> np.ndarray:
         """Attitudes (n, 4) as scalar-first quaternions FLU body -> ENU."""
-        return self._observation()[:, tk.OBS_QUAT_ENU : tk.OBS_QUAT_ENU + 4].copy()
+        return self._observation()[:, rb.OBS_QUAT_ENU : rb.OBS_QUAT_ENU + 4].copy()
 
     def euler_ned(self) -> np.ndarray:
         """Roll, pitch, yaw (n, 3) [rad] in the model's NED/FRD convention."""
-        return self._observation()[:, tk.OBS_EULER_NED : tk.OBS_EULER_NED + 3].copy()
+        return self._observation()[:, rb.OBS_EULER_NED : rb.OBS_EULER_NED + 3].copy()
 
     def yaw_enu(self) -> np.ndarray:
         """Headings (n,) [rad] from +x (east), counter-clockwise."""
-        return self._observation()[:, tk.OBS_YAW_ENU].copy()
+        return self._observation()[:, rb.OBS_YAW_ENU].copy()
 
     def body_rates_flu(self) -> np.ndarray:
         """Body angular rates (n, 3) [rad/s] in FLU axes."""
-        return self._observation()[:, tk.OBS_RATES_FLU : tk.OBS_RATES_FLU + 3].copy()
+        return self._observation()[:, rb.OBS_RATES_FLU : rb.OBS_RATES_FLU + 3].copy()
 
     def rotor_speed_rad_s(self) -> np.ndarray:
-        """Main-rotor speeds (n,) [rad/s]."""
-        return self._observation()[:, tk.OBS_ROTOR].copy()
+        """Rotor speeds (n,) [rad/s]: an X-Cell's main rotor, a multirotor's mean."""
+        return self._observation()[:, rb.OBS_ROTOR].copy()
+
+    def flapping_rad(self) -> np.ndarray:
+        """Rotor flapping a1, b1 (n, 2) [rad] (zeros for kinds whose rotors do not flap)."""
+        out = np.zeros((self.n_vehicles, 2))
+        for i, vehicle in enumerate(self.vehicles):
+            out[i] = vehicle.spec.flapping_rad(self.states[i : i + 1])[0]
+        return out
 
     def joint_position_enu(self) -> np.ndarray:
         """Positions (n, 3) [m, ENU] of the spherical joints the cables hang from."""
-        return self._observation()[:, tk.OBS_JOINT_ENU : tk.OBS_JOINT_ENU + 3].copy()
+        return self._observation()[:, rb.OBS_JOINT_ENU : rb.OBS_JOINT_ENU + 3].copy()
 
     def payload_position_enu(self) -> np.ndarray | None:
         """Payload position (3,) [m, ENU], or None without payload."""

@@ -17,7 +17,6 @@ from typing import Any
 
 from nsb_transport.cables.cable_params import AirGroundParams
 from nsb_transport.control.controller_params import ControllerParams
-from nsb_transport.control.xcell_adaptation import XCellAdaptationParams
 from nsb_transport.scenario import ScenarioError, load_scenario
 from nsb_transport.scenario.loader import PATH_KEYS, TOP_LEVEL_KEYS, YamlFileError, read_yaml
 from nsb_transport.sensors.lidar import LidarParams
@@ -32,7 +31,8 @@ from nsb_transport.sweep.distributions import (
     Uniform,
     parse_distribution,
 )
-from nsb_transport.vehicles.xcell60_params import XCellParams
+from nsb_transport.vehicles.xcell60.adaptation import XCellAdaptationParams
+from nsb_transport.vehicles.xcell60.params import XCellParams
 
 FAMILY_KEYS = ("name", "seed", "samples", "max_attempts", "base", "generate", "parameters")
 DEFAULT_MAX_ATTEMPTS = 20

@@ -1,6 +1,7 @@
-"""vehicles: the X-Cell .60 helicopter model (parameters, numba kernel, trim)."""
+"""vehicles: the vehicle interface (``kind``), the registry of kinds (``registry``) and one
+folder per kind (``xcell60``, ``quadrotor``); the rigid body they share (``rigid_body_kernel``)."""
 
-from nsb_transport.vehicles.trim import Trim, forward_trim, hover_trim
-from nsb_transport.vehicles.xcell60_params import XCellKernel, XCellParams
+from nsb_transport.vehicles.kind import Vehicle, VehicleKind
+from nsb_transport.vehicles.registry import KIND_MODULES, vehicle_kind
 
-__all__ = ["Trim", "XCellKernel", "XCellParams", "forward_trim", "hover_trim"]
+__all__ = ["KIND_MODULES", "Vehicle", "VehicleKind", "vehicle_kind"]

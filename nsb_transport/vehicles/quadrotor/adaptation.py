@@ -117,6 +117,7 @@ class QuadrotorAdaptation:
     ``adaptation_kernel.update``, ``memory`` and ``constants`` are its arrays.
     """
 
+    kind = "quadrotor"
     command_size = ROTOR_COUNT
 
     def __init__(

@@ -39,7 +39,7 @@ from nsb_transport.vehicles.rigid_body_kernel import (
     joint_velocity_at_ned,
     normalise_quaternion,
 )
-from nsb_transport.vehicles.xcell60_params import XCellKernel
+from nsb_transport.vehicles.xcell60.params import XCellKernel
 
 I_A1 = 13
 I_B1 = 14

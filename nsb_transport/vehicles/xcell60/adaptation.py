@@ -27,10 +27,10 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from nsb_transport.control import xcell_adaptation_kernel as ak
 from nsb_transport.control.adaptation import VehicleState
-from nsb_transport.vehicles.trim import Trim, hover_trim
-from nsb_transport.vehicles.xcell60_params import XCellParams
+from nsb_transport.vehicles.xcell60 import adaptation_kernel as ak
+from nsb_transport.vehicles.xcell60.params import XCellParams
+from nsb_transport.vehicles.xcell60.trim import Trim, hover_trim
 
 
 @dataclass(frozen=True)
@@ -117,6 +117,7 @@ class XCellAdaptation:
     ``xcell_adaptation_kernel.update``; ``memory`` and ``constants`` are its arrays.
     """
 
+    kind = "xcell60"
     command_size = 5
 
     def __init__(

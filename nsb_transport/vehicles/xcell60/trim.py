@@ -17,8 +17,8 @@ import numpy as np
 from scipy.optimize import least_squares, root
 
 from nsb_transport.frames import euler_to_quat, quat_to_rotmat
-from nsb_transport.vehicles import xcell60_kernel as xk
-from nsb_transport.vehicles.xcell60_params import XCellParams
+from nsb_transport.vehicles.xcell60 import dynamics_kernel as xk
+from nsb_transport.vehicles.xcell60.params import XCellParams
 
 # Residual rows: accelerations (6), flapping rates (2), rotor acceleration (1).
 _RESIDUAL_ROWS = np.array(

@@ -1,7 +1,7 @@
 """Numba kernel of the X-Cell adaptation stage (paper VI-C, Fig. 4): one PID-cascade update.
 
 ``XCellAdaptation`` (the per-vehicle object, e.g. of an adaptation node) and the fused
-embedded loop (``sim.testbed_kernel.advance_adapted``) both call ``update``, so both give the
+embedded loop (``sim.fused``: ``advance_adapted``) both call ``update``, so both give the
 same numbers. The loop memory and the constants are flat float arrays with the index constants
 below; ``xcell_adaptation`` documents the gains.
 """

@@ -1,0 +1,34 @@
+"""What the X-Cell's adaptation stage reads, from its kernel state (NED/FRD) in the ENU world
+frame and FLU body axes (``control.adaptation.VehicleState``)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nsb_transport.control.adaptation import VehicleState
+from nsb_transport.vehicles.rigid_body_kernel import (
+    OBS_EULER_NED,
+    OBS_POS,
+    OBS_RATES_FLU,
+    OBS_ROTOR,
+    OBS_SIZE,
+    OBS_VEL,
+    OBS_YAW_ENU,
+)
+from nsb_transport.vehicles.xcell60.loop_kernel import observe_one
+
+
+def vehicle_state(state: np.ndarray) -> VehicleState:
+    """``VehicleState`` of one X-Cell kernel state (STATE_SIZE,): the kernel's observation
+    (``loop_kernel.observe_one``), the numbers the fused loop's adaptation stage reads."""
+    obs = np.zeros(OBS_SIZE)
+    observe_one(np.ascontiguousarray(state, dtype=float), obs)
+    return VehicleState(
+        position_m=tuple(obs[OBS_POS : OBS_POS + 3].tolist()),
+        velocity_m_s=tuple(obs[OBS_VEL : OBS_VEL + 3].tolist()),
+        roll_rad=float(obs[OBS_EULER_NED]),
+        pitch_rad=float(-obs[OBS_EULER_NED + 1]),  # FLU pitch is the FRD pitch with the sign turned
+        yaw_rad=float(obs[OBS_YAW_ENU]),
+        body_rates_rad_s=tuple(obs[OBS_RATES_FLU : OBS_RATES_FLU + 3].tolist()),
+        rotor_speed_rad_s=float(obs[OBS_ROTOR]),
+    )
