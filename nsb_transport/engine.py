@@ -247,9 +247,14 @@ class LoopEngine:
         return self.path_length_m is not None and reached_path_end(self.path_length_m, s_m, path_error_m)
 
     def adapted_commands(self, v_c: np.ndarray) -> np.ndarray:
-        """Every adapter's servo commands for v_c (n, 4) on the present state (one period)."""
+        """Every adapter's commands for v_c (n, 4) on the present state (one period), each row as
+        long as the testbed's (zero past a kind's own commands)."""
         states = vehicle_states(self.testbed)
-        return np.array([a.update(v_c[i], states[i], self._adapt_dt) for i, a in enumerate(self.adapters)])
+        commands = np.zeros_like(self.testbed.servo_cmd)
+        for i, adapter in enumerate(self.adapters):
+            command = adapter.update(v_c[i], states[i], self._adapt_dt)
+            commands[i, : command.size] = command
+        return commands
 
     # -- what is recorded and sent -----------------------------------------------------------
 

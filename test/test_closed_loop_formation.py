@@ -13,6 +13,7 @@ from nsb_transport.engine import LoopEngine
 from nsb_transport.paths import LinePath
 from nsb_transport.sim.testbed import Testbed
 from nsb_transport.vehicles.xcell60.adaptation import XCellAdaptation
+from nsb_transport.vehicles.xcell60.params import XCellParams
 from nsb_transport.vehicles.xcell60.trim import hover_trim
 
 RHO_CHANGE_S = 25.0

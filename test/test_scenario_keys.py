@@ -36,6 +36,9 @@ from nsb_transport.scenario import loader as ld
 from nsb_transport.sensors.lidar import Lidar, LidarParams
 from nsb_transport.sim.closed_loop import LoopRates
 from nsb_transport.sim.testbed import SimulationDivergedError, TestbedParams
+from nsb_transport.vehicles.quadrotor import dynamics_kernel as qk
+from nsb_transport.vehicles.quadrotor.adaptation import QuadrotorAdaptationParams
+from nsb_transport.vehicles.quadrotor.params import QuadrotorParams
 from nsb_transport.vehicles.xcell60 import dynamics_kernel as xk
 from nsb_transport.vehicles.xcell60.adaptation import XCellAdaptationParams
 from nsb_transport.vehicles.xcell60.params import XCellParams
@@ -180,6 +183,28 @@ def adaptation_probe(scenario: Scenario) -> np.ndarray:
     return _flat(commands)
 
 
+def quadrotor_probe(scenario: Scenario) -> np.ndarray:
+    """X500 state derivatives and outputs of the scenario's quadrotor model at states away from
+    every symmetry (wind, a cable load, rotors speeding up and slowing down, axial flow), and
+    the start positions (the joint offset sets their height)."""
+    params = next(v.params for v in scenario.vehicles if v.kind == "quadrotor")
+    kp = params.kernel()
+    out = [scenario.vehicle_pos_enu]
+    for velocity, euler in (([3.0, -1.5, 2.0], (0.2, -0.15, 0.9)), ([0.0, 0.0, 0.0], (0.0, 0.0, 0.0))):
+        state = np.zeros(qk.STATE_SIZE)
+        state[qk.I_POS : qk.I_POS + 3] = [3.0, -2.0, -10.0]
+        state[qk.I_VEL : qk.I_VEL + 3] = velocity
+        state[qk.I_QUAT : qk.I_QUAT + 4] = euler_to_quat(*euler)
+        state[qk.I_RATES : qk.I_RATES + 3] = [0.3, -0.2, 0.25]
+        state[qk.I_ROTOR_SPEED : qk.I_ROTOR_SPEED + 4] = [700.0, 720.0, 680.0, 710.0]
+        command = np.array([0.9, 0.2, 0.5, 0.7])
+        for wind in ([-2.0, 3.0, 0.5], [0.0, 0.0, 0.0]):
+            wind = np.array(wind)
+            load = np.array([1.0, -2.0, 6.0])
+            out += [qk.derivative(state, command, wind, load, kp), qk.outputs(state, command, wind, load, kp)]
+    return _flat(*out)
+
+
 def helicopter_probe(scenario: Scenario) -> np.ndarray:
     """X-Cell state derivatives and outputs at states away from every symmetry (wind, a cable
     load), one with commands beyond their ranges and the rotor slow, one in hover, one in a fast
@@ -277,11 +302,17 @@ PROBES: dict[str, Callable[[Scenario], np.ndarray]] = {
     "controller": controller_probe,
     "adaptation": adaptation_probe,
     "helicopter": helicopter_probe,
+    "quadrotor": quadrotor_probe,
+    "quadrotor_adaptation": adaptation_probe,
     "environment": cable_probe,
     "lidar": lidar_probe,
     "testbed": loop_probe,
 }
 """The probe of each override section; PROBE_OF names the keys that another probe shows."""
+QUADROTORS = {"vehicles": {"type": "quadrotor"}, "payload": {"mass": 1.0}}
+SECTION_CONTEXT = {"quadrotor": QUADROTORS, "quadrotor_adaptation": QUADROTORS}
+"""What the cases of a section need: the quadrotor sections act on quadrotors, with a payload
+they can lift."""
 LINE_FORMATION = {  # the swing damping acts on formations on one line only
     "formation": {"offsets": [[-5.25, 0.0], [-1.75, 0.0], [1.75, 0.0], [5.25, 0.0]]},
     "cable": {"length": 9.0},
@@ -319,6 +350,7 @@ VALUES = {
     "helicopter.nominal_rotor_speed_rad_s": [185.0],
     "helicopter.main_rotor_radius_m": [0.85],
     "helicopter.rotor_speed_floor_rad_s": [40.0],
+    "quadrotor_adaptation.rate_integral_limit_rad_s2": [0.1],  # the probe's integral stays below
     "testbed.max_body_speed_m_s": [0.05],
     "testbed.max_body_rate_rad_s": [0.001],
     "testbed.max_link_stretch": [1.0001],
@@ -345,6 +377,8 @@ OVERRIDE_SECTIONS = {
     "controller": ControllerParams,
     "adaptation": XCellAdaptationParams,
     "helicopter": XCellParams,
+    "quadrotor": QuadrotorParams,
+    "quadrotor_adaptation": QuadrotorAdaptationParams,
     "environment": AirGroundParams,
     "lidar": LidarParams,
     "testbed": TestbedParams,
@@ -362,7 +396,11 @@ def override_keys() -> list[tuple[str, str, object]]:
     return keys
 
 
-RESERVED = {"controller.speed_max_m_s": "path.nu_max", "helicopter.aero_enabled": "hover trim"}
+RESERVED = {
+    "controller.speed_max_m_s": "path.nu_max",
+    "helicopter.aero_enabled": "hover trim",
+    "quadrotor.rotors_enabled": "hover trim",
+}
 """Override keys that the loader rejects, pointing to where they are set."""
 
 
@@ -401,11 +439,11 @@ def test_every_override_key_changes_behaviour_or_is_rejected(section, key, defau
     name = f"{section}.{key}"
     if name in RESERVED:
         with pytest.raises(ScenarioError) as info:
-            load({section: {key: default}})
+            load(deep_merged(SECTION_CONTEXT.get(section, {}), {section: {key: default}}))
         assert info.value.key == name and RESERVED[name] in info.value.problem
         return
     probe = PROBE_OF.get(name, PROBES[section])
-    context = CONTEXT.get(name, {})
+    context = CONTEXT.get(name, SECTION_CONTEXT.get(section, {}))
     tried = []
     for value in candidates(name, default):
         try:
@@ -558,6 +596,7 @@ STRUCTURAL = {
     "cable.damping_along_link": ({}, {"cable": {"damping_along_link": False}}, cable_probe),
     "record.states_hz": ({}, {"record": {"states_hz": 25.0}}, run_probe),
     "record.viewer_hz": ({}, {"record": {"viewer_hz": 10.0}}, run_probe),
+    "vehicles.type": ({"payload": {"mass": 1.0}}, QUADROTORS, loop_probe),
     "record.scans_hz": ({}, {"record": {"scans_hz": 5.0}}, run_probe),
     "record.markers_hz": ({}, {"record": {"markers_hz": 2.5}}, run_probe),
     "record.scene_hz": ({}, {"record": {"scene_hz": 5.0}}, run_probe),

@@ -2,9 +2,10 @@
 
 The kinematic controller hands every vehicle a velocity command v_c,i = [x', y', z', psi']
 (ENU world velocity [m/s] and heading rate [rad/s]); an adapter turns it into that vehicle's
-actuator commands. ``VehicleAdapter`` is the interface any vehicle type implements (the X-Cell
-in ``xcell_adaptation``, a quadrotor later) so the controller never changes; ``VehicleState``
-is what an adapter may read, in the ENU world frame and FLU body axes.
+actuator commands. ``VehicleAdapter`` is the interface any vehicle kind's stage implements
+(``vehicles/xcell60/adaptation.py``, ``vehicles/quadrotor/adaptation.py``) so the controller
+never changes; ``VehicleState`` is what an adapter may read, in the ENU world frame and FLU body
+axes.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ class VehicleState:
         axis, so the opposite sign of the NED/FRD pitch); yaw from +x (east), counter-clockwise.
     body_rates_rad_s (3,): p, q, r about the FLU body axes [rad/s] (q > 0 nose going down,
         r > 0 turning left).
-    rotor_speed_rad_s: main-rotor speed [rad/s] (0.0 for vehicles without one).
+    rotor_speed_rad_s: rotor speed [rad/s]: the X-Cell's main rotor, a multirotor's mean.
     """
 
     position_m: tuple[float, float, float]

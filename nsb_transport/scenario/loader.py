@@ -1289,7 +1289,11 @@ def _vehicle_sections(
             continue
         kind = vehicle_kind(name)
         params[name] = _dataclass_section(
-            kind.params_type, top.get(kind.params_section), kind.params_section, extra=shared
+            kind.params_type,
+            top.get(kind.params_section),
+            kind.params_section,
+            reserved=kind.fixed_params,
+            extra=shared,
         )
         stages[name] = _dataclass_section(
             kind.adaptation_params_type, top.get(kind.adaptation_section), kind.adaptation_section
@@ -1331,9 +1335,7 @@ def _load(file_path: FilePath) -> Scenario:
         XCellParams,
         top.get("helicopter"),
         "helicopter",
-        reserved={
-            "aero_enabled": "cannot be set: every run starts from a hover trim, which needs the aerodynamics"
-        },
+        reserved=vehicle_kind("xcell60").fixed_params,
         extra=shared,
     )
 

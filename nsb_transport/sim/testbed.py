@@ -42,15 +42,15 @@ class SimulationDivergedError(RuntimeError):
 class TestbedParams:
     """Integration and safety settings of the testbed.
 
-    physics_step_s: outer fixed step [s]; 0.001 (paper VI-C: RK4 at 1 ms for the helicopters).
+    physics_step_s: outer fixed step [s]; 0.001 (paper VI-C: RK4 at 1 ms for the vehicles).
     cable_substeps: velocity-Verlet sub-steps of the cables per outer step; 0 picks the stable
         count of ``CableSystemParams.stable_substeps`` (4 for Table I at 1 ms; RK4 at 1 ms is
         unstable for that cable, paper-notes.md).
-    max_body_speed_m_s: a helicopter faster than this [m/s] stops the run (runaway).
-    max_body_rate_rad_s: a helicopter turning faster than this [rad/s] stops the run; the
+    max_body_speed_m_s: a vehicle faster than this [m/s] stops the run (runaway).
+    max_body_rate_rad_s: a vehicle turning faster than this [rad/s] stops the run; the
         X-Cell's full-cyclic roll rate is ~3.4 rad/s.
-    rotor_speed_range_rad_s: (min, max) main-rotor speed [rad/s] outside which the run stops
-        (nominal 167 rad/s).
+    rotor_speed_range_rad_s: (min, max) X-Cell main-rotor speed [rad/s] outside which the run stops
+        (nominal 167 rad/s; a quadrotor's motor model bounds its rotor speeds itself).
     max_link_stretch: a cable link longer than this many rest lengths stops the run.
     """
 
@@ -370,7 +370,7 @@ class Testbed:
     # -- state in the world frame -------------------------------------------------------------
 
     def _observation(self) -> np.ndarray:
-        """(n, OBS_SIZE) world-frame view of the helicopter states, computed once per step."""
+        """(n, OBS_SIZE) world-frame view of the vehicle states, computed once per step."""
         if self._obs_step != self._step_count:
             self.fleet.loop.observe(self.states, self.fleet.kind_index, self._obs, self.fleet.joint_offsets_m)
             self._obs_step = self._step_count

@@ -31,16 +31,15 @@ from nsb_transport.sweep.distributions import (
     Uniform,
     parse_distribution,
 )
-from nsb_transport.vehicles.xcell60.adaptation import XCellAdaptationParams
-from nsb_transport.vehicles.xcell60.params import XCellParams
+from nsb_transport.vehicles.registry import KIND_MODULES, vehicle_kind
 
 FAMILY_KEYS = ("name", "seed", "samples", "max_attempts", "base", "generate", "parameters")
 DEFAULT_MAX_ATTEMPTS = 20
 """Draws per sample before a sample the loader keeps rejecting is skipped."""
 GAIN_SECTIONS = {
     "controller": ControllerParams,
-    "adaptation": XCellAdaptationParams,
-    "helicopter": XCellParams,
+    **{vehicle_kind(k).adaptation_section: vehicle_kind(k).adaptation_params_type for k in KIND_MODULES},
+    **{vehicle_kind(k).params_section: vehicle_kind(k).params_type for k in KIND_MODULES},
     "lidar": LidarParams,
     "testbed": TestbedParams,
     "environment": AirGroundParams,

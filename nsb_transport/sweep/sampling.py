@@ -245,6 +245,8 @@ def _fleet(
     vehicles = scenario.get("vehicles") or {}
     yaw = vehicles.get("yaw", "path")
     scenario["vehicles"] = {"count": n, "yaw": yaw if isinstance(yaw, str | int | float) else "path"}
+    if "type" in vehicles:  # the base's kinds (a list must match the drawn count: the loader says so)
+        scenario["vehicles"]["type"] = vehicles["type"]
     if v["height_above_payload"] is not None:
         scenario["vehicles"]["height_above_payload"] = float(v["height_above_payload"])
     scenario["formation"] = {"side": float(v["side"])}

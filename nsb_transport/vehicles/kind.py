@@ -25,7 +25,8 @@ class VehicleKind(ABC):
     loop (``vehicles/xcell60/loop_kernel.py`` states the contract). state_size, command_size:
     lengths of its kernel state and actuator commands. params_type, adaptation_params_type: the
     frozen dataclasses of its model and its adaptation stage; params_section,
-    adaptation_section: the scenario sections that set them.
+    adaptation_section: the scenario sections that set them; fixed_params: model fields a
+    scenario cannot set, and why.
     """
 
     name: str
@@ -36,6 +37,7 @@ class VehicleKind(ABC):
     adaptation_params_type: type
     params_section: str
     adaptation_section: str
+    fixed_params: dict[str, str]
 
     @abstractmethod
     def kernel_params(self, params: Any) -> tuple:

@@ -31,6 +31,9 @@ class Quadrotor(VehicleKind):
     adaptation_params_type = QuadrotorAdaptationParams
     params_section = "quadrotor"
     adaptation_section = "quadrotor_adaptation"
+    fixed_params = {
+        "rotors_enabled": "cannot be set: every run starts from a hover trim, which needs the rotors' thrust"
+    }
 
     def kernel_params(self, params: QuadrotorParams) -> tuple:
         return params.kernel()

@@ -43,6 +43,9 @@ class XCell60(VehicleKind):
     adaptation_params_type = XCellAdaptationParams
     params_section = "helicopter"
     adaptation_section = "adaptation"
+    fixed_params = {
+        "aero_enabled": "cannot be set: every run starts from a hover trim, which needs the aerodynamics"
+    }
 
     def kernel_params(self, params: XCellParams) -> tuple:
         return params.kernel()
