@@ -276,6 +276,13 @@ class LoopEngine:
             euler,
         )
 
+    def servo_commands(self) -> np.ndarray:
+        """The commands held now as ServoCommand fields (n, 5), each kind's mapping
+        (``vehicles/<kind>/messages.py``)."""
+        return self.testbed.fleet.by_kind(
+            lambda kind, rows: kind.servo_command(rows), self.testbed.servo_cmd, 5
+        )
+
     def cable_forces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Cable-force readings now (fresh arrays): forces (n, 3) [N, ENU], norms f_i (n,) [N]
         and the controller's filtered norms (n,) [N] as of its newest tick (the raw norms before

@@ -149,7 +149,7 @@ class Recorder:
             )
             if period.state_sample and period.index > 0:
                 # The commands that flew the period just ended, stamped with its start.
-                self._servo.append((t - e.adaptation_period_s, tb.servo_cmd.copy()))
+                self._servo.append((t - e.adaptation_period_s, e.servo_commands()))
         if period.record_scans:
             self._scans += enumerate(period.scans, start=1)
         if (sample := self.viewer.sample(period)) is not None:

@@ -158,7 +158,7 @@ def test_vehicles_type_sets_each_vehicles_kind_and_rejects_what_is_wrong(tmp_pat
     assert info.value.key == "helicopter" and "has none" in info.value.problem
     with pytest.raises(ScenarioError) as info:  # the X-Cells' payload is beyond four X500s
         load_scenario(_scenario_file(tmp_path, "heavy", payload={"mass": 4.5, "edge": 0.25}))
-    assert info.value.key == "payload.mass" and "(quadrotor)" in info.value.problem
+    assert info.value.key == "payload.mass" and "26.3 N its kind (quadrotor) may use" in info.value.problem
 
 
 def test_a_quadrotor_section_changes_the_quadrotors_it_sets(tmp_path):

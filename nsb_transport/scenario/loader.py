@@ -1091,9 +1091,9 @@ def _check_thrust(
         if need_n > usable_n:
             raise _InvalidError(
                 "payload.mass",
-                f"{payload.mass_kg:g} kg is beyond the fleet's thrust: vehicle {i} ({vehicle.kind}) carries "
-                f"up to {share_max:.3g} of {load_n:.4g} N (payload and cables) and needs {need_n:.4g} N to "
-                f"hover, more than the {usable_n:.4g} N its kind may use (a lighter payload, more "
+                f"{payload.mass_kg:g} kg is beyond the fleet's thrust: vehicle {i} carries up to "
+                f"{share_max:.3g} of {load_n:.4g} N (payload and cables) and needs {need_n:.4g} N to hover, "
+                f"more than the {usable_n:.4g} N its kind ({vehicle.kind}) may use (a lighter payload, more "
                 "vehicles or more even shares)",
             )
 

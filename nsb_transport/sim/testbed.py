@@ -9,7 +9,7 @@ keep their own NED/FRD axes inside (``nsb_transport.frames`` converts at the bou
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from types import ModuleType
 
@@ -21,7 +21,7 @@ from nsb_transport.sensors.lidar import Lidar, LidarParams, LidarScan
 from nsb_transport.sim import testbed_kernel as tk
 from nsb_transport.sim.fused import fused_loop, kinds_in_order
 from nsb_transport.vehicles import rigid_body_kernel as rb
-from nsb_transport.vehicles.kind import Vehicle
+from nsb_transport.vehicles.kind import Vehicle, VehicleKind
 from nsb_transport.vehicles.registry import vehicle_kind
 from nsb_transport.wind import NoWind, WindModel, sample_wind
 from nsb_transport.world.obstacles import World
@@ -125,6 +125,19 @@ class FleetLayout:
         self.command_width = max(v.spec.command_size for v in vehicles) if vehicles else 0
         self.joint_offsets_m = np.array([v.spec.joint_offset_m(v.params) for v in vehicles])
         self.loop: ModuleType = fused_loop(self.kinds)
+
+    def by_kind(
+        self, mapping: Callable[[VehicleKind, np.ndarray], np.ndarray], rows: np.ndarray, width: int
+    ) -> np.ndarray:
+        """(n, width): ``mapping(kind, its vehicles' rows)`` for each kind of the fleet, one call
+        a kind (a fleet of one kind: one call for all)."""
+        if len(self.kinds) == 1:
+            return mapping(vehicle_kind(self.kinds[0]), rows)
+        out = np.empty((self.n_vehicles, width))
+        for j, name in enumerate(self.kinds):
+            mine = self.kind_index == j
+            out[mine] = mapping(vehicle_kind(name), rows[mine])
+        return out
 
     def joint_positions_enu(self, states: np.ndarray) -> np.ndarray:
         """Cable-joint positions (n, 3) [m, ENU] of the fleet's ``states``."""
@@ -406,10 +419,7 @@ class Testbed:
 
     def flapping_rad(self) -> np.ndarray:
         """Rotor flapping a1, b1 (n, 2) [rad] (zeros for kinds whose rotors do not flap)."""
-        out = np.zeros((self.n_vehicles, 2))
-        for i, vehicle in enumerate(self.vehicles):
-            out[i] = vehicle.spec.flapping_rad(self.states[i : i + 1])[0]
-        return out
+        return self.fleet.by_kind(lambda kind, rows: kind.flapping_rad(rows), self.states, 2)
 
     def joint_position_enu(self) -> np.ndarray:
         """Positions (n, 3) [m, ENU] of the spherical joints the cables hang from."""

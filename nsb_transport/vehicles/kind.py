@@ -73,6 +73,10 @@ class VehicleKind(ABC):
         message (``messages``); zeros for a kind without a flapping rotor."""
 
     @abstractmethod
+    def servo_command(self, commands: np.ndarray) -> np.ndarray:
+        """(m, 5) ServoCommand fields of command rows (m, >= command_size) (``messages``)."""
+
+    @abstractmethod
     def vehicle_state(self, state: np.ndarray) -> VehicleState:
         """``VehicleState`` of one kernel state (what its adaptation stage reads)."""
 

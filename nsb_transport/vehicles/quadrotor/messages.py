@@ -5,12 +5,21 @@ HelicopterState: the observation (``loop_kernel.observe``), ``rotor_speed_rad_s`
 the four rotor speeds, no flapping (``flapping_rad``: zeros). ServoCommand: the four normalised
 motor commands u_0..u_3 in the first four fields (collective, longitudinal, lateral, tail), 0.0
 in ``throttle_or_rotor_speed``: the testbed's command rows are as long as the fleet's longest
-kind's, the X-Cell's five, and a quadrotor's row is zero past its four.
+kind's, and a quadrotor's row is zero past its four (``servo_command`` pads to five).
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from nsb_transport.vehicles.quadrotor.dynamics_kernel import CMD_SIZE
+
+
+def servo_command(commands: np.ndarray) -> np.ndarray:
+    """(m, 5) ServoCommand fields: u_0..u_3, then 0.0."""
+    out = np.zeros((commands.shape[0], 5))
+    out[:, :CMD_SIZE] = commands[:, :CMD_SIZE]
+    return out
 
 
 def flapping_rad(states: np.ndarray) -> np.ndarray:

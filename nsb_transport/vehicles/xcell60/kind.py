@@ -88,6 +88,9 @@ class XCell60(VehicleKind):
     def flapping_rad(self, states: np.ndarray) -> np.ndarray:
         return messages.flapping_rad(states)
 
+    def servo_command(self, commands: np.ndarray) -> np.ndarray:
+        return messages.servo_command(commands)
+
     def vehicle_state(self, state: np.ndarray) -> VehicleState:
         return vehicle_state(state)
 

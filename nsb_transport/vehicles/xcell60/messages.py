@@ -11,7 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from nsb_transport.vehicles.xcell60.dynamics_kernel import I_A1, I_B1
+from nsb_transport.vehicles.xcell60.dynamics_kernel import CMD_SIZE, I_A1, I_B1
+
+
+def servo_command(commands: np.ndarray) -> np.ndarray:
+    """(m, 5) ServoCommand fields: the five commands as they are."""
+    return commands[:, :CMD_SIZE].copy()
 
 
 def flapping_rad(states: np.ndarray) -> np.ndarray:
