@@ -183,6 +183,27 @@ def adaptation_probe(scenario: Scenario) -> np.ndarray:
     return _flat(commands)
 
 
+def quadrotor_adaptation_probe(scenario: Scenario) -> np.ndarray:
+    """Motor commands of vehicle 0's quadrotor adaptation stage over 60 periods, with a v_c off
+    the measured motion but within the thrust and tilt limits (a saturated vector hides the
+    velocity gains), and one far beyond them (the tilt limit)."""
+    adapter = scenario_adapter(scenario, 0, np.array([0.0, 0.0, -4.0]))
+    dt = 1.0 / scenario.rates.adaptation_hz
+    commands = []
+    for k in range(60):
+        state = VehicleState(
+            position_m=(0.0, 0.0, 10.0 + 0.01 * k),
+            velocity_m_s=(0.2 * math.sin(0.1 * k), 0.1, 0.3 * math.sin(0.2 * k)),
+            roll_rad=0.05,
+            pitch_rad=-0.04,
+            yaw_rad=0.3 + 0.01 * k,
+            body_rates_rad_s=(0.1, -0.05, 0.2),
+        )
+        v_c = np.array([0.6, -0.4, 0.2, 0.3]) if k < 40 else np.array([8.0, 0.0, 0.0, 0.0])
+        commands.append(adapter.update(v_c, state, dt))
+    return _flat(commands)
+
+
 def quadrotor_probe(scenario: Scenario) -> np.ndarray:
     """X500 state derivatives and outputs of the scenario's quadrotor model at states away from
     every symmetry (wind, a cable load, rotors speeding up and slowing down, axial flow), and
@@ -303,7 +324,7 @@ PROBES: dict[str, Callable[[Scenario], np.ndarray]] = {
     "adaptation": adaptation_probe,
     "helicopter": helicopter_probe,
     "quadrotor": quadrotor_probe,
-    "quadrotor_adaptation": adaptation_probe,
+    "quadrotor_adaptation": quadrotor_adaptation_probe,
     "environment": cable_probe,
     "lidar": lidar_probe,
     "testbed": loop_probe,
