@@ -291,7 +291,7 @@ def test_each_vehicle_kind_draws_its_own_body():
     quadrotor's four discs at its hubs; an unknown kind is refused by name."""
     from nsb_transport.bag.markers import BODY_SHAPES, body_markers
     from nsb_transport.vehicles.quadrotor.params import QuadrotorParams
-    from nsb_transport.vehicles.xcell60_params import XCellParams
+    from nsb_transport.vehicles.xcell60.params import XCellParams
 
     xcell = body_markers(3, "xcell60", XCellParams(), (1, 0))
     quad_params = QuadrotorParams()

@@ -79,13 +79,9 @@ class ViewerSample(NamedTuple):
 
 
 def vehicle_bodies(scenario: Scenario) -> list[tuple[str, object]]:
-    """(kind, parameter set) of each vehicle of ``scenario``, for its body marker: a scenario
-    with per-vehicle kinds gives ``vehicle_kinds`` and ``vehicle_params``; otherwise every
-    vehicle is an X-Cell .60 with ``scenario.heli``."""
-    kinds = getattr(scenario, "vehicle_kinds", None)
-    if kinds is not None:
-        return list(zip(kinds, scenario.vehicle_params, strict=True))
-    return [("xcell60", scenario.heli)] * scenario.n_vehicles
+    """(kind, parameter set) of each vehicle of ``scenario`` (``vehicles.type``), for its body
+    marker."""
+    return [(vehicle.kind, vehicle.params) for vehicle in scenario.vehicles]
 
 
 class ViewerStreams:

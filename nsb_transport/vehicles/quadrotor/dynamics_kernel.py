@@ -1,7 +1,7 @@
 """Numba kernel of the X500 quadrotor: a rigid body with four rotors (Gazebo MulticopterMotorModel
 forces, ``params`` names each value's origin) and the cable load at a joint below the c.g.
 
-Frames as the X-Cell kernel (``vehicles/xcell60_kernel.py``): NED navigation axes, FRD body axes
+Frames as the X-Cell kernel (``vehicles/xcell60/dynamics_kernel.py``): NED navigation axes, FRD body axes
 (x forward, y right, z down); the attitude is a scalar-first unit quaternion rotating body
 vectors into NED (``nsb_transport.frames``). Rotors are numbered as in the SDF
 (``params.ROTOR_SIGN_*``): 0 front right, 1 back left (both ccw seen from above), 2 front left,
