@@ -1,11 +1,15 @@
 # Section VII of Salinas et al. flown by quadrotors: four Holybro X500s (PX4's Gazebo model,
-# nsb_transport/vehicles/quadrotor/params.py) carry a 1.5 kg payload on the paper's 6 m cables
+# nsb_transport/vehicles/quadrotor/params.py) carry a 1.2 kg payload on the paper's 6 m cables
 # along its upward figure-eight xi* = [r cos t, r sin 2t, r t/(2 pi) + 8], r = 60 m, in a 4 m
 # square with equal load shares, past the same two obstacles, in the same 8.5 m/s wind from
 # t = 150 s. Only the vehicles and the payload change: the kinematic controller is the paper's,
 # the adaptation stage the quadrotor's (the paper's claim that only that stage is vehicle-
-# specific). Payload: 0.25 x (1.5 + 4 x 0.13 kg) = 0.51 kg per vehicle leaves the X500 a thrust
-# margin of 1.36 (quadrotor-x500.md: 1.3 or more), within the loader's 1 / 1.3 thrust check.
+# specific). Payload: 0.25 x (1.2 + 4 x 0.13 kg) = 0.43 kg per vehicle leaves the X500 a thrust
+# margin of 1.40 (quadrotor-x500.md: 1.3 or more; the loader's check allows 1.5 kg at 1.36, but
+# then the fleet saturates in the windy lobes: vehicles 2.46 m apart, 2.4 s inside d_min, cable
+# forces 1.4 N peak to peak). At 1.2 kg every check passes but load_shares: 12.4 pp in the
+# figure-eight's lobes (threshold 5 pp; 1.0 kg: 14 pp, 1.5 kg: 8 pp), the light-payload share
+# excursions of issue 9's sweep (README), which the load-sharing law (7) has for X-Cells too.
 # Keys and units: scenarios/README.md.
 name: paper_quadrotors
 duration: end_of_path          # ~569 m at nu_max 2.5 m/s; stops when the payload reaches the end
@@ -39,7 +43,7 @@ controller:
   path_integral_gain_1_s2: 0.0
 
 payload:
-  mass: 1.5                    # kg (the X-Cells' 4.5 kg is three times what four X500s lift)
+  mass: 1.2                    # kg (the X-Cells' 4.5 kg is three times what four X500s lift)
   edge: 0.25                   # m
   drag_coefficient: 1.05
 
