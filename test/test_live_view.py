@@ -221,7 +221,8 @@ def test_replay_live_serves_an_old_run_paced(live_run, tmp_path):
 
 
 def test_a_late_client_gets_the_latched_topics_last_message():
-    """/tf_static is sent once in a run: a client subscribing after it still gets it."""
+    """/tf_static and /scene are sent once or seldom in a run: a client subscribing after
+    them still gets their last message."""
     store = default_typestore()
     tf = store.types["tf2_msgs/msg/TFMessage"]
     transform = store.types["geometry_msgs/msg/TransformStamped"]
@@ -238,15 +239,20 @@ def test_a_late_client_gets_the_latched_topics_last_message():
         ]
     )
     data = store.serialize_cdr(message, "tf2_msgs/msg/TFMessage")
+    scene_data = store.serialize_cdr(
+        store.types["visualization_msgs/msg/MarkerArray"]([]), "visualization_msgs/msg/MarkerArray"
+    )
     with LiveView(store, 0) as live:
         live.write_many([Record("/tf_static", "tf2_msgs/msg/TFMessage")], [0], [data])
+        live.write_many([Record("/scene", "visualization_msgs/msg/MarkerArray")], [1], [scene_data])
         live.write_many([Record("/clock", "rosgraph_msgs/msg/Clock")], [5], [store.serialize_cdr(
             store.types["rosgraph_msgs/msg/Clock"](stamp(0, 5)), "rosgraph_msgs/msg/Clock")])  # fmt: skip
         with _connect(live.port, None, timeout_s=10.0) as ws:
-            channels = _advertised(ws, {"/tf_static", "/clock"})
-            subscriptions = _subscribe(ws, channels, ["/tf_static", "/clock"])
+            channels = _advertised(ws, {"/tf_static", "/scene", "/clock"})
+            subscriptions = _subscribe(ws, channels, ["/tf_static", "/scene", "/clock"])
             received = _messages(ws, subscriptions, timeout_s=2.0)
     assert received["/tf_static"] == [(0, data)]
+    assert received["/scene"] == [(1, scene_data)]
     assert received["/clock"] == []  # not latched: only what comes after the subscription
     decoded = store.deserialize_cdr(received["/tf_static"][0][1], "tf2_msgs/msg/TFMessage")
     assert decoded.transforms[0].child_frame_id == "uav1/lidar"

@@ -24,13 +24,16 @@ import time
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
+from nsb_transport.bag import scene
+
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
 
 LIVE_HOST = "127.0.0.1"  # loopback only: the run is not served to the network
 LIVE_PORT = 8765  # Foxglove's default WebSocket port
 LIVE_BACKLOG = 4096  # messages queued per client before the oldest are dropped
-LATCHED_TOPICS = ("/tf_static",)
+# The graph's transient-local topics (/tf_static, /scene): each sent once or seldom in a run.
+LATCHED_TOPICS = tuple(topic for topic, (_, latched) in scene.TOPICS.items() if latched)
 # Kept serving this long after the last message when a client is subscribed [s]: the server
 # sends from its own queue, and stopping it drops what is still there.
 LINGER_S = 0.5
