@@ -12,7 +12,8 @@ Parameters: ``scenario`` (path, required), ``mode`` (lockstep | realtime),
 ``vehicle`` (from 1; 0: from the namespace
 ``/uav{i}``), ``command_timeout_s`` (real time: v_c older than this sim time [s] is stale, 0.1),
 ``fallback_hold_s`` (stale v_c is held this long [s], then v_c = 0, hover; 1.0): the simulator's
-fallback for a silent vehicle, ``realtime.CommandWatchdog``, on the v_c stream.
+fallback for a silent vehicle, ``realtime.CommandWatchdog``, on the v_c stream; each change is a
+fallback event (JSON) on ``/uav{i}/fallback_events``, which the simulator records.
 
 ``adaptation_node --compose 1,2,3,4 --ros-args ...`` runs the nodes of several vehicles in one
 process (namespaces /uav1 ...), on one executor.
@@ -21,6 +22,7 @@ process (namespaces /uav1 ...), on one executor.
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import sys
 import time
@@ -30,12 +32,13 @@ import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from std_msgs.msg import String
 
 from nsb_ros import convert as cv
 from nsb_ros import lockstep as ls
 from nsb_ros import wire
 from nsb_ros.node_main import run_nodes
-from nsb_ros.realtime import CommandWatchdog
+from nsb_ros.realtime import FALLBACK_TOPIC, CommandWatchdog, event_line, watchdog_events
 from nsb_transport.bag.writer import MODE_ROTOR_SPEED
 from nsb_transport.composition import scenario_adapter
 from nsb_transport.control.adaptation import VehicleState
@@ -109,6 +112,7 @@ class AdaptationNode(Node):
         self._force_codec = wire.cable_force()
         self._servo_codec = wire.servo_command(i)
         self.pub_servo = self.create_publisher(cv.ServoCommand, vt(i, "servo_cmd"), qos)
+        self.pub_fallback = self.create_publisher(String, vt(i, FALLBACK_TOPIC), qos)
         sub = self.create_subscription
         self._cmd_sub = sub(cv.TwistStamped, vt(i, "cmd_vel"), self._on_cmd_vel, qos, raw=True)
         self._force_sub = sub(cv.CableForce, vt(i, "cable_force_reading"), self._on_force, qos, raw=True)
@@ -192,12 +196,16 @@ class AdaptationNode(Node):
         newest v_c, with the fallback for a stale v_c stream."""
         if self.adapter is None or self.state_ns <= self.answered_ns:
             return
-        change = self.watchdog.update(self.state_ns / cv.NS_PER_S)
+        t_s, previous = self.state_ns / cv.NS_PER_S, self.watchdog.mode
+        change = self.watchdog.update(t_s)
         if change is not None:
-            self.get_logger().warning(
-                {"ok": "v_c stream back", "hold": "v_c stream stale: holding the last v_c",
-                 "safe": "v_c stream lost: hovering"}[change]
-            )  # fmt: skip
+            for event in watchdog_events(
+                previous, change, t_s=t_s, vehicle=self.vehicle, node=self.get_fully_qualified_name(),
+                lost="/controller", stream="v_c commands", kind="v_c", silent_s=t_s - self.watchdog.last_s,
+                hold_s=self.watchdog.hold_s, held_v_c=self.v_c,
+            ):  # fmt: skip
+                self.get_logger().warning(event_line(event))
+                self.pub_fallback.publish(String(data=json.dumps(event)))
         self.v_c = self.watchdog.v_c(self.v_c)
         self._publish(self.state_ns)
 

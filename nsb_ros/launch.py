@@ -54,6 +54,7 @@ from pathlib import Path
 from nsb_ros import isolation
 from nsb_ros.graph_table import RECORDER_NICE, NodeSpec, graph_nodes
 from nsb_ros.node_main import LAUNCHER_PID_ENV
+from nsb_ros.realtime import EVENT_LOG_PREFIX, event_line
 from nsb_transport.cli import (
     EXIT_BAD_INPUT,
     EXIT_CHECKS_FAILED,
@@ -62,8 +63,9 @@ from nsb_transport.cli import (
     EXIT_OK,
     add_live_arguments,
 )
+from nsb_transport.faults import fault_message, is_fault, reserve_disk
 from nsb_transport.live import LIVE_HOST
-from nsb_transport.runner import RunDirError, prepare_run_dir
+from nsb_transport.runner import RunDirError, RunFaultError, close_stopped_bag, prepare_run_dir, write_summary
 from nsb_transport.scenario import load_scenario
 
 STOP_TIMEOUT_S = 20.0  # SIGINT -> exit of a node, before SIGTERM and SIGKILL
@@ -145,6 +147,22 @@ class Graph:
     shm: dict[str, set[str]] = field(default_factory=dict)  # name -> Fast DDS segments it owns
     signalled: set[str] = field(default_factory=set)  # nodes this launcher stopped or killed
     reported: set[str] = field(default_factory=set)
+    _events_read: int = 0  # bytes of the simulator's log looked at for fallback events
+
+    def print_events(self) -> None:
+        """Print the fallback events the simulator logged since the last call."""
+        log = self.logs.get("/sim")
+        if log is None or not log.exists():
+            return
+        with open(log, "rb") as stream:
+            stream.seek(self._events_read)
+            data = stream.read()
+        whole = data[: data.rfind(b"\n") + 1]  # a line being written waits for the next call
+        self._events_read += len(whole)
+        for line in whole.decode(errors="replace").splitlines():
+            if line.startswith(EVENT_LOG_PREFIX):
+                event = json.loads(line[len(EVENT_LOG_PREFIX) :])
+                print(f"nsb-transport launch: fallback: {event_line(event)}", file=sys.stderr)
 
     def start(self, name: str, argv: list[str], env: dict[str, str], log_dir: Path, nice: int = 0) -> None:
         """Start ``argv`` as node ``name`` with stdout and stderr in ``log_dir/<name>.log``, at
@@ -327,7 +345,8 @@ def start_graph(
         nodes = graph_nodes(
             scenario_path, run_dir, n, mode=mode, compose_adaptation=compose_adaptation,
             duration_s=duration_s, record=record, separate_recorder=separate_recorder,
-            recorder_nice=recorder_nice, live_port=live_port, sim_params=sim_params,
+            recorder_nice=recorder_nice, live_port=live_port,
+            sim_params=sim_params,
         )  # fmt: skip
         for name, argv, nice in process_commands(nodes):
             graph.start(name, argv, env, log_dir, nice=nice)
@@ -360,6 +379,7 @@ def supervise(graph: Graph, drain_s: float = 1.0) -> int:
                 graph.watch_shm()
             polls += 1
             graph.check_nodes()
+            graph.print_events()
             recorder = graph.processes.get("/recorder")
             if recorder is not None and recorder.poll() is not None:
                 print("nsb-transport launch: the recorder exited early; stopping", file=sys.stderr)
@@ -370,6 +390,7 @@ def supervise(graph: Graph, drain_s: float = 1.0) -> int:
         graph.stop(["/sim"])
         return EXIT_INTERRUPTED
     graph.check_nodes()
+    graph.print_events()
     time.sleep(drain_s)
     return status
 
@@ -411,20 +432,44 @@ class StopSignals:
 
 
 def finish_run(run_dir: Path, record: bool, plot: bool) -> dict:
-    """Merge the recorder's counts into summary.json and draw the figures; the summary."""
+    """Merge the recorder's counts (and a write fault that stopped it) into summary.json and
+    draw the figures; the summary. RunFaultError if summary.json or a figure cannot be written."""
     summary_path = run_dir / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
     counts_file = run_dir / "bag_counts.json"
     if record and counts_file.exists():
         counts = json.loads(counts_file.read_text())
         summary["message_counts"] = counts.get("counts", {})
+        if counts.get("fault") and summary:
+            summary |= {"complete": False, "error": counts["fault"]}
     if summary:
-        summary_path.write_text(json.dumps(summary, indent=2))
-    if plot and record and summary and (run_dir / "bag").exists():
-        from nsb_transport.analysis.figures import plot_run
+        write_summary(run_dir, summary)
+    if plot and record and summary and not summary.get("error") and (run_dir / "bag").exists():
+        from nsb_transport.analysis.figures import FIG5_FILENAME, FIG6_FILENAME, plot_run
 
-        summary["figures"] = [str(p) for p in plot_run(run_dir)]
+        try:
+            summary["figures"] = [str(p) for p in plot_run(run_dir)]
+        except OSError as exc:
+            raise RunFaultError(fault_message(exc, f"the figures in {run_dir}")) from None
+        except KeyboardInterrupt:  # the run is whole; a figure may be half drawn: none is left
+            for name in (FIG5_FILENAME, FIG6_FILENAME):
+                Path(run_dir, name).unlink(missing_ok=True)
+            raise
     return summary
+
+
+def ran(run_dir: Path) -> bool:
+    """Whether the graph in ``run_dir`` left anything of a run: a summary, or a bag with a whole
+    chunk (a recorder that started but got nothing leaves a bag with no chunk)."""
+    from nsb_transport.bag.check import check_bag
+    from nsb_transport.bag.types import BagError
+
+    if (run_dir / "summary.json").exists():
+        return True
+    try:
+        return check_bag(run_dir / "bag").chunks > 0
+    except (BagError, OSError):
+        return False
 
 
 def run(args: argparse.Namespace) -> int:
@@ -453,9 +498,17 @@ def run(args: argparse.Namespace) -> int:
         domain.release()
         print(f"nsb-transport launch: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    Path(run_dir, "scenario.yaml").write_text(Path(args.scenario).read_text())
+    try:
+        Path(run_dir, "scenario.yaml").write_text(Path(args.scenario).read_text())
+    except OSError as exc:  # before the run: leave nothing behind
+        domain.release()
+        shutil.rmtree(run_dir, ignore_errors=True)
+        print(f"nsb-transport launch: {fault_message(exc, str(run_dir / 'scenario.yaml'))}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    reserve_disk(run_dir)
     record = not args.no_record
-    graph = None
+    graph = summary = None
+    status = EXIT_OK
     with StopSignals() as stop:
         try:
             graph = start_graph(
@@ -487,13 +540,36 @@ def run(args: argparse.Namespace) -> int:
         except ValueError as exc:  # bad parameters
             print(f"nsb-transport launch: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
-        except KeyboardInterrupt:  # while starting or finishing
+        except OSError as exc:  # the launcher's own files: logs, profile, processes.json
             if graph is not None:
                 graph.stop()
-            return EXIT_INTERRUPTED
+            print(
+                f"nsb-transport launch: {fault_message(exc, f'the run directory {run_dir}')}", file=sys.stderr
+            )
+            return EXIT_CHECKS_FAILED
+        except RunFaultError as exc:  # summary.json or a figure
+            print(f"nsb-transport launch: {exc}", file=sys.stderr)
+            return EXIT_CHECKS_FAILED
+        except KeyboardInterrupt:  # while starting, draining or drawing the figures
+            if graph is not None:
+                graph.stop()
+            status = EXIT_INTERRUPTED
         finally:
             if graph is not None:
                 graph.close()
+    if status == EXIT_INTERRUPTED and not ran(run_dir):
+        shutil.rmtree(run_dir, ignore_errors=True)
+        print("nsb-transport launch: interrupted during set-up; no run directory left", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if summary is None:  # interrupted after the simulator's summary: the run directory is whole
+        print(f"nsb-transport launch: interrupted; {run_dir} holds the run", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    error = summary.get("error")
+    if record and is_fault(error):  # the bag's writer was stopped: close it if there is room now
+        print(f"nsb-transport launch: {error}; {close_stopped_bag(run_dir / 'bag')}", file=sys.stderr)
+        return EXIT_CHECKS_FAILED
+    if error and error != "interrupted":
+        print(f"nsb-transport launch: {error}", file=sys.stderr)
     if codes["/sim"] < 0 and record and not args.separate_recorder:
         print(
             f"nsb-transport launch: the bag in {run_dir / 'bag'} was not closed; "

@@ -87,6 +87,9 @@ def run_nodes(
         print(error_message(program, exc), file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    except KeyboardInterrupt:  # stopped while setting up: nothing ran
+        rclpy.try_shutdown()
+        return interrupted_status
     executor = WaitSetExecutor()
     for node in nodes:
         executor.add_node(node)

@@ -14,6 +14,10 @@ from nsb_transport.control.adaptation import vehicle_states
 from nsb_transport.engine import LoopEngine
 
 OK, HOLD, SAFE = "ok", "hold", "safe"  # the states of a watched stream
+# /uav{i}/<this>: an adaptation node's fallback events (std_msgs/String, JSON), which the
+# simulator adds to its own in summary.json's graph.fallback_events and on /sim/events.
+FALLBACK_TOPIC = "fallback_events"
+EVENT_LOG_PREFIX = "nsb_transport fallback event: "  # a line of the simulator's log: JSON follows
 # A stream that never delivered is silent from its start plus this [s]: a node's first command
 # may take longer (discovery, its first trim) than the steady timeout.
 STARTUP_GRACE_S = 1.0
@@ -81,6 +85,36 @@ class CommandWatchdog:
     def v_c(self, last_v_c: np.ndarray) -> np.ndarray:
         """The v_c (4,) to fly in the present mode: the last one, or hover (zero) once SAFE."""
         return np.zeros(4) if self.mode == SAFE else last_v_c
+
+
+def watchdog_events(
+    previous: str, change: str, *, t_s: float, vehicle: int, node: str, lost: str, stream: str,
+    kind: str, silent_s: float, hold_s: float, held_v_c: np.ndarray,
+) -> list[dict]:  # fmt: skip
+    """The fallback events (``t_s`` [s] of sim time, ``vehicle`` from 1, ``node`` that falls
+    back, the node it ``lost``, ``event``, ``detail``) of a watchdog's change ``previous`` ->
+    ``change`` on ``stream`` (e.g. "servo commands"); events are ``<kind>_timeout``, ``hover``,
+    ``<kind>_resumed``."""
+    base = {"t_s": t_s, "vehicle": vehicle, "node": node, "lost": lost}
+    if change == OK:
+        return [base | {"event": f"{kind}_resumed", "detail": f"{stream} again: fallback off"}]
+    events = []
+    if previous == OK:
+        held = np.round(held_v_c, 3).tolist()
+        detail = (
+            f"no {stream} for {silent_s * 1e3:.0f} ms of sim time: holding v_c {held} for {hold_s:g} s, "
+            "then hover"
+        )
+        events.append(base | {"event": f"{kind}_timeout", "detail": detail, "silent_s": silent_s})
+    if change == SAFE:
+        events.append(base | {"event": "hover", "detail": f"fallback: v_c held {hold_s:g} s, now hovering"})
+    return events
+
+
+def event_line(event: dict) -> str:
+    """A fallback event in one line for a log or the console."""
+    who = f"{event.get('node', '?')} (vehicle {event['vehicle']})"
+    return f"t = {event['t_s']:.3f} s, {who}: {event['event']}: {event['detail']}"
 
 
 class Pacer:
@@ -199,22 +233,10 @@ class ServoStreams:
         }
 
     def _report(self, i: int, previous: str, change: str, silent_s: float, v_c: np.ndarray) -> None:
-        hold_s = self.watchdogs[i].hold_s
-        if change == OK:
-            self._emit(i, "servo_resumed", "servo commands again: fallback off")
-            return
-        if previous == OK:
-            self._emit(
-                i, "servo_timeout",
-                f"no servo command for {silent_s * 1e3:.0f} ms of sim time: holding v_c "
-                f"{np.round(v_c, 3).tolist()} for {hold_s:g} s, then hover",
-                silent_s=silent_s,
-            )  # fmt: skip
-        if change == SAFE:
-            self._emit(i, "hover", f"fallback: v_c held {hold_s:g} s, now hovering")
-
-    def _emit(self, i: int, kind: str, detail: str, **values: float) -> None:
-        t_s = self.engine.testbed.time_s
-        event = {"t_s": t_s, "vehicle": i + 1, "event": kind, "detail": detail, **values}
-        self.events.append(event)
-        self._on_event(event)
+        for event in watchdog_events(
+            previous, change, t_s=self.engine.testbed.time_s, vehicle=i + 1, node="/sim",
+            lost=f"/uav{i + 1}/adaptation", stream="servo commands", kind="servo", silent_s=silent_s,
+            hold_s=self.watchdogs[i].hold_s, held_v_c=v_c,
+        ):  # fmt: skip
+            self.events.append(event)
+            self._on_event(event)

@@ -65,6 +65,7 @@ from rosbags.typesys.store import Typestore
 from nsb_ros.node_main import error_message, watch_launcher
 from nsb_transport.bag.types import BagError, make_typestore
 from nsb_transport.bag.writer import RunBagWriter
+from nsb_transport.faults import fault_message
 
 HEADER = "std_msgs/msg/Header"
 CLOCK = "rosgraph_msgs/msg/Clock"
@@ -313,12 +314,17 @@ class RecorderNode(Node):
         summary = self.summary(complete)
         try:
             self.writer.close(complete=complete)
+        except OSError as exc:  # the writer is stopped; its whole chunks stay for recover
+            summary |= {"complete": False, "fault": fault_message(exc, f"the bag in {self.bag_dir}")}
         finally:
             if self.live is not None:
                 self.live.close()
+        try:
             temporary = self.counts_file.with_suffix(".json.tmp")
             temporary.write_text(json.dumps(summary, indent=2))
             temporary.replace(self.counts_file)
+        except OSError as exc:
+            self.get_logger().error(fault_message(exc, str(self.counts_file)))
         return summary
 
 
@@ -355,7 +361,7 @@ def main(args: list[str] | None = None) -> int:
     # WaitSetExecutor, ~0.6 ms under this one).
     executor = EventsExecutor()
     executor.add_node(node)
-    complete = False
+    complete, fault = False, None
     try:
         # spin_once in a loop, not spin(): EventsExecutor.spin() of rclpy 7.1.6 never returns to
         # Python, so it ignores SIGINT / SIGTERM (and busy-waits when idle).
@@ -364,11 +370,16 @@ def main(args: list[str] | None = None) -> int:
         complete = True
     except (KeyboardInterrupt, ExternalShutdownException):
         complete = True  # a signal is how recording ends
+    except OSError as exc:  # a write of the bag failed (disk full, permissions)
+        fault = fault_message(exc, f"the bag in {node.bag_dir}")
     finally:
         summary = node.close(complete=complete)
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
+    if fault is not None:
+        print(f"recorder_node: {fault}", file=sys.stderr)
+        return 1
     print(
         f"recorder_node: {summary['messages']} messages on {len(summary['counts'])} topics"
         f" into {node.bag_dir}",

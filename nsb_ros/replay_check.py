@@ -14,6 +14,13 @@ its period 1 / ``record.states_hz`` a whole number of adaptation periods; before
 first one is used: the embedded runner records no state at t = 0), and the scans of
 /uav{i}/lidar/points stamped in (t_{k-1}, t_k] (all of them only when ``record.scans_hz``
 equals ``lidar.rate_hz``; the clouds hold float32 ranges and angles).
+
+The check needs the full rates: a state sample of every vehicle at every controller tick and
+every scan. A graph bag has them at the default rates (the simulator publishes every period's
+state and every scan); an embedded bag at the defaults (``record.states_hz`` 50 Hz against the
+60 Hz controller) does not, and interpolated inputs differ from the controller's by ~2e-4 m/s,
+so ``check_controller`` refuses it (``InexactInputsError``, naming the keys to set:
+``record.states_hz`` = ``adaptation.rate_hz``, ``record.scans_hz`` = ``lidar.rate_hz``).
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ import numpy as np
 from rosbags.rosbag2 import Reader, ReaderError
 
 from nsb_transport.bag.reader import (
+    BagError,
     BagNotFoundError,
     CorruptBagError,
     TopicNotFoundError,
@@ -38,6 +46,10 @@ from nsb_transport.scenario import Scenario
 
 # Stamps come from integer nanoseconds: two equal sim times differ by less than this [s].
 STAMP_TOLERANCE_S = 1e-9
+
+
+class InexactInputsError(BagError):
+    """The bag lacks inputs the controller had (a state at a controller tick, a scan)."""
 
 
 @dataclass(frozen=True)
@@ -87,6 +99,9 @@ def check_controller(scenario: Scenario, bag_dir: Path | str) -> ControllerCheck
     recorded = np.stack([c["v_c"] for c in cmd], axis=1)  # (k, n, 4)
     states = [bag[f"/uav{i}/state_compact"] for i in range(1, n + 1)]
     forces = [bag[f"/uav{i}/cable_force_reading"] for i in range(1, n + 1)]
+    _require_exact_inputs(
+        bag_dir, times, states, [bag.get(f"/uav{i}/lidar/points") for i in range(1, n + 1)], scenario
+    )
     yaws = [np.unwrap(yaw_from_quat_wxyz(s["quat_wxyz"])) for s in states]
     payload = bag.get("/payload/state")
     scan_series = [bag.get(f"/uav{i}/lidar/points") for i in range(1, n + 1)]
@@ -145,6 +160,43 @@ def check_controller(scenario: Scenario, bag_dir: Path | str) -> ControllerCheck
         worst_component=int(worst[2]),
         exact_inputs=int(exact),
     )
+
+
+def _has_stamp(stamps_s: np.ndarray, t_s: np.ndarray) -> np.ndarray:
+    """Which of the times ``t_s`` (k,) [s] are among the sorted ``stamps_s`` [s]."""
+    at = np.clip(np.searchsorted(stamps_s, t_s - STAMP_TOLERANCE_S), 0, max(len(stamps_s) - 1, 0))
+    return np.abs(stamps_s[at] - t_s) < STAMP_TOLERANCE_S if len(stamps_s) else np.zeros(len(t_s), bool)
+
+
+def _require_exact_inputs(
+    bag_dir: Path | str,
+    ticks_s: np.ndarray,
+    states: list[TopicSeries],
+    scans: list[TopicSeries | None],
+    scenario: Scenario,
+) -> None:
+    """InexactInputsError unless every vehicle's state has a sample at every controller tick
+    (the first excepted: the embedded runner records no state at t = 0) and no scan is missing."""
+    needed = ticks_s[ticks_s > ticks_s[0]] if len(ticks_s) else ticks_s
+    missing = sum(int(np.count_nonzero(~_has_stamp(s.stamp_s, needed))) for s in states)
+    fix = (
+        f"record.states_hz = adaptation.rate_hz ({scenario.rates.adaptation_hz:g}) and record.scans_hz ="
+        f" lidar.rate_hz ({scenario.lidar.rate_hz:g}), or check a bag of `nsb-transport launch`"
+    )
+    if missing:
+        raise InexactInputsError(
+            f"bag {bag_dir}: the controller check needs every vehicle's state at every controller tick;"
+            f" {missing} of {len(needed) * len(states)} are not recorded (record.states_hz"
+            f" {scenario.record.states_hz:g} Hz): record with {fix}"
+        )
+    period_s = 1.0 / scenario.lidar.rate_hz
+    for series in scans:
+        if series is not None and len(series) > 1 and np.diff(series.stamp_s).max() > 1.5 * period_s:
+            raise InexactInputsError(
+                f"bag {bag_dir}: the controller check needs every LiDAR scan; this bag keeps one in"
+                f" {round(float(np.diff(series.stamp_s).max()) / period_s)} (record.scans_hz"
+                f" {scenario.record.scans_hz:g} Hz): record with {fix}"
+            )
 
 
 def bag_topics(bag_dir: Path | str) -> dict[str, str]:

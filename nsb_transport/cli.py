@@ -3,7 +3,8 @@
     nsb-transport run SCENARIO [--out RUN_DIR]   run a scenario in one process (embedded)
     nsb-transport plot RUN_DIR                   (re)draw Fig. 5 and Fig. 6 of a run
     nsb-transport info RUN_DIR                   what a run directory holds and its metrics
-    nsb-transport recover RUN_DIR                rebuild a bag whose writer was killed
+    nsb-transport recover RUN_DIR                rebuild a bag whose writer was killed (and a
+                                                 missing summary.json, without metrics)
     nsb-transport bench [--runner [SCENARIO]]    the testbed (or embedded-runner) benchmark
     nsb-transport launch SCENARIO                run it as a ROS 2 node graph (nsb_ros)
     nsb-transport replay RUN_DIR                 publish a recorded run's topics (nsb_ros)
@@ -13,17 +14,20 @@ Exit status: 0 done (and, for ``run``, every applicable check passed; a check th
 nothing to judge is "not applicable" and counts for nothing); 1 a run that completed but failed a
 check; 2 bad input (scenario file, run directory, arguments); 3 the simulation diverged; 130
 interrupted; 141 the reader of stdout went away (``| head``), without a traceback. ``info``
-exits 1 when the bag is damaged (it says what is damaged).
+exits 1 when the bag is damaged (it says what is damaged); a write that fails (disk full,
+permissions) exits 1 with one line (2 if found before the run starts).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import json
 import os
+import signal
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from datetime import datetime
 from pathlib import Path
 
@@ -42,7 +46,7 @@ def _default_run_dir(scenario_path: Path) -> Path:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from nsb_transport.live import LiveViewError
-    from nsb_transport.runner import run_scenario
+    from nsb_transport.runner import RunFaultError, RunInterruptedError, run_scenario
     from nsb_transport.scenario import ScenarioError, load_scenario
 
     try:
@@ -55,19 +59,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
     run_dir = Path(args.out) if args.out else _default_run_dir(Path(args.scenario))
     try:
-        result = run_scenario(
-            scenario,
-            run_dir,
-            progress_stream=None if not args.quiet else _Null(),
-            plot=not args.no_plot,
-            overwrite=args.overwrite,
-            record=not args.no_bag,
-            live_port=args.live_port if args.live else None,
-            live_wait_s=args.live_wait,
-        )
+        with _sigterm_interrupts():
+            result = run_scenario(
+                scenario,
+                run_dir,
+                progress_stream=None if not args.quiet else _Null(),
+                plot=not args.no_plot,
+                overwrite=args.overwrite,
+                record=not args.no_bag,
+                live_port=args.live_port if args.live else None,
+                live_wait_s=args.live_wait,
+            )
+    except RunInterruptedError as exc:
+        print(f"nsb-transport: {exc}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except (FileExistsError, LiveViewError) as exc:
         print(f"nsb-transport: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except RunFaultError as exc:
+        print(f"nsb-transport: {exc}", file=sys.stderr)
+        return EXIT_CHECKS_FAILED
     _print_summary(result.summary, run_dir)
     for figure in result.figures:
         print(f"figure: {figure}")
@@ -84,6 +95,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     # Only the applicable checks count: a not-applicable one never fails a run.
     return EXIT_CHECKS_FAILED if failed_checks(result.summary) else EXIT_OK
+
+
+@contextlib.contextmanager
+def _sigterm_interrupts() -> Iterator[None]:
+    """SIGTERM raises KeyboardInterrupt as Ctrl-C does, in every phase of a run."""
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 class _Null:
@@ -110,9 +135,12 @@ def _load_summary(run_dir: Path) -> dict:
 def _print_summary(summary: dict, run_dir: Path) -> None:
     print(f"run directory: {run_dir}")
     status = "complete" if summary.get("complete") else "INCOMPLETE"
-    sim = summary.get("sim_time_s", 0.0)
-    rtf = summary.get("real_time_factor", float("nan"))
-    print(f"scenario {summary.get('scenario', '?')}: {status}, {sim:.1f} s simulated, {rtf:.1f}x real time")
+    sim = summary.get("sim_time_s") or 0.0
+    rtf = summary.get("real_time_factor")
+    speed = "?" if rtf is None else f"{rtf:.1f}"
+    print(f"scenario {summary.get('scenario', '?')}: {status}, {sim:.1f} s simulated, {speed}x real time")
+    if summary.get("error"):
+        print(f"  ended by: {summary['error']}")
     marks = {"passed": "ok  ", "failed": "FAIL", "not_applicable": "n/a "}
     for name, check in summary.get("checks", {}).items():
         # A summary written before checks had a status has only "passed".
@@ -190,23 +218,35 @@ def _cmd_info(args: argparse.Namespace) -> int:
 def _cmd_recover(args: argparse.Namespace) -> int:
     from nsb_transport.bag.check import recover_bag
     from nsb_transport.bag.types import BagError
+    from nsb_transport.runner import RunFaultError, rebuilt_summary, write_summary
+    from nsb_transport.scenario import ScenarioError
 
     run_dir = Path(args.run_dir)
-    bag_dir = run_dir / "bag" if (run_dir / "bag").is_dir() else run_dir
+    in_run_dir = (run_dir / "bag").is_dir()
+    bag_dir = run_dir / "bag" if in_run_dir else run_dir
     try:
         recovery = recover_bag(bag_dir)
-    except (OSError, BagError) as exc:
+        if recovery.damage:
+            for damage in recovery.damage:
+                print(f"damaged: {damage}")
+            print(
+                f"recovered: {bag_dir}: {recovery.messages} messages on {recovery.topics} topics from its"
+                " whole chunks, index and metadata.yaml rebuilt (marked incomplete)"
+            )
+        else:
+            print(f"bag: {bag_dir} is sound; nothing to recover")
+        if in_run_dir and not (run_dir / "summary.json").exists() and (run_dir / "scenario.yaml").is_file():
+            write_summary(run_dir, rebuilt_summary(run_dir))
+            print(f"rebuilt: {run_dir / 'summary.json'} from scenario.yaml and the bag (no metrics)")
+    except RunFaultError as exc:
+        print(f"nsb-transport: {exc}", file=sys.stderr)
+        return EXIT_CHECKS_FAILED
+    except OSError as exc:
+        print(f"nsb-transport: cannot recover {bag_dir}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_CHECKS_FAILED
+    except (BagError, ScenarioError) as exc:
         print(f"nsb-transport: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    if not recovery.damage:
-        print(f"bag: {bag_dir} is sound; nothing to recover")
-        return EXIT_OK
-    for damage in recovery.damage:
-        print(f"damaged: {damage}")
-    print(
-        f"recovered: {bag_dir}: {recovery.messages} messages on {recovery.topics} topics from its whole"
-        " chunks, index and metadata.yaml rebuilt (marked incomplete)"
-    )
     return EXIT_OK
 
 
@@ -334,6 +374,9 @@ def run_command(command: Callable[[], int]) -> int:
         finally:
             if sys.stdout is not None:  # None when started with fd 1 closed
                 sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+    except KeyboardInterrupt:  # any phase the command does not handle itself: no traceback
+        print("nsb-transport: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except BrokenPipeError:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())

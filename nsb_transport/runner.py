@@ -11,7 +11,13 @@ metrics, and leaves a run directory::
     RUN_DIR/*.png           Fig. 5 and Fig. 6
 
 Ctrl-C (or SIGTERM) ends the run early: the bag is closed readable and the summary says
-``complete: false``.
+``complete: false``; in set-up it removes the run directory, while the figures are drawn it
+leaves the whole run without figures (``RunInterruptedError`` says which). A write that fails
+(disk full, permissions, I/O error) ends the run with ``RunFaultError`` (one line) after the run
+directory is left as consistent as the disk allows: the bag's writer is stopped (its whole
+chunks stay, ``nsb-transport recover RUN_DIR`` rebuilds the index and metadata.yaml; the runner
+does that at once if the disk has room), and summary.json is written with ``error`` set, into
+the space the run held free until then (``nsb_transport.faults``).
 """
 
 from __future__ import annotations
@@ -36,6 +42,8 @@ from nsb_transport.bag.writer import MODE_ROTOR_SPEED, RunBagWriter
 from nsb_transport.composition import build_loop, run_metrics, warm_up
 from nsb_transport.control.controller import ControllerStatus
 from nsb_transport.engine import LoopEngine, Period, Schedule
+from nsb_transport.faults import fault_message, release_disk, reserve_disk
+from nsb_transport.live import LiveViewError
 from nsb_transport.scenario import Scenario
 from nsb_transport.sensors.lidar import LidarScan
 from nsb_transport.sim.testbed import SimulationDivergedError
@@ -265,14 +273,23 @@ def _raise_keyboard_interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+_deferring: list[bool] = []  # inside an _interrupts_deferred block
+
+
 @contextlib.contextmanager
 def _interrupts_deferred() -> Iterator[None]:
-    """SIGINT and SIGTERM inside the block are held and raised (KeyboardInterrupt) at its end."""
+    """SIGINT and SIGTERM inside the block are held and raised (KeyboardInterrupt) at its end;
+    inside another such block, at the end of the outermost."""
+    if _deferring:
+        yield
+        return
     caught: list[int] = []
     previous = {sig: signal.signal(sig, lambda signum, frame: caught.append(signum)) for sig in INTERRUPTS}
+    _deferring.append(True)
     try:
         yield
     finally:
+        _deferring.pop()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     if caught:
@@ -283,17 +300,61 @@ class RunDirError(FileExistsError):
     """The run directory cannot be used: it exists, is a file, or cannot be created."""
 
 
+class RunInterruptedError(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM outside the loop (set-up, figures): the message says what is left."""
+
+
+class RunFaultError(Exception):
+    """A write failed (disk full, permissions, I/O): the run ended; the message says what and
+    where in one line."""
+
+
+def close_stopped_bag(bag_dir: Path) -> str:
+    """Rebuild the index and metadata.yaml of the bag in ``bag_dir`` whose writer was stopped by
+    a write error, from its whole chunks (``recover_bag``), if the disk has room for that now;
+    what became of the bag, for the run's one line."""
+    from nsb_transport.bag.check import recover_bag
+    from nsb_transport.bag.types import BagError
+
+    try:
+        recovery = recover_bag(bag_dir)
+    except (OSError, BagError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) else str(exc)
+        return f"the bag is not closed ({reason}; `nsb-transport recover {bag_dir.parent}` closes it)"
+    return f"the bag is closed with the {recovery.messages} messages of its whole chunks"
+
+
+def write_summary(run_dir: Path, summary: dict) -> None:
+    """``run_dir/summary.json`` (written whole to a temporary file, then renamed), after the
+    disk reserve is released; RunFaultError if it cannot be written."""
+    release_disk(run_dir)
+    path = Path(run_dir, "summary.json")
+    temporary = path.with_suffix(".json.tmp")
+    try:
+        temporary.write_text(json.dumps(summary, indent=2, default=json_default, allow_nan=False))
+        temporary.replace(path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            temporary.unlink(missing_ok=True)
+        raise RunFaultError(fault_message(exc, str(path))) from None
+
+
 def prepare_run_dir(run_dir: Path, overwrite: bool) -> None:
     """Create the empty run directory ``run_dir``; an existing directory is replaced only with
-    ``overwrite``, an existing file never. RunDirError names the problem."""
-    if run_dir.exists() or run_dir.is_symlink():
-        if not run_dir.is_dir():
-            raise RunDirError(f"run directory {run_dir} exists and is not a directory (use another name)")
-        if not overwrite:
-            raise RunDirError(f"run directory {run_dir} exists (use another name or --overwrite)")
-        shutil.rmtree(run_dir)
+    ``overwrite``, an existing file never. RunDirError names the problem (permissions too)."""
     try:
+        if run_dir.exists() or run_dir.is_symlink():
+            if not run_dir.is_dir():
+                raise RunDirError(f"run directory {run_dir} exists and is not a directory (use another name)")
+            if not overwrite:
+                raise RunDirError(f"run directory {run_dir} exists (use another name or --overwrite)")
+            try:
+                shutil.rmtree(run_dir)
+            except OSError as exc:
+                raise RunDirError(f"cannot replace run directory {run_dir}: {exc.strerror or exc}") from exc
         run_dir.mkdir(parents=True)
+    except RunDirError:
+        raise
     except OSError as exc:
         raise RunDirError(f"cannot create run directory {run_dir}: {exc.strerror or exc}") from exc
 
@@ -339,14 +400,22 @@ def _run_scenario(
 ) -> RunResult:
     run_dir = Path(run_dir)
     prepare_run_dir(run_dir, overwrite)
-    Path(run_dir, "scenario.yaml").write_text(Path(scenario.source).read_text())
-
     t_setup = time.perf_counter()
-    loop = build_loop(scenario)
-    tb = loop.testbed
-    metrics = run_metrics(scenario)
-    setup_s = time.perf_counter() - t_setup
-    compile_s = warm_up(loop, metrics)
+    try:
+        try:
+            Path(run_dir, "scenario.yaml").write_text(Path(scenario.source).read_text())
+        except OSError as exc:  # before the run: leave nothing behind
+            shutil.rmtree(run_dir, ignore_errors=True)
+            raise RunDirError(f"cannot write {run_dir / 'scenario.yaml'}: {exc.strerror or exc}") from None
+        reserve_disk(run_dir)
+        loop = build_loop(scenario)
+        tb = loop.testbed
+        metrics = run_metrics(scenario)
+        setup_s = time.perf_counter() - t_setup
+        compile_s = warm_up(loop, metrics)
+    except KeyboardInterrupt:  # in set-up: nothing was run, leave nothing behind
+        shutil.rmtree(run_dir, ignore_errors=True)
+        raise RunInterruptedError("interrupted during set-up; no run directory left") from None
     loop.metrics = metrics
     progress = Progress(progress_stream or sys.stderr, None if progress_stream is None else True)
     path_length = scenario.path.length_m
@@ -365,48 +434,74 @@ def _run_scenario(
             state["done"] = state["done"] or at_path_end(period.status)
         progress.update(period.time_s, state["s_m"] / path_length)
 
-    error = None
+    error = fault = None
     complete = False
     counts: dict[str, int] = {}
     previous_sigterm = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
     t_start = time.perf_counter()
+    writer = None
     try:
-        with (
-            RunBagWriter(run_dir / "bag", tb.n_vehicles) if record else contextlib.nullcontext() as writer,
-            _live_view(writer, live, live_wait_s, progress.stream),
-        ):
-            recorder = Recorder(writer, scenario, loop) if writer is not None else None
-            try:
-                loop.run(scenario.duration_s, observer=observe, end_when=at_path_end)
-                complete = state["done"] or not scenario.ends_at_path_end
-            finally:
-                if writer is not None:
-                    recorder.flush()  # what the run reached, also after an error or Ctrl-C
-                    counts = dict(writer.message_counts)
-                    writer.set_custom_data("nsb_transport.scenario", scenario.name)
-                    writer.close(complete=complete)
+        try:
+            with _interrupts_deferred():  # a signal now waits until the writer is open, then closes it
+                writer = RunBagWriter(run_dir / "bag", tb.n_vehicles).open() if record else None
+            with _live_view(writer, live, live_wait_s, progress.stream):
+                recorder = Recorder(writer, scenario, loop) if writer is not None else None
+                try:
+                    loop.run(scenario.duration_s, observer=observe, end_when=at_path_end)
+                    complete = state["done"] or not scenario.ends_at_path_end
+                finally:
+                    if writer is not None:  # a signal now waits until the bag is closed
+                        with _interrupts_deferred():
+                            recorder.flush()  # what the run reached, also after an error or Ctrl-C
+                            counts = dict(writer.message_counts)
+                            writer.set_custom_data("nsb_transport.scenario", scenario.name)
+                            closing, writer = writer, None
+                            closing.close(complete=complete)
+        except LiveViewError:  # an OSError, but the port's, not a write's: bad input
+            raise
+        except OSError as exc:
+            fault = fault_message(exc, f"the bag in {run_dir / 'bag'}")
+            complete, counts = False, {}
+            if writer is not None:  # stop it: its whole chunks stay for recover
+                closing, writer = writer, None
+                with contextlib.suppress(OSError):
+                    closing.close(complete=False)
     except KeyboardInterrupt:
         error = "interrupted"
     except SimulationDivergedError as exc:
         error = str(exc)
     finally:
+        if writer is not None:  # a Ctrl-C before the loop started
+            with contextlib.suppress(OSError):
+                writer.close(complete=False)
         signal.signal(signal.SIGTERM, previous_sigterm)
         progress.update(tb.time_s, state["s_m"] / path_length, force=True)
         progress.close()
     wall_s = time.perf_counter() - t_start
     summary = run_summary(
-        metrics, scenario, loop, complete=complete, error=error, setup_s=setup_s,
+        metrics, scenario, loop, complete=complete, error=error or fault, setup_s=setup_s,
         compile_s=compile_s, wall_s=wall_s, s_m=state["s_m"],
     )  # fmt: skip
     summary["message_counts"] = counts
-    Path(run_dir, "summary.json").write_text(
-        json.dumps(summary, indent=2, default=json_default, allow_nan=False)
-    )
+    with _interrupts_deferred():  # a signal now waits for the whole summary
+        write_summary(run_dir, summary)
+    if fault is not None:
+        raise RunFaultError(f"{fault}; {close_stopped_bag(run_dir / 'bag')}" if record else fault)
     figures = []
     if plot and record and tb.time_s > 0.0:
-        from nsb_transport.analysis.figures import plot_run
+        from nsb_transport.analysis.figures import FIG5_FILENAME, FIG6_FILENAME, plot_run
 
-        figures = plot_run(run_dir)
+        try:
+            figures = plot_run(run_dir)
+        except OSError as exc:
+            raise RunFaultError(fault_message(exc, f"the figures in {run_dir}")) from None
+        except KeyboardInterrupt:  # the run is whole; a figure may be half drawn: none is left
+            for name in (FIG5_FILENAME, FIG6_FILENAME):
+                Path(run_dir, name).unlink(missing_ok=True)
+            raise RunInterruptedError(
+                f"interrupted while drawing the figures (the run is whole; `nsb-transport plot {run_dir}`"
+                " draws them)"
+            ) from None
     return RunResult(run_dir, summary, figures, complete, error)
 
 
@@ -421,6 +516,41 @@ def _live_view(
         if wait_s > 0.0 and not live.wait_for_subscriber(wait_s):
             stream.write(f"live view: no client subscribed within {wait_s:g} s; running\n")
     yield
+
+
+REBUILT_ERROR = "summary.json rebuilt from the bag by `nsb-transport recover`: the run's metrics were lost"
+
+
+def rebuilt_summary(run_dir: Path) -> dict:
+    """A summary.json for the run in ``run_dir`` whose process died before writing one, from its
+    scenario.yaml and its (sound or recovered) bag: what ``info`` and ``plot`` need (scenario,
+    vehicles, zones, scene; the bag's end as the sim time, its message counts), ``complete``
+    false, ``error`` ``REBUILT_ERROR``, no checks (the metrics went with the process)."""
+    import yaml
+
+    from nsb_transport.bag.check import check_bag
+    from nsb_transport.bag.types import BagError
+    from nsb_transport.scenario import load_scenario
+
+    scenario = load_scenario(run_dir / "scenario.yaml")
+    check = check_bag(run_dir / "bag")
+    if check.damage:
+        raise BagError(f"bag {run_dir / 'bag'} is damaged ({'; '.join(check.damage)})")
+    info = yaml.safe_load((run_dir / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    end_ns = info["starting_time"]["nanoseconds_since_epoch"] + info["duration"]["nanoseconds"]
+    length = scenario.path.length_m
+    summary = run_metrics(scenario).summary(
+        complete=False,
+        sim_time_s=end_ns / 1e9,
+        wall_time_s=0.0,
+        path_progress=math.nan,
+        path_points_m=scenario.path.position(np.linspace(0.0, length, PATH_SUMMARY_POINTS)),
+    )
+    summary |= {"checks": {}, "passed": False, "scenario": scenario.name, "error": REBUILT_ERROR}
+    summary["message_counts"] = {
+        t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]
+    }
+    return summary
 
 
 def json_default(value: object) -> object:

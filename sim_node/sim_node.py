@@ -16,13 +16,16 @@ real time: ``command_timeout_s``, ``fallback_hold_s`` (``realtime.ServoStreams``
 (``nsb_ros.recorder``, ``lockstep.run_with_recorder``), drained for ``RECORDER_DRAIN_S`` at the
 end. summary.json: the embedded runner's keys plus ``graph`` (mode, real-time factor, fallback
 events, wall ms per period publishing / waiting / stepping; in real time latency, missed
-deadlines, late commands, overruns, resyncs, lag).
+deadlines, late commands, overruns, resyncs, lag). Fallback events, its own and the adaptation
+nodes' (``/uav{i}/fallback_events``, controller lost), go to /sim/events and to stdout as JSON
+lines (``realtime.EVENT_LOG_PREFIX``, printed by the launcher).
 """
 
 from __future__ import annotations
 
 import json
 import math
+import signal
 import sys
 import time
 from functools import partial
@@ -39,12 +42,12 @@ from nsb_ros import convert as cv
 from nsb_ros import lockstep as ls
 from nsb_ros import wire
 from nsb_ros.node_main import run_nodes
-from nsb_ros.realtime import Pacer, ServoStreams
+from nsb_ros.realtime import EVENT_LOG_PREFIX, FALLBACK_TOPIC, Pacer, ServoStreams
 from nsb_transport.bag import scene
 from nsb_transport.bag.types import default_typestore
 from nsb_transport.composition import build_loop, run_metrics, warm_up
 from nsb_transport.engine import Period, Schedule
-from nsb_transport.runner import json_default, run_summary
+from nsb_transport.runner import RunFaultError, fault_message, run_summary, write_summary
 from nsb_transport.scenario import load_scenario
 from nsb_transport.sim.testbed import SimulationDivergedError
 
@@ -123,6 +126,7 @@ class SimNode(Node):
         for i in r:
             sub(cv.ServoCommand, vt(i, "servo_cmd"), partial(self._on_servo, i - 1), qos, raw=True)
             sub(cv.TwistStamped, vt(i, "cmd_vel"), partial(self._on_cmd_vel, i - 1), qos, raw=True)
+            sub(String, vt(i, FALLBACK_TOPIC), self._on_fallback, qos)
         self._servo_unpack = [wire.servo_command(i).unpack for i in r]
         self._cmd_unpack = wire.twist_stamped().unpack
         self.create_subscription(cv.ControllerStatus, ls.STATUS_TOPIC, self._on_status, qos)
@@ -139,6 +143,12 @@ class SimNode(Node):
         values = self._cmd_unpack(data)
         self.v_c[index] = cv.cmd_vel_array(values)
         self.metrics.on_command(wire.stamp_of(values) / cv.NS_PER_S, self.v_c[index], vehicle=index)
+
+    def _on_fallback(self, m: String) -> None:
+        """An adaptation node's fallback event: one of the run's (``graph.fallback_events``)."""
+        event = json.loads(m.data)
+        self.servo.events.append(event)
+        self._event(event)
 
     def _on_status(self, m: cv.ControllerStatus) -> None:
         ns = cv.time_ns(m.header.stamp)
@@ -194,10 +204,10 @@ class SimNode(Node):
             self.pub_tick.publish(cv.tick_msg(ns, period.index, True, self._scan_ns))
 
     def _event(self, event: dict) -> None:
-        self.get_logger().warning(
-            f"t = {event['t_s']:.3f} s, vehicle {event['vehicle']}: {event['event']}: {event['detail']}"
-        )
+        """A fallback event: to /sim/events and to stdout as one ``EVENT_LOG_PREFIX`` JSON line
+        (the launcher prints the lines of the simulator's log as they come)."""
         self.pub_events.publish(String(data=json.dumps(event)))
+        print(f"{EVENT_LOG_PREFIX}{json.dumps(event)}", flush=True)
 
     # -- the run ------------------------------------------------------------------------------
 
@@ -215,10 +225,19 @@ class SimNode(Node):
         except (SimulationDivergedError, TimeoutError) as exc:
             error = str(exc)
             self.get_logger().error(error)
+        except OSError as exc:  # the in-process recorder's bag: disk full, permissions
+            error = fault_message(exc, f"the bag in {self.record_bag_dir}")
+            self.get_logger().error(error)
+        # The run is over: a further Ctrl-C (a user's second, the launcher's) must not cut the
+        # summary or the closing of the bag short (the launcher's SIGTERM and SIGKILL still end it).
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         self.summary = self._summary(complete, error, time.perf_counter() - t_start)
         if self.run_dir:
-            out = Path(self.run_dir, "summary.json")
-            out.write_text(json.dumps(self.summary, indent=2, default=json_default, allow_nan=False))
+            try:
+                write_summary(Path(self.run_dir), self.summary)
+            except RunFaultError as exc:
+                self.get_logger().error(str(exc))
+                return 1
         if self.context.ok():  # after Ctrl-C rclpy has shut the context down: no one to tell
             self.pub_tick.publish(
                 cv.tick_msg(cv.stamp_ns(self.tb.time_s), 0, False, self._scan_ns, final=True)

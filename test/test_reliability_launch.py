@@ -275,3 +275,41 @@ def test_a_node_killed_with_9_is_reported_and_its_shared_memory_removed(tmp_path
     ]
     assert not left
     assert launcher.returncode in (0, 1)  # the run ends (fallback: hover); checks decide
+
+
+def test_a_controller_killed_in_real_time_is_a_fallback_event_of_every_vehicle(tmp_path):
+    """kill -9 of the controller in a real-time launch: every adaptation node holds its last v_c
+    for fallback_hold_s (1 s), then hovers; each step is in summary.json's fallback_events (time,
+    node, what) and on the launcher's console."""
+    run_dir = tmp_path / "run"
+    launcher = _launch(run_dir, "--mode", "realtime", "--duration", "6")
+    try:
+        pids = _wait_graph_up(run_dir, launcher)
+        time.sleep(2.0)
+        os.kill(pids["/controller"], signal.SIGKILL)
+        launcher.communicate(timeout=180)
+    finally:
+        launcher.kill()
+        launcher.wait()
+    summary = json.loads((run_dir / "summary.json").read_text())
+    events = summary["graph"]["fallback_events"]
+    bag = read_run(run_dir / "bag")
+    for vehicle in range(1, 5):
+        node = f"/uav{vehicle}/adaptation"
+        mine = [e for e in events if e["node"] == node]
+        assert all(e["lost"] == "/controller" and e["vehicle"] == vehicle for e in mine)
+        timeout, hover = mine[-2:]  # earlier ones: late v_c on a loaded machine, recovered
+        assert (timeout["event"], hover["event"]) == ("v_c_timeout", "hover")
+        # Silent since the controller's last v_c (recorded; on a loaded machine the controller
+        # may die before its first, and the stream is silent from the start) for just over the
+        # 0.1 s timeout...
+        v_c = bag.get(f"/uav{vehicle}/cmd_vel")
+        last_v_c_s = v_c.stamp_s[-1] if v_c is not None and len(v_c) else 0.0
+        assert abs(timeout["t_s"] - timeout["silent_s"] - last_v_c_s) < 1.0 / 60.0 + 1e-9
+        assert 0.1 < timeout["silent_s"] < 0.1 + 0.0021
+        # ... then held for 1 s of sim time before hovering, to within one 2 ms period.
+        assert 1.0 <= hover["t_s"] - timeout["t_s"] < 1.0 + 0.0021
+        assert hover["t_s"] < summary["sim_time_s"]
+    assert len(bag["/sim/events"]) == len(events)  # every event on /sim/events too
+    printed = [line for line in _stderr(run_dir).splitlines() if "fallback: t = " in line]
+    assert len(printed) == len(events)

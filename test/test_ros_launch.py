@@ -130,6 +130,8 @@ def test_killed_adaptation_node_in_real_time_falls_back_and_the_run_ends_cleanly
     # The killed node's vehicle falls back for good; a live node starved of the CPU for longer
     # than the timeout (seen on this 2-core machine) falls back too, and recovers.
     # Before the kill vehicle 2 may have been starved and recovered like the live ones.
+    # The simulator's own fallback (an adaptation node's, v_c late, may show on a loaded machine).
+    events = [e for e in events if e["node"] == "/sim"]
     killed = [e for e in events if e["vehicle"] == 2]
     kinds = [e["event"] for e in killed]
     assert kinds[-2:] == ["servo_timeout", "hover"]
@@ -142,7 +144,7 @@ def test_killed_adaptation_node_in_real_time_falls_back_and_the_run_ends_cleanly
     assert summary["graph"]["state_to_servo_latency_ms"]["count"] > 0
     assert summary["error"] is None
     bag = read_run(run_dir / "bag")  # readable
-    assert len(bag["/sim/events"]) == len(events)
+    assert len(bag["/sim/events"]) == len(summary["graph"]["fallback_events"])
     killed_at = killed[0]["t_s"]
     # The other vehicles' commands go on to the end; vehicle 2's stop at the kill.
     assert bag["/uav1/servo_cmd"].stamp_s[-1] > killed_at + 1.0

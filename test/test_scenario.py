@@ -471,7 +471,7 @@ CASES = {
     "shares beyond the most loaded vehicle's thrust": (
         lambda d: (set_in(d, ("payload", "mass"), 10.0), d.update(rho=[0.85, 0.05, 0.05, 0.05])),
         "payload.mass",
-        "vehicle 0 carries up to 0.85",
+        "vehicle 1 carries up to 0.85",
     ),
     "a later share change beyond the thrust": (
         lambda d: (
@@ -479,7 +479,7 @@ CASES = {
             d.update(rho={"changes": [{"at": 10, "shares": [0.05, 0.05, 0.85, 0.05]}]}),
         ),
         "payload.mass",
-        "vehicle 2",
+        "vehicle 3 carries",
     ),
     "a key that does nothing": (lambda d: d.update(seed=3), "seed", "has no effect"),
 }

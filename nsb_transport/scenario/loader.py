@@ -745,7 +745,7 @@ def _formation(value: Any, n: int, d_min_m: float) -> tuple[Formation, TimedValu
             if distance < d_min_m:
                 raise _InvalidError(
                     key,
-                    f"vehicles {i} and {j} come {distance:.3g} m apart {when}, closer than "
+                    f"vehicles {i + 1} and {j + 1} come {distance:.3g} m apart {when}, closer than "
                     f"controller.distance_min_m + distance_band_m = {d_min_m:g} m (task 1 acts there)",
                 )
     if not changes:
@@ -814,7 +814,7 @@ def _vehicles_start(
             if distance < d_min_m:
                 raise _InvalidError(
                     start_key,
-                    f"vehicles {i} and {j} start {distance:.3g} m apart (x-y), closer than "
+                    f"vehicles {i + 1} and {j + 1} start {distance:.3g} m apart (x-y), closer than "
                     f"controller.distance_min_m = {d_min_m:g} m",
                 )
         centroid = positions[:, :2].mean(axis=0)
@@ -823,7 +823,7 @@ def _vehicles_start(
         if horizontal[far] >= length:
             raise _InvalidError(
                 start_key,
-                f"vehicle {far} is {horizontal[far]:.3g} m from the vehicles' centroid horizontally; the "
+                f"vehicle {far + 1} is {horizontal[far]:.3g} m from the vehicles' centroid horizontally; the "
                 f"payload cannot hang under all of them on cable.length = {length:g} m",
             )
         # The lowest point under the centroid within one cable length of every joint.
@@ -925,11 +925,11 @@ def _check_start(
         return
     joints = vehicles - np.column_stack((np.zeros((len(vehicles), 2)), joint_m))
     u = np.linspace(0.0, 1.0, CABLE_CHECK_SAMPLES)[:, None]
-    labels = [f"vehicle {i}" for i in range(len(vehicles))] + ["the payload"]
+    labels = [f"vehicle {i}" for i in range(1, len(vehicles) + 1)] + ["the payload"]
     points = [vehicles, payload[None, :]]
     for i, anchor in enumerate(joints):
         points.append(anchor + u * (payload - anchor))
-        labels += [f"the cable of vehicle {i}"] * CABLE_CHECK_SAMPLES
+        labels += [f"the cable of vehicle {i + 1}"] * CABLE_CHECK_SAMPLES
     every = np.vstack(points)
     inside = world.clearance_per_obstacle(every) <= 0.0
     for k in range(inside.shape[1]):
@@ -1091,7 +1091,7 @@ def _check_thrust(
         if need_n > usable_n:
             raise _InvalidError(
                 "payload.mass",
-                f"{payload.mass_kg:g} kg is beyond the fleet's thrust: vehicle {i} carries up to "
+                f"{payload.mass_kg:g} kg is beyond the fleet's thrust: vehicle {i + 1} carries up to "
                 f"{share_max:.3g} of {load_n:.4g} N (payload and cables) and needs {need_n:.4g} N to hover, "
                 f"more than the {usable_n:.4g} N its kind ({vehicle.kind}) may use (a lighter payload, more "
                 "vehicles or more even shares)",
