@@ -222,7 +222,7 @@ class RecorderNode(Node):
         self.skipped: dict[str, str] = {}
         self._raw_subscriptions: list = []
         self._started_wall = time.monotonic()
-        self._closed = False
+        self._closed: dict | None = None  # what close() returned
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._discovery = self.create_timer(discovery_period_s, self.discover, clock=steady)
         self._flush = self.create_timer(FLUSH_PERIOD_S, self.writer.flush, clock=steady)
@@ -304,9 +304,8 @@ class RecorderNode(Node):
     def close(self, *, complete: bool = True) -> dict:
         """Stop recording, finish the bag (readable, ``complete`` in its metadata) and write the
         counts file; returns its content. Idempotent."""
-        if self._closed:
-            return json.loads(self.counts_file.read_text())
-        self._closed = True
+        if self._closed is not None:
+            return self._closed
         self.destroy_timer(self._discovery)
         self.destroy_timer(self._flush)
         for subscription in self._raw_subscriptions:
@@ -325,6 +324,7 @@ class RecorderNode(Node):
             temporary.replace(self.counts_file)
         except OSError as exc:
             self.get_logger().error(fault_message(exc, str(self.counts_file)))
+        self._closed = summary
         return summary
 
 

@@ -87,6 +87,7 @@ class SimNode(Node):
         self.scenario = load_scenario(p["scenario"])
         self.duration_s = p["duration_s"] or self.scenario.duration_s
         self.run_dir, self.record_bag_dir = p["run_dir"], p["record_bag_dir"]
+        self.recorder = None  # the in-process recorder (main sets it), stopped first on a fault
         self.wait_for_nodes = list(
             self.get_parameter_or("wait_for_nodes", Parameter("wait_for_nodes", value=[])).value or []
         )
@@ -228,6 +229,8 @@ class SimNode(Node):
         except OSError as exc:  # the in-process recorder's bag: disk full, permissions
             error = fault_message(exc, f"the bag in {self.record_bag_dir}")
             self.get_logger().error(error)
+            if self.recorder is not None:  # stopped while the disk is still full: its writer's
+                self.recorder.close(complete=False)  # buffer must not land in the space freed next
         # The run is over: a further Ctrl-C (a user's second, the launcher's) must not cut the
         # summary or the closing of the bag short (the launcher's SIGTERM and SIGKILL still end it).
         signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -316,6 +319,7 @@ def main(args: list[str] | None = None) -> int:
         except (BagError, FileExistsError) as exc:
             sim.destroy_node()
             raise ValueError(f"record_bag_dir: {exc}") from exc
+        sim.recorder = recorder
         return [sim, recorder]
 
     def spin(executor, nodes: list[Node]) -> int:
