@@ -232,9 +232,18 @@ class SimNode(Node):
             if self.recorder is not None:  # stopped while the disk is still full: its writer's
                 self.recorder.close(complete=False)  # buffer must not land in the space freed next
         # The run is over: a further Ctrl-C (a user's second, the launcher's) must not cut the
-        # summary or the closing of the bag short (the launcher's SIGTERM and SIGKILL still end it).
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        self.summary = self._summary(complete, error, time.perf_counter() - t_start)
+        # summary short (the launcher's SIGTERM and SIGKILL still end it). The caller's handler
+        # comes back after: an ignored SIGINT would outlive the node in an embedding process and
+        # be inherited by every process it starts (node_main ignores it again for the teardown).
+        previous_sigint = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            return self._finish(complete, error, time.perf_counter() - t_start)
+        finally:
+            signal.signal(signal.SIGINT, previous_sigint)
+
+    def _finish(self, complete: bool, error: str | None, wall_time_s: float) -> int:
+        """Write the summary and tell the graph the run has ended; the exit status of ``run``."""
+        self.summary = self._summary(complete, error, wall_time_s)
         if self.run_dir:
             try:
                 write_summary(Path(self.run_dir), self.summary)

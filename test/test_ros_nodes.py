@@ -5,6 +5,7 @@ equal to the embedded loop."""
 import itertools
 import math
 import os
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -89,8 +90,12 @@ def _graph(ctx, executor_cls):
 @pytest.mark.parametrize("executor_cls", [SingleThreadedExecutor, EventsExecutor, WaitSetExecutor])
 def test_lockstep_graph_in_one_process_equals_the_embedded_loop(context, executor_cls):
     sim, controller, adapters, probe, executor, nodes, received = _graph(context, executor_cls)
+    sigint_handler = signal.getsignal(signal.SIGINT)
     try:
         assert sim.run(executor) == 0
+        # The node ignores SIGINT only while it writes its summary: this process (and every
+        # process it starts later) gets its handler back.
+        assert signal.getsignal(signal.SIGINT) is sigint_handler
         for _ in range(100):  # let the probe take the last messages (one callback a spin)
             executor.spin_once(timeout_sec=0.01)
         # Namespaces and vehicles.
