@@ -35,5 +35,11 @@ setup(
             "adaptation_node = adaptation_node.adaptation_node:main",
             "recorder_node = nsb_ros.recorder:main",
         ],
+        # nsb-transport's sub-commands from other packages (nsb_transport.commands): the library's
+        # CLI finds the ROS 2 tools here instead of importing them.
+        "nsb_transport.commands": [
+            "launch = nsb_ros.launch",
+            "replay = nsb_ros.replay",
+        ],
     },
 )

@@ -41,9 +41,9 @@ from nsb_ros.node_main import run_nodes
 from nsb_ros.realtime import FALLBACK_TOPIC, CommandWatchdog, event_line, watchdog_events
 from nsb_transport.bag.writer import MODE_ROTOR_SPEED
 from nsb_transport.composition import scenario_adapter
-from nsb_transport.control.adaptation import VehicleState
 from nsb_transport.engine import Schedule
 from nsb_transport.scenario import load_scenario
+from nsb_transport.vehicles.adaptation import VehicleState
 from nsb_transport.vehicles.xcell60.adaptation import XCellAdaptation
 from nsb_transport.vehicles.xcell60.trim import hover_trim
 

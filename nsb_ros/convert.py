@@ -35,8 +35,8 @@ from nsb_transport.bag.clouds import CLOUD_DTYPE, CLOUD_FIELDS, CLOUD_POINT_STEP
 from nsb_transport.bag.types import default_typestore
 from nsb_transport.bag.writer import _rotate_inverse as rotate_inverse  # the bag's, to the bit
 from nsb_transport.bag.writer import stamp_ns
-from nsb_transport.control.adaptation import VehicleState
 from nsb_transport.control.controller import ControllerStatus as LibraryStatus
+from nsb_transport.vehicles.adaptation import VehicleState
 
 WORLD_FRAME = "world"
 NS_PER_S = 1_000_000_000

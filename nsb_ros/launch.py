@@ -55,7 +55,7 @@ from nsb_ros import isolation
 from nsb_ros.graph_table import RECORDER_NICE, NodeSpec, graph_nodes
 from nsb_ros.node_main import LAUNCHER_PID_ENV
 from nsb_ros.realtime import EVENT_LOG_PREFIX, event_line
-from nsb_transport.cli import (
+from nsb_transport.commands import (
     EXIT_BAD_INPUT,
     EXIT_CHECKS_FAILED,
     EXIT_DIVERGED,
@@ -68,6 +68,7 @@ from nsb_transport.live import LIVE_HOST
 from nsb_transport.runner import RunDirError, RunFaultError, close_stopped_bag, prepare_run_dir, write_summary
 from nsb_transport.scenario import load_scenario
 
+HELP = "run a scenario as a ROS 2 node graph and record it"  # in `nsb-transport --help`
 STOP_TIMEOUT_S = 20.0  # SIGINT -> exit of a node, before SIGTERM and SIGKILL
 KILL_TIMEOUT_S = 5.0  # SIGTERM -> exit, before SIGKILL
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
@@ -445,7 +446,7 @@ def finish_run(run_dir: Path, record: bool, plot: bool) -> dict:
     if summary:
         write_summary(run_dir, summary)
     if plot and record and summary and not summary.get("error") and (run_dir / "bag").exists():
-        from nsb_transport.analysis.figures import FIG5_FILENAME, FIG6_FILENAME, plot_run
+        from nsb_transport.figures import FIG5_FILENAME, FIG6_FILENAME, plot_run
 
         try:
             summary["figures"] = [str(p) for p in plot_run(run_dir)]

@@ -10,8 +10,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from nsb_transport.control.adaptation import vehicle_states
 from nsb_transport.engine import LoopEngine
+from nsb_transport.sim.testbed import vehicle_states
 
 OK, HOLD, SAFE = "ok", "hold", "safe"  # the states of a watched stream
 # /uav{i}/<this>: an adaptation node's fallback events (std_msgs/String, JSON), which the

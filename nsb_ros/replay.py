@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nsb_transport.cli import (
+from nsb_transport.commands import (
     EXIT_BAD_INPUT,
     EXIT_CHECKS_FAILED,
     EXIT_INTERRUPTED,
@@ -44,6 +44,7 @@ from nsb_transport.cli import (
     add_live_arguments,
 )
 
+HELP = "publish a recorded run's topics with /clock"  # in `nsb-transport --help`
 CLOCK_TOPIC = "/clock"
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 PUBLISHER_DEPTH = 1000

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from nsb_transport.cables.cable_params import CableParams, CableSystemParams
+from nsb_transport.commands import run_command
 from nsb_transport.control.objectives import Formation
 from nsb_transport.sensors.lidar import LidarParams
 from nsb_transport.sim.testbed import Testbed
@@ -266,8 +267,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(argv: list[str] | None = None) -> int:
     """``nsb-transport-bench``: run the benchmark and print its table; exit status 0, or 1 if the
     paper's configuration misses the 20x real-time target (2: bad arguments)."""
-    from nsb_transport.cli import run_command
-
     parser = argparse.ArgumentParser(prog="nsb-transport-bench", description=DESCRIPTION)
     add_arguments(parser)
     return run_command(lambda: run(parser.parse_args(argv)))

@@ -22,21 +22,25 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import importlib
 import json
-import os
 import signal
 import sys
 from collections.abc import Callable, Iterator
 from datetime import datetime
+from functools import partial
+from importlib.metadata import entry_points
 from pathlib import Path
 
-EXIT_OK = 0
-EXIT_CHECKS_FAILED = 1
-EXIT_BAD_INPUT = 2
-EXIT_DIVERGED = 3
-EXIT_INTERRUPTED = 130
-EXIT_PIPE_CLOSED = 141  # 128 + SIGPIPE: what a shell reports for a tool its reader stopped
+from nsb_transport.commands import (
+    COMMAND_GROUP,
+    EXIT_BAD_INPUT,
+    EXIT_CHECKS_FAILED,
+    EXIT_DIVERGED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    add_live_arguments,
+    run_command,
+)
 
 
 def _default_run_dir(scenario_path: Path) -> Path:
@@ -154,8 +158,8 @@ def _print_summary(summary: dict, run_dir: Path) -> None:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    from nsb_transport.analysis.figures import plot_run
     from nsb_transport.bag.types import BagError
+    from nsb_transport.figures import plot_run
 
     run_dir = Path(args.run_dir)
     try:
@@ -250,43 +254,6 @@ def _cmd_recover(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _port(text: str) -> int:
-    value = int(text)
-    if not 0 <= value <= 65535:
-        raise argparse.ArgumentTypeError(f"must be a TCP port in 0..65535, got {text}")
-    return value
-
-
-def _seconds(text: str) -> float:
-    value = float(text)
-    if not 0.0 <= value < float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a finite number of seconds >= 0, got {text}")
-    return value
-
-
-def add_live_arguments(parser: argparse.ArgumentParser, *, wait: bool = False) -> None:
-    """``--live`` and ``--live-port`` (and ``--live-wait``): the Foxglove live view."""
-    from nsb_transport.live import LIVE_HOST, LIVE_PORT
-
-    parser.add_argument(
-        "--live",
-        action="store_true",
-        help=f"serve the run to Foxglove over its WebSocket protocol on {LIVE_HOST} "
-        "(Open connection > Foxglove WebSocket > ws://127.0.0.1:PORT)",
-    )
-    parser.add_argument(
-        "--live-port", type=_port, default=LIVE_PORT, help=f"TCP port of --live (default {LIVE_PORT})"
-    )
-    if wait:
-        parser.add_argument(
-            "--live-wait",
-            type=_seconds,
-            default=0.0,
-            metavar="S",
-            help="with --live, wait up to S seconds for a client to subscribe before the run (default 0)",
-        )
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``nsb-transport`` (sub-commands run, plot, info, bench)."""
     parser = argparse.ArgumentParser(
@@ -324,16 +291,7 @@ def build_parser() -> argparse.ArgumentParser:
     recover.add_argument("run_dir", help="run directory (or bag directory) to repair")
     recover.set_defaults(func=_cmd_recover)
 
-    # The ROS 2 tools live in the nsb_ros package (this library imports no ROS); each module
-    # adds its own arguments and runs its sub-command.
-    for name, help_text in (
-        ("launch", "run a scenario as a ROS 2 node graph and record it"),
-        ("replay", "publish a recorded run's topics with /clock"),
-    ):
-        module = importlib.import_module(f"nsb_ros.{name}")
-        command = sub.add_parser(name, help=help_text)
-        module.add_arguments(command)
-        command.set_defaults(func=module.run)
+    _add_entry_point_commands(sub)
 
     from nsb_transport.sweep import command as sweep_command  # light: heavy imports in run()
 
@@ -353,6 +311,39 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _add_entry_point_commands(sub: argparse._SubParsersAction) -> None:
+    """The sub-commands other packages declare in the entry-point group ``COMMAND_GROUP`` (the ROS
+    2 tools of nsb_ros: this library imports no ROS). One whose module cannot be imported here
+    (no ROS 2 packages) is still listed; running it says so in one line."""
+    for entry in sorted(entry_points(group=COMMAND_GROUP), key=lambda e: e.name):
+        try:
+            module = entry.load()
+        except ImportError as exc:
+            command = sub.add_parser(entry.name, help=f"needs the ROS 2 packages ({exc})")
+            command.add_argument("arguments", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+            command.set_defaults(func=partial(_missing_packages, entry.name, exc))
+            continue
+        command = sub.add_parser(entry.name, help=module.HELP)
+        module.add_arguments(command)
+        command.set_defaults(func=partial(_run_entry_point_command, entry.name, module.run))
+
+
+def _missing_packages(name: str, exc: ImportError, args: argparse.Namespace) -> int:
+    print(f"nsb-transport: {name} needs the ROS 2 packages (rclpy and the messages): {exc}", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
+def _run_entry_point_command(
+    name: str, run: Callable[[argparse.Namespace], int], args: argparse.Namespace
+) -> int:
+    """``run(args)``; a ROS package it imports only when it needs it (replay without --live) and
+    that is missing ends it as one whose module is missing."""
+    try:
+        return run(args)
+    except ModuleNotFoundError as exc:
+        return _missing_packages(name, exc, args)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``nsb-transport``."""
 
@@ -361,26 +352,6 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
 
     return run_command(command)
-
-
-def run_command(command: Callable[[], int]) -> int:
-    """``command()`` (parsing included: ``--help`` prints too); if stdout's reader goes away
-    (``| head``), exit EXIT_PIPE_CLOSED with no traceback, as Python's documentation of SIGPIPE
-    recommends: stdout is then pointed at /dev/null, so the interpreter's final flush of the
-    unwritten rest raises no second BrokenPipeError."""
-    try:
-        try:
-            return command()
-        finally:
-            if sys.stdout is not None:  # None when started with fd 1 closed
-                sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
-    except KeyboardInterrupt:  # any phase the command does not handle itself: no traceback
-        print("nsb-transport: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    except BrokenPipeError:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        sys.exit(EXIT_PIPE_CLOSED)
 
 
 if __name__ == "__main__":

@@ -37,13 +37,13 @@ from typing import NamedTuple
 import numpy as np
 
 from nsb_transport.analysis.metrics import RunMetrics
-from nsb_transport.control.adaptation import VehicleAdapter, vehicle_states
 from nsb_transport.control.controller import ControllerStatus, NsbController
 from nsb_transport.control.objectives import MovingAverage
 from nsb_transport.scenario.schema import RecordRates
 from nsb_transport.sensors.lidar import LidarScan
 from nsb_transport.sim.closed_loop import TIME_TOLERANCE_S, LoopRates, ticks_until
-from nsb_transport.sim.testbed import Testbed
+from nsb_transport.sim.testbed import Testbed, vehicle_states
+from nsb_transport.vehicles.adaptation import VehicleAdapter
 from nsb_transport.vehicles.kind import FusedAdapter
 
 # Velocity commands from somewhere other than the NSB controller (tests, manual flight):

@@ -489,7 +489,7 @@ def _run_scenario(
         raise RunFaultError(f"{fault}; {close_stopped_bag(run_dir / 'bag')}" if record else fault)
     figures = []
     if plot and record and tb.time_s > 0.0:
-        from nsb_transport.analysis.figures import FIG5_FILENAME, FIG6_FILENAME, plot_run
+        from nsb_transport.figures import FIG5_FILENAME, FIG6_FILENAME, plot_run
 
         try:
             figures = plot_run(run_dir)

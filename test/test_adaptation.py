@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from nsb_transport import frames
-from nsb_transport.control.adaptation import VehicleAdapter, VehicleState, heading_frame, vehicle_states
-from nsb_transport.sim.testbed import Testbed
+from nsb_transport.sim.testbed import Testbed, vehicle_states
+from nsb_transport.vehicles.adaptation import VehicleAdapter, VehicleState, heading_frame
 from nsb_transport.vehicles.xcell60 import dynamics_kernel as xk
 from nsb_transport.vehicles.xcell60.adaptation import XCellAdaptation, XCellAdaptationParams
 from nsb_transport.vehicles.xcell60.params import XCellParams

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from nsb_transport.cli import EXIT_BAD_INPUT, EXIT_PIPE_CLOSED
+from nsb_transport.commands import EXIT_BAD_INPUT, EXIT_PIPE_CLOSED
 
 BIN = Path(sys.executable).parent
 NSB = str(BIN / "nsb-transport")

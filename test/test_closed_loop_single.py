@@ -12,8 +12,7 @@ import numpy as np
 import pytest
 
 from nsb_transport import frames
-from nsb_transport.control.adaptation import vehicle_states
-from nsb_transport.sim.testbed import Testbed
+from nsb_transport.sim.testbed import Testbed, vehicle_states
 from nsb_transport.vehicles.xcell60.adaptation import XCellAdaptation
 from nsb_transport.vehicles.xcell60.params import XCellParams
 from nsb_transport.vehicles.xcell60.trim import hover_trim

@@ -12,7 +12,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from nsb_transport.analysis.figures import (
+from nsb_transport.analysis.metrics import RunMetrics
+from nsb_transport.bag import RunBagWriter, TopicNotFoundError
+from nsb_transport.figures import (
     BAG_DIRNAME,
     FIG5_FILENAME,
     FIG6_FILENAME,
@@ -21,8 +23,6 @@ from nsb_transport.analysis.figures import (
     load_run,
     plot_run,
 )
-from nsb_transport.analysis.metrics import RunMetrics
-from nsb_transport.bag import RunBagWriter, TopicNotFoundError
 from nsb_transport.world import Box, Cylinder, World
 
 N = 3

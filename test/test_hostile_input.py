@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 import yaml
 
-from nsb_transport.cli import EXIT_BAD_INPUT
+from nsb_transport.commands import EXIT_BAD_INPUT
 from nsb_transport.scenario import ScenarioError, limits, load_scenario
 from nsb_transport.scenario.loader import run_memory_bytes
 

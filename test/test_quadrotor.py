@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from nsb_transport.control.adaptation import VehicleAdapter
 from nsb_transport.frames import enu_to_ned, euler_to_quat, quat_to_rotmat
+from nsb_transport.vehicles.adaptation import VehicleAdapter
 from nsb_transport.vehicles.quadrotor import QuadrotorParams, hover_trim
 from nsb_transport.vehicles.quadrotor import adaptation_kernel as ak
 from nsb_transport.vehicles.quadrotor import dynamics as qd

@@ -15,7 +15,8 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from nsb_transport.cli import EXIT_BAD_INPUT, EXIT_INTERRUPTED, main
+from nsb_transport.cli import main
+from nsb_transport.commands import EXIT_BAD_INPUT, EXIT_INTERRUPTED
 
 SCENARIO = """
 name: short_line

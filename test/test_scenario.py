@@ -421,7 +421,9 @@ CASES = {
     # loop rates
     "zero controller rate": (lambda d: d.update(controller={"rate_hz": 0}), "controller.rate_hz", None),
     "negative adaptation rate": (
-        lambda d: d.update(adaptation={"rate_hz": -500}), "adaptation.rate_hz", None
+        lambda d: d.update(adaptation={"rate_hz": -500}),
+        "adaptation.rate_hz",
+        None,
     ),
     "adaptation rate not dividing the physics rate": (
         lambda d: d.update(adaptation={"rate_hz": 300}),
@@ -454,13 +456,19 @@ CASES = {
         "adaptation.rate_hz",
     ),
     "markers faster than the adaptation": (
-        lambda d: set_in(d, ("record", "markers_hz"), 600), "record.markers_hz", "adaptation.rate_hz"
+        lambda d: set_in(d, ("record", "markers_hz"), 600),
+        "record.markers_hz",
+        "adaptation.rate_hz",
     ),
     "scene more often than the markers": (
-        lambda d: set_in(d, ("record", "scene_hz"), 10), "record.scene_hz", "record.markers_hz"
+        lambda d: set_in(d, ("record", "scene_hz"), 10),
+        "record.scene_hz",
+        "record.markers_hz",
     ),
     "lidar faster than the adaptation": (
-        lambda d: d.update(lidar={"rate_hz": 1000}), "lidar.rate_hz", "adaptation.rate_hz"
+        lambda d: d.update(lidar={"rate_hz": 1000}),
+        "lidar.rate_hz",
+        "adaptation.rate_hz",
     ),
     # thrust
     "payload beyond the fleet's thrust": (

@@ -27,7 +27,6 @@ from mcap_ros2.decoder import DecoderFactory
 from nsb_transport.cables.cable import CableState, CableSystem
 from nsb_transport.cables.cable_params import AirGroundParams
 from nsb_transport.composition import build_loop, scenario_adapter, scenario_controller
-from nsb_transport.control.adaptation import VehicleState
 from nsb_transport.control.controller_params import ControllerParams
 from nsb_transport.frames import euler_to_quat
 from nsb_transport.runner import run_scenario
@@ -36,6 +35,7 @@ from nsb_transport.scenario import loader as ld
 from nsb_transport.sensors.lidar import Lidar, LidarParams
 from nsb_transport.sim.closed_loop import LoopRates
 from nsb_transport.sim.testbed import SimulationDivergedError, TestbedParams
+from nsb_transport.vehicles.adaptation import VehicleState
 from nsb_transport.vehicles.quadrotor import dynamics_kernel as qk
 from nsb_transport.vehicles.quadrotor.adaptation import QuadrotorAdaptationParams
 from nsb_transport.vehicles.quadrotor.params import QuadrotorParams

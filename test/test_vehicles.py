@@ -20,7 +20,8 @@ from nsb_transport.sim.fused import fused_loop, kinds_in_order
 from nsb_transport.sim.testbed import Testbed
 from nsb_transport.sweep.family import load_family
 from nsb_transport.sweep.sampling import build_sample
-from nsb_transport.vehicles.kind import FusedAdapter, Vehicle, VehicleKind
+from nsb_transport.vehicles.fleet import Vehicle
+from nsb_transport.vehicles.kind import FusedAdapter, VehicleKind
 from nsb_transport.vehicles.quadrotor import dynamics_kernel as qk
 from nsb_transport.vehicles.quadrotor.adaptation import QuadrotorAdaptationParams
 from nsb_transport.vehicles.quadrotor.params import QuadrotorParams

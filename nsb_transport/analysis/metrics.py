@@ -646,7 +646,7 @@ class RunMetrics:
         and elapsed time [s]; compile_time_s: the part of wall_time_s spent compiling [s], for a
         second real-time factor. path_progress: s / L of the payload's closest path point [-]
         (s unwrapped on closed paths). path_points_m: samples of the reference path (k, 3) [m]
-        stored in ``scene`` for the figures (``nsb_transport.analysis.figures``).
+        stored in ``scene`` for the figures (``nsb_transport.figures``).
         """
         th = self.thresholds
         n = self.n_vehicles

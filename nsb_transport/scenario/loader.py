@@ -81,7 +81,7 @@ from nsb_transport.scenario.schema import (
 from nsb_transport.sensors.lidar import LidarParams
 from nsb_transport.sim.closed_loop import LoopRates
 from nsb_transport.sim.testbed import Testbed, TestbedParams
-from nsb_transport.vehicles.kind import Vehicle
+from nsb_transport.vehicles.fleet import Vehicle
 from nsb_transport.vehicles.registry import KIND_MODULES, vehicle_kind
 from nsb_transport.vehicles.xcell60.adaptation import XCellAdaptationParams
 from nsb_transport.vehicles.xcell60.params import XCellParams

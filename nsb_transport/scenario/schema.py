@@ -23,7 +23,7 @@ from nsb_transport.paths.paths import Path
 from nsb_transport.sensors.lidar import LidarParams
 from nsb_transport.sim.closed_loop import LoopRates
 from nsb_transport.sim.testbed import TestbedParams
-from nsb_transport.vehicles.kind import Vehicle
+from nsb_transport.vehicles.fleet import Vehicle
 from nsb_transport.vehicles.xcell60.params import XCellParams
 from nsb_transport.wind.wind import WindModel
 from nsb_transport.world.obstacles import World

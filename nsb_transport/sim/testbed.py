@@ -21,7 +21,9 @@ from nsb_transport.sensors.lidar import Lidar, LidarParams, LidarScan
 from nsb_transport.sim import testbed_kernel as tk
 from nsb_transport.sim.fused import fused_loop, kinds_in_order
 from nsb_transport.vehicles import rigid_body_kernel as rb
-from nsb_transport.vehicles.kind import Vehicle, VehicleKind
+from nsb_transport.vehicles.adaptation import VehicleState
+from nsb_transport.vehicles.fleet import Vehicle
+from nsb_transport.vehicles.kind import VehicleKind
 from nsb_transport.vehicles.registry import vehicle_kind
 from nsb_transport.wind import NoWind, WindModel, sample_wind
 from nsb_transport.world.obstacles import World
@@ -460,3 +462,25 @@ def max_link_stretch(testbed: Testbed) -> float:
     chain = np.concatenate((joints, c.mass_pos_enu, payload), axis=1)
     lengths = np.linalg.norm(np.diff(chain, axis=1), axis=2)
     return float(lengths.max() / c.params.cable.rest_length_m)
+
+
+def vehicle_states(testbed: Testbed) -> list[VehicleState]:
+    """One ``VehicleState`` per vehicle of the testbed, from its world-frame accessors."""
+    pos = testbed.position_enu().tolist()
+    vel = testbed.velocity_enu().tolist()
+    euler_ned = testbed.euler_ned().tolist()
+    yaw = testbed.yaw_enu().tolist()
+    rates = testbed.body_rates_flu().tolist()
+    rotor = testbed.rotor_speed_rad_s().tolist()
+    return [
+        VehicleState(
+            position_m=tuple(pos[i]),
+            velocity_m_s=tuple(vel[i]),
+            roll_rad=euler_ned[i][0],
+            pitch_rad=-euler_ned[i][1],  # FLU pitch is the FRD pitch with the sign turned
+            yaw_rad=yaw[i],
+            body_rates_rad_s=tuple(rates[i]),
+            rotor_speed_rad_s=rotor[i],
+        )
+        for i in range(testbed.n_vehicles)
+    ]

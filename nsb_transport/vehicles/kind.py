@@ -4,18 +4,18 @@ vehicle kind, so that none of them names one.
 A kind lives in its own folder ``vehicles/<name>/`` (parameters, dynamics kernel and its plain
 form, hover trim, observation, adaptation stage and its kernel, message mapping, ``loop_kernel``
 for the fused loop, ``kind.py`` with its ``KIND``) and is registered with one line in
-``vehicles/registry.py``. A fleet is a sequence of ``Vehicle``: a kind and its parameters.
+``vehicles/registry.py``. A fleet is a sequence of ``vehicles.fleet.Vehicle``: a kind and its
+parameters.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from nsb_transport.control.adaptation import VehicleAdapter, VehicleState
+from nsb_transport.vehicles.adaptation import VehicleAdapter, VehicleState
 
 
 class VehicleKind(ABC):
@@ -90,30 +90,3 @@ class FusedAdapter(VehicleAdapter, Protocol):
     kind: str
     memory: np.ndarray
     constants: np.ndarray
-
-
-@dataclass(frozen=True)
-class Vehicle:
-    """One vehicle of a fleet: its kind (a ``vehicles.registry`` name) and model parameters
-    (None: the kind's defaults)."""
-
-    kind: str = "xcell60"
-    params: Any = None
-
-    def __post_init__(self) -> None:
-        from nsb_transport.vehicles.registry import vehicle_kind
-
-        kind = vehicle_kind(self.kind)
-        if self.params is None:
-            object.__setattr__(self, "params", kind.params_type())
-        elif not isinstance(self.params, kind.params_type):
-            raise TypeError(
-                f"{self.kind} parameters must be {kind.params_type.__name__}, got {self.params!r}"
-            )
-
-    @property
-    def spec(self) -> VehicleKind:
-        """Its ``VehicleKind``."""
-        from nsb_transport.vehicles.registry import vehicle_kind
-
-        return vehicle_kind(self.kind)

@@ -26,7 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from nsb_transport.control.adaptation import VehicleState
+from nsb_transport.vehicles.adaptation import VehicleState
 from nsb_transport.vehicles.quadrotor import adaptation_kernel as ak
 from nsb_transport.vehicles.quadrotor.params import ROTOR_COUNT, ROTOR_TURNING_DIRECTION, QuadrotorParams
 from nsb_transport.vehicles.quadrotor.trim import QuadrotorTrim, hover_trim
@@ -113,7 +113,7 @@ class QuadrotorAdaptation:
 
     trim: feed-forward thrust vector and torque (default: the no-load hover trim of
     ``vehicle``); vehicle: the model parameters (mass, inertia, rotor geometry and limits).
-    Implements ``control.adaptation.VehicleAdapter``; the arithmetic lives in
+    Implements ``vehicles.adaptation.VehicleAdapter``; the arithmetic lives in
     ``adaptation_kernel.update``, ``memory`` and ``constants`` are its arrays.
     """
 

@@ -4,7 +4,7 @@ commands. ``adaptation`` documents the gains and is the per-vehicle object; a fu
 can call ``update`` with the same flat arrays, as it calls the X-Cell's.
 
 Frames: the command and the measured velocity arrive in ENU, attitude as FLU Z-Y-X angles and
-FLU body rates (``control.adaptation.VehicleState``); the velocity loop works in the heading
+FLU body rates (``vehicles.adaptation.VehicleState``); the velocity loop works in the heading
 frame (forward, left, up), the rate loop and the mixer in FLU body axes.
 """
 

@@ -1,12 +1,12 @@
 """What the quadrotor's adaptation stage reads, from its kernel state (NED/FRD) in the ENU world
-frame and FLU body axes (``control.adaptation.VehicleState``)."""
+frame and FLU body axes (``vehicles.adaptation.VehicleState``)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from nsb_transport.control.adaptation import VehicleState
 from nsb_transport.frames import ned_to_enu, quat_to_euler, quat_to_rotmat, yaw_ned_to_enu
+from nsb_transport.vehicles.adaptation import VehicleState
 from nsb_transport.vehicles.quadrotor import dynamics_kernel as qk
 
 

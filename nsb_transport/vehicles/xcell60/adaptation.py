@@ -27,7 +27,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from nsb_transport.control.adaptation import VehicleState
+from nsb_transport.vehicles.adaptation import VehicleState
 from nsb_transport.vehicles.xcell60 import adaptation_kernel as ak
 from nsb_transport.vehicles.xcell60.params import XCellParams
 from nsb_transport.vehicles.xcell60.trim import Trim, hover_trim

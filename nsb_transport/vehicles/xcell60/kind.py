@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from nsb_transport import frames
-from nsb_transport.control.adaptation import VehicleState
+from nsb_transport.vehicles.adaptation import VehicleState
 from nsb_transport.vehicles.kind import VehicleKind
 from nsb_transport.vehicles.xcell60 import dynamics_kernel as xk
 from nsb_transport.vehicles.xcell60 import messages

@@ -1,11 +1,11 @@
 """What the X-Cell's adaptation stage reads, from its kernel state (NED/FRD) in the ENU world
-frame and FLU body axes (``control.adaptation.VehicleState``)."""
+frame and FLU body axes (``vehicles.adaptation.VehicleState``)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from nsb_transport.control.adaptation import VehicleState
+from nsb_transport.vehicles.adaptation import VehicleState
 from nsb_transport.vehicles.rigid_body_kernel import (
     OBS_EULER_NED,
     OBS_POS,

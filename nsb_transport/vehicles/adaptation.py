@@ -12,12 +12,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from nsb_transport.sim.testbed import Testbed
 
 
 @dataclass(frozen=True, slots=True)
@@ -47,28 +44,6 @@ class VehicleState:
         pitch +-90 deg."""
         _, q, r = self.body_rates_rad_s
         return (q * math.sin(self.roll_rad) + r * math.cos(self.roll_rad)) / math.cos(self.pitch_rad)
-
-
-def vehicle_states(testbed: Testbed) -> list[VehicleState]:
-    """One ``VehicleState`` per vehicle of the testbed, from its world-frame accessors."""
-    pos = testbed.position_enu().tolist()
-    vel = testbed.velocity_enu().tolist()
-    euler_ned = testbed.euler_ned().tolist()
-    yaw = testbed.yaw_enu().tolist()
-    rates = testbed.body_rates_flu().tolist()
-    rotor = testbed.rotor_speed_rad_s().tolist()
-    return [
-        VehicleState(
-            position_m=tuple(pos[i]),
-            velocity_m_s=tuple(vel[i]),
-            roll_rad=euler_ned[i][0],
-            pitch_rad=-euler_ned[i][1],  # FLU pitch is the FRD pitch with the sign turned
-            yaw_rad=yaw[i],
-            body_rates_rad_s=tuple(rates[i]),
-            rotor_speed_rad_s=rotor[i],
-        )
-        for i in range(testbed.n_vehicles)
-    ]
 
 
 def heading_frame(vx_m_s: float, vy_m_s: float, yaw_rad: float) -> tuple[float, float]:
