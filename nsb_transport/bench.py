@@ -1,13 +1,15 @@
 """Benchmark of the physics testbed: real-time factor of n helicopters at hover trim carrying the
 payload on n cables of M masses, with the LiDAR at its default rate, on one core.
 
-    nsb-transport-bench [--sim-seconds 20] [--quick]
-    nsb-transport-bench --runner [SCENARIO] [--cold]
+    nsb-transport-bench [--sim-seconds 20] [--quick] [--kind xcell60|quadrotor]
+    nsb-transport-bench --runner [SCENARIO] [--cold] [--no-bag]
 
-``--runner`` times the embedded runner instead: ``nsb-transport run SCENARIO`` (default the
-paper's, bag included, figures not drawn) in a child process on the same single core, with the
-numba cache as it is ("warm") and, with ``--cold``, first from an empty cache as on a fresh
-clone (a temporary NUMBA_CACHE_DIR).
+``--kind`` picks the vehicle kind of the fleet (``BENCH_PAYLOAD_KG``: the payload each kind's
+paper scenario carries). ``--runner`` times the embedded runner instead: ``nsb-transport run
+SCENARIO`` (default the paper's, bag included, figures not drawn; ``--no-bag``: no bag either,
+as sweeps run) in a child process on the same single core, with the numba cache as it is
+("warm") and, with ``--cold``, first from an empty cache as on a fresh clone (a temporary
+NUMBA_CACHE_DIR).
 
 The paper's configuration is 4 vehicles x 39 masses; the scaling rows vary the vehicles
 (2, 4, 8) at 39 masses and the masses per cable (10, 39, 80) at 4 vehicles. The servo commands
@@ -32,16 +34,24 @@ from pathlib import Path
 
 import numpy as np
 
-from nsb_transport.cables.cable_params import CableParams, CableSystemParams
+from nsb_transport.cables.cable_params import CableParams, CableSystemParams, PayloadParams
 from nsb_transport.commands import run_command
 from nsb_transport.control.objectives import Formation
 from nsb_transport.sensors.lidar import LidarParams
 from nsb_transport.sim.testbed import Testbed
+from nsb_transport.vehicles.fleet import Vehicle
+from nsb_transport.vehicles.registry import KIND_MODULES
 
 FORMATION_ALTITUDE_M = 15.0
 PAPER_SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "paper.yaml"
 DESCRIPTION = __doc__.split("\n\n")[0]
-TARGET_RTF = 20.0  # issue target for the paper's configuration, testbed and embedded runner
+TARGET_RTF = 20.0  # target of the testbed's paper configuration
+# Issue 12's targets for the embedded runner on one core: with the bag written, and without.
+RUNNER_TARGET_RTF = 40.0
+RUNNER_NO_BAG_TARGET_RTF = 60.0
+# Payload [kg] of the testbed rows per vehicle kind: what the kind's paper scenario carries
+# (scenarios/paper.yaml, scenarios/paper_quadrotors.yaml: four X500s lift a third of 4.5 kg).
+BENCH_PAYLOAD_KG = {"xcell60": 4.5, "quadrotor": 1.2}
 FORMATION_RADIUS_M = 2.0 * math.sqrt(2.0)
 
 
@@ -58,6 +68,7 @@ def regular_polygon(n: int, side_m: float, altitude_m: float) -> np.ndarray:
 class BenchResult:
     """One benchmark row: the configuration and its measured cost."""
 
+    kind: str
     n_vehicles: int
     n_masses: int
     cable_substeps: int
@@ -76,20 +87,34 @@ class BenchResult:
         return self.wall_s / (self.sim_s / 0.001) * 1e6
 
 
-def run_config(
-    n_vehicles: int, n_masses: int, sim_s: float, segment_s: float, chunk_steps: int = 2
-) -> BenchResult:
-    """Time ``sim_s`` [s] of simulated hover for one configuration, ``chunk_steps`` physics
-    steps per ``Testbed.step`` call (2: as a 500 Hz adaptation stage in Python drives it)."""
-    t0 = time.perf_counter()
-    cable = CableParams(n_masses=n_masses)
-    # Every formation on the circle of the paper's 4 m square (circumradius 2 sqrt 2 m).
+def bench_testbed(n_vehicles: int, n_masses: int, kind: str = "xcell60") -> Testbed:
+    """n vehicles of ``kind`` at hover trim on the circle of the paper's 4 m square
+    (circumradius 2 sqrt 2 m) carrying the kind's ``BENCH_PAYLOAD_KG`` on cables of n_masses,
+    with the LiDAR at its default rate."""
     side_m = 2.0 * FORMATION_RADIUS_M * math.sin(math.pi / n_vehicles)
-    testbed = Testbed.hovering(
+    return Testbed.hovering(
         regular_polygon(n_vehicles, side_m, FORMATION_ALTITUDE_M),
-        cables=CableSystemParams(cable=cable),
+        vehicles=[Vehicle(kind) for _ in range(n_vehicles)],
+        cables=CableSystemParams(
+            cable=CableParams(n_masses=n_masses), payload=PayloadParams(mass_kg=BENCH_PAYLOAD_KG[kind])
+        ),
         lidar=LidarParams(),
     )
+
+
+def run_config(
+    n_vehicles: int,
+    n_masses: int,
+    sim_s: float,
+    segment_s: float,
+    chunk_steps: int = 2,
+    kind: str = "xcell60",
+) -> BenchResult:
+    """Time ``sim_s`` [s] of simulated hover for one configuration (``bench_testbed``),
+    ``chunk_steps`` physics steps per ``Testbed.step`` call (2: as a 500 Hz adaptation stage in
+    Python drives it)."""
+    t0 = time.perf_counter()
+    testbed = bench_testbed(n_vehicles, n_masses, kind)
     initial = _snapshot(testbed)
     testbed.step(n_steps=2)  # compile (or load from the cache) before timing
     setup_s = time.perf_counter() - t0
@@ -108,7 +133,7 @@ def run_config(
             done += chunk
         wall += time.perf_counter() - t_start
     return BenchResult(
-        n_vehicles, n_masses, testbed._substeps, done * testbed.params.physics_step_s, wall, setup_s
+        kind, n_vehicles, n_masses, testbed._substeps, done * testbed.params.physics_step_s, wall, setup_s
     )
 
 
@@ -146,6 +171,7 @@ class RunnerResult:
     """One timed ``nsb-transport run``: its summary's timing and the whole command's wall time."""
 
     cache: str  # "warm" or "cold"
+    bag_messages: int  # messages the run recorded (0 with no bag)
     sim_s: float
     loop_rtf: float  # simulated time / loop wall time, compile excluded
     rtf_with_compile: float  # simulated time / (loop + kernel warm-up)
@@ -153,9 +179,10 @@ class RunnerResult:
     passed: bool
 
 
-def run_runner(scenario: Path, cold: bool) -> RunnerResult:
+def run_runner(scenario: Path, cold: bool, bag: bool = True) -> RunnerResult:
     """Run the embedded runner on ``scenario`` in a child process (inheriting this process's
-    CPU affinity); ``cold`` gives it an empty numba cache."""
+    CPU affinity); ``cold`` gives it an empty numba cache, ``bag`` False runs it with
+    ``--no-bag``."""
     with tempfile.TemporaryDirectory(prefix="nsb-bench-run-") as tmp:
         env = dict(os.environ)
         if cold:
@@ -163,7 +190,8 @@ def run_runner(scenario: Path, cold: bool) -> RunnerResult:
         out = Path(tmp, "run")
         command = [sys.executable, "-m", "nsb_transport.cli", "run", str(scenario), "--out", str(out)]
         t0 = time.perf_counter()
-        done = subprocess.run([*command, "--quiet", "--no-plot"], env=env, capture_output=True, text=True)
+        output = "--no-plot" if bag else "--no-bag"
+        done = subprocess.run([*command, "--quiet", output], env=env, capture_output=True, text=True)
         wall = time.perf_counter() - t0
         summary_path = out / "summary.json"
         if not summary_path.exists():
@@ -171,6 +199,7 @@ def run_runner(scenario: Path, cold: bool) -> RunnerResult:
         summary = json.loads(summary_path.read_text())
     return RunnerResult(
         "cold" if cold else "warm",
+        sum(summary.get("message_counts", {}).values()),
         summary["sim_time_s"],
         summary["real_time_factor_excluding_compile"],
         summary["real_time_factor"],
@@ -179,15 +208,14 @@ def run_runner(scenario: Path, cold: bool) -> RunnerResult:
     )
 
 
-def _runner_bench(scenario: Path, cold: bool, cpu: int) -> int:
-    print(
-        f"nsb_transport embedded-runner benchmark: {scenario}, bag written, no figures, one core (cpu {cpu})"
-    )
+def _runner_bench(scenario: Path, cold: bool, bag: bool, cpu: int) -> int:
+    recording = "bag written, no figures" if bag else "no bag"
+    print(f"nsb_transport embedded-runner benchmark: {scenario}, {recording}, one core (cpu {cpu})")
     columns = ("cache", "sim [s]", "loop RTF", "RTF+compile", "command [s]", "checks")
     print(" ".join(f"{c:>11}" for c in columns))
     results = []
     for cache_cold in (True, False) if cold else (False,):
-        r = run_runner(scenario, cache_cold)
+        r = run_runner(scenario, cache_cold, bag)
         results.append(r)
         print(
             f"{r.cache:>11} {r.sim_s:>11.1f} {r.loop_rtf:>10.1f}x {r.rtf_with_compile:>10.1f}x "
@@ -195,8 +223,9 @@ def _runner_bench(scenario: Path, cold: bool, cpu: int) -> int:
             flush=True,
         )
     warm = results[-1]
-    if warm.loop_rtf < TARGET_RTF:
-        print(f"embedded runner below the {TARGET_RTF:g}x target: {warm.loop_rtf:.1f}x", file=sys.stderr)
+    target = RUNNER_TARGET_RTF if bag else RUNNER_NO_BAG_TARGET_RTF
+    if warm.loop_rtf < target:
+        print(f"embedded runner below the {target:g}x target: {warm.loop_rtf:.1f}x", file=sys.stderr)
         return 1
     return 0
 
@@ -262,11 +291,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--cold", action="store_true", help="with --runner: also a run from an empty numba cache"
     )
+    parser.add_argument("--no-bag", action="store_true", help="with --runner: write no bag (as sweeps run)")
+    parser.add_argument(
+        "--kind",
+        choices=tuple(KIND_MODULES),
+        default="xcell60",
+        help="vehicle kind of the testbed rows (default xcell60)",
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
     """``nsb-transport-bench``: run the benchmark and print its table; exit status 0, or 1 if the
-    paper's configuration misses the 20x real-time target (2: bad arguments)."""
+    paper's configuration misses its real-time target (testbed 20x; runner 40x, 60x with no
+    bag; 2: bad arguments)."""
     parser = argparse.ArgumentParser(prog="nsb-transport-bench", description=DESCRIPTION)
     add_arguments(parser)
     return run_command(lambda: run(parser.parse_args(argv)))
@@ -277,17 +314,19 @@ def run(args: argparse.Namespace) -> int:
     cpu = min(os.sched_getaffinity(0)) if args.cpu is None else args.cpu
     os.sched_setaffinity(0, {cpu})
     if args.runner is not None:
-        return _runner_bench(args.runner, args.cold, cpu)
+        return _runner_bench(args.runner, args.cold, not args.no_bag, cpu)
     configs = [(4, 39)] if args.quick else [(4, 39), (2, 39), (8, 39), (4, 10), (4, 80)]
     print(
-        f"nsb_transport testbed benchmark: hover at trim, LiDAR {LidarParams().rate_hz:g} Hz, "
+        f"nsb_transport testbed benchmark: {args.kind}, hover at trim, LiDAR {LidarParams().rate_hz:g} Hz, "
         f"{args.chunk_steps} physics steps per call, one core (cpu {cpu})"
     )
     columns = ("vehicles", "masses", "substeps", "sim [s]", "wall [s]", "us/step", "RTF")
     print(" ".join(f"{c:>8}" for c in columns))
     results = []
     for n_vehicles, n_masses in configs:
-        r = run_config(n_vehicles, n_masses, args.sim_seconds, args.segment_seconds, args.chunk_steps)
+        r = run_config(
+            n_vehicles, n_masses, args.sim_seconds, args.segment_seconds, args.chunk_steps, args.kind
+        )
         results.append(r)
         print(
             f"{r.n_vehicles:>8} {r.n_masses:>6} {r.cable_substeps:>8} {r.sim_s:>8.1f} {r.wall_s:>8.2f} "

@@ -65,6 +65,6 @@ WARM_STAMP="$VENV/.numba-warm-stamp"
 WARM_WANTED="$( (cd "$ROOT" && find nsb_transport -name '*.py' -print0 | sort -z | xargs -0 cat; echo "$WANTED") | sha256sum | cut -d' ' -f1)"
 if [[ ! -f "$WARM_STAMP" ]] || [[ "$(cat "$WARM_STAMP")" != "$WARM_WANTED" ]]; then
     echo "nsb_transport: compiling the numba kernels into their caches (once per source change)" >&2
-    (cd "$ROOT" && "$VENV/bin/python" -m nsb_transport.warm scenarios/paper.yaml)
+    (cd "$ROOT" && "$VENV/bin/python" -m nsb_transport.warm)  # the X-Cell and quadrotor paper runs
     echo "$WARM_WANTED" > "$WARM_STAMP"
 fi

@@ -68,6 +68,8 @@ def test_bench_help_lists_every_option():
         "--cpu",
         "--runner",
         "--cold",
+        "--no-bag",
+        "--kind",
     ):
         assert option in done.stdout
     assert done.stdout.startswith("usage: nsb-transport bench")
@@ -108,6 +110,7 @@ def test_bench_runner_times_the_embedded_runner_on_a_scenario(scenario):
         (["--chunk-steps", "1.5"], "argument --chunk-steps: invalid int value"),
         (["--cpu", "4096"], "argument --cpu: core 4096 is not one this process may use"),
         (["--runner", "/no/such.yaml"], "argument --runner: no scenario file /no/such.yaml"),
+        (["--kind", "blimp"], "argument --kind: invalid choice: 'blimp'"),
     ],
 )
 def test_bad_bench_options_are_one_error_line(args, complaint):

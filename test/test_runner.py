@@ -218,6 +218,14 @@ def test_runner_benchmark_reports_the_run_it_timed(tmp_path):
     # The loop alone is faster than loop + warm-up, and the command takes longer than either.
     assert result.loop_rtf >= result.rtf_with_compile > 0.0
     assert result.command_wall_s > result.sim_s / result.rtf_with_compile
+    assert result.bag_messages > 0
+
+
+def test_runner_benchmark_without_the_bag_records_nothing(tmp_path):
+    from nsb_transport.bench import run_runner
+
+    result = run_runner(_scenario(tmp_path, 2.0), cold=False, bag=False)
+    assert result.bag_messages == 0 and result.sim_s == pytest.approx(2.0, abs=0.002)
 
 
 def _line_run(tmp_path: Path, name: str, wind_at_s: float | None) -> dict:

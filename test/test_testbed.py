@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from nsb_transport.bench import regular_polygon
+from nsb_transport.bench import BENCH_PAYLOAD_KG, bench_testbed, regular_polygon
 from nsb_transport.cables.cable_params import CableParams, CableSystemParams
 from nsb_transport.sensors.lidar import LidarParams
 from nsb_transport.sim.testbed import SimulationDivergedError, Testbed, TestbedParams, max_link_stretch
@@ -52,6 +52,18 @@ def test_coupled_hover_at_trim_stays_put_for_two_seconds():
     assert np.linalg.norm(tb.payload_position_enu() - payload_start) < 0.05
     assert np.allclose(tb.rotor_speed_rad_s(), 167.0, atol=0.5)
     assert max_link_stretch(tb) < 1.01
+
+
+@pytest.mark.parametrize("kind", ["xcell60", "quadrotor"])
+def test_benchmark_fleet_of_each_kind_hovers_with_its_payload(kind):
+    tb = bench_testbed(4, 10, kind)
+    assert {v.kind for v in tb.vehicles} == {kind}
+    assert tb.cables.params.payload.mass_kg == BENCH_PAYLOAD_KG[kind]
+    start, payload_start = tb.position_enu(), tb.payload_position_enu()
+    tb.step(n_steps=500)
+    # Each kind's trim carries its payload: after 0.5 s nothing has moved by a centimetre.
+    assert np.abs(tb.position_enu() - start).max() < 0.01
+    assert np.linalg.norm(tb.payload_position_enu() - payload_start) < 0.01
 
 
 def test_world_frame_accessors_agree_with_the_model_state():
