@@ -245,3 +245,33 @@ def test_a_sweep_family_draws_quadrotor_fleets_and_scales_their_gains(tmp_path):
         assert gain == pytest.approx(1.5 * QuadrotorAdaptationParams().speed_kp_per_s)
         assert tau == pytest.approx(0.8 * QuadrotorParams().motor_time_constant_up_s)
         assert sample.parameters["gains.quadrotor.motor_time_constant_up_s"] == 0.8
+
+
+def test_the_set_up_warm_step_compiles_every_kind():
+    from nsb_transport.warm import WARM_SCENARIOS
+
+    root = SCENARIOS.parent
+    warmed = {v.kind for path in WARM_SCENARIOS for v in load_scenario(root / path).vehicles}
+    assert warmed == set(KIND_MODULES)
+
+
+def test_the_fused_loop_changes_with_any_kernel_it_compiles_in(tmp_path):
+    import shutil
+
+    from nsb_transport.sim.fused import (
+        KERNEL_SOURCE_FOLDERS,
+        PACKAGE_DIR,
+        fused_source,
+        kernel_sources_digest,
+    )
+
+    assert kernel_sources_digest() in fused_source(("xcell60",))
+    copy = tmp_path / "nsb_transport"
+    copy.mkdir()
+    shutil.copy(PACKAGE_DIR / "frames.py", copy)
+    for folder in KERNEL_SOURCE_FOLDERS:
+        shutil.copytree(PACKAGE_DIR / folder, copy / folder, ignore=shutil.ignore_patterns("__pycache__"))
+    assert kernel_sources_digest(copy) == kernel_sources_digest()
+    kernel = copy / "cables" / "cable_kernel.py"
+    kernel.write_text(kernel.read_text() + "\n# changed\n")
+    assert kernel_sources_digest(copy) != kernel_sources_digest()

@@ -19,7 +19,7 @@ from nsb_transport.cables.cable import CableSystem
 from nsb_transport.cables.cable_params import CableSystemParams
 from nsb_transport.sensors.lidar import Lidar, LidarParams, LidarScan
 from nsb_transport.sim import testbed_kernel as tk
-from nsb_transport.sim.fused import fused_loop, kinds_in_order
+from nsb_transport.sim.fused import fused_loop, kernel_array, kinds_in_order
 from nsb_transport.vehicles import rigid_body_kernel as rb
 from nsb_transport.vehicles.adaptation import VehicleState
 from nsb_transport.vehicles.fleet import Vehicle
@@ -109,7 +109,8 @@ _HEALTH_QUANTITY = {
 class FleetLayout:
     """How a fleet sits in the fused loop: its kinds in registry order (``kinds``), each
     vehicle's index among them (``kind_index``), one kernel parameter set per kind
-    (``kernel_params``), the row widths of states and commands and the joint offsets [m]."""
+    (``kernel_params``, and as the loop takes them, flat: ``kernel_arrays``), the row widths of
+    states and commands and the joint offsets [m]."""
 
     def __init__(self, vehicles: tuple[Vehicle, ...]) -> None:
         self.vehicles = vehicles
@@ -123,6 +124,7 @@ class FleetLayout:
                 raise ValueError(f"the {name} vehicles of a fleet share one parameter set, got {len(sets)}")
             params.append(vehicle_kind(name).kernel_params(sets.pop()))
         self.kernel_params = tuple(params)
+        self.kernel_arrays = tuple(kernel_array(p) for p in params)
         self.state_width = max(v.spec.state_size for v in vehicles) if vehicles else 0
         self.command_width = max(v.spec.command_size for v in vehicles) if vehicles else 0
         self.joint_offsets_m = np.array([v.spec.joint_offset_m(v.params) for v in vehicles])
@@ -144,7 +146,7 @@ class FleetLayout:
     def joint_positions_enu(self, states: np.ndarray) -> np.ndarray:
         """Cable-joint positions (n, 3) [m, ENU] of the fleet's ``states``."""
         out = np.empty((self.n_vehicles, 3))
-        self.loop.joint_positions_enu(states, self.kind_index, *self.kernel_params, out)
+        self.loop.joint_positions_enu(states, self.kind_index, *self.kernel_arrays, out)
         return out
 
 
@@ -196,13 +198,13 @@ class Testbed:
         self._limits = self.params.limits(self.world.ground_height_m)
         dt = self.params.physics_step_s
         if self.cables is not None:
-            self._cable_p = self.cables.params.kernel()
+            self._cable_p = kernel_array(self.cables.params.kernel())
             self._substeps = self.params.cable_substeps or self.cables.substeps_for(dt)
             self._rest_length_m = self.cables.params.cable.rest_length_m
             self.cable_force_enu = self.cables.cable_force_n  # shared: the kernel updates both
         else:
             # No cable: empty mass arrays make the kernel skip the cable stage.
-            self._cable_p = CableSystemParams().kernel()
+            self._cable_p = kernel_array(CableSystemParams().kernel())
             self._substeps = 1
             self._rest_length_m = 1.0
             self.cable_force_enu = np.zeros((n, 3))
@@ -297,7 +299,7 @@ class Testbed:
         f = self.fleet
         code, index, done = f.loop.advance(
             self.states, f.kind_index, self.servo_cmd, self._winds(n_steps), self.cable_force_enu,
-            *self._cable_arrays(), *f.kernel_params, self._cable_p, self.params.physics_step_s,
+            *self._cable_arrays(), *f.kernel_arrays, self._cable_p, self.params.physics_step_s,
             self._substeps, self._limits, self._rest_length_m,
         )  # fmt: skip
         self._finish_steps(code, index, done)
@@ -318,7 +320,7 @@ class Testbed:
         code, index, done = f.loop.advance_adapted(
             self.states, f.kind_index, v_c, adapt_memory, adapt_constants, steps_per_tick,
             self._winds(n_ticks * steps_per_tick), self.cable_force_enu, *self._cable_arrays(),
-            *f.kernel_params, self._cable_p, self.params.physics_step_s, self._substeps, self._limits,
+            *f.kernel_arrays, self._cable_p, self.params.physics_step_s, self._substeps, self._limits,
             self._rest_length_m, self.servo_cmd,
         )  # fmt: skip
         self._finish_steps(code, index, done)
