@@ -55,3 +55,19 @@ def test_vectorised_samples_equal_the_pointwise_model():
     pointwise = np.array([model.velocity_enu(t) for t in times])
     assert np.allclose(series, pointwise, rtol=0.0, atol=1e-12)
     assert np.array_equal(sample_wind(NoWind(), times), np.zeros((times.size, 3)))
+
+
+def test_testbed_winds_are_the_model_at_every_step_across_blocks_and_model_changes():
+    from nsb_transport.bench import regular_polygon
+    from nsb_transport.sim.testbed import WIND_BLOCK_STEPS, Testbed
+
+    dt = 0.001
+    gust = DiscreteGust((0.0, 6.0, 0.0), start_s=0.9, duration_s=0.3)  # across the first block's end
+    tb = Testbed.hovering(regular_polygon(2, 4.0, 15.0), carry_payload=False, wind=gust)
+    while tb._step_count < 2 * WIND_BLOCK_STEPS:
+        expected = sample_wind(tb.wind, (tb._step_count + np.arange(7)) * dt)
+        np.testing.assert_array_equal(tb._winds(7), expected)
+        tb.step(n_steps=7)
+        if tb._step_count > 1500 and isinstance(tb.wind, DiscreteGust):
+            tb.wind = ConstantWind.toward((1.0, 0.0, 0.0), 3.0)  # takes effect at once
+    np.testing.assert_array_equal(tb._winds(3), np.tile([3.0, 0.0, 0.0], (3, 1)))

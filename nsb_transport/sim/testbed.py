@@ -28,6 +28,9 @@ from nsb_transport.vehicles.registry import vehicle_kind
 from nsb_transport.wind import NoWind, WindModel, sample_wind
 from nsb_transport.world.obstacles import World
 
+# Physics steps of wind sampled at once (``Testbed._winds``): 1 s at the default 1 ms step.
+WIND_BLOCK_STEPS = 1000
+
 
 class SimulationDivergedError(RuntimeError):
     """The simulation reached a non-finite or runaway state; ``vehicle`` (1-based, or None for
@@ -216,6 +219,9 @@ class Testbed:
         self._step_count = round(self.time_s / dt)
         self._obs = np.zeros((n, rb.OBS_SIZE))
         self._obs_step = -1
+        self._wind_model: WindModel | None = None  # the model self._wind_block was sampled from
+        self._wind_block = np.zeros((0, 3))
+        self._wind_first_step = 0
 
     # -- construction -------------------------------------------------------------------------
 
@@ -326,8 +332,16 @@ class Testbed:
         self._finish_steps(code, index, done)
 
     def _winds(self, n_steps: int) -> np.ndarray:
-        times = (self._step_count + np.arange(n_steps)) * self.params.physics_step_s
-        return np.ascontiguousarray(sample_wind(self.wind, times), dtype=float)
+        """Air velocities (n_steps, 3) [m/s, ENU] at the next n_steps step times, sliced from a
+        block sampled WIND_BLOCK_STEPS at a time (a wind model is a function of time: the same
+        values as sampled per call, at a few numpy calls per block instead of per call)."""
+        first = self._step_count - self._wind_first_step
+        if self._wind_model is not self.wind or first < 0 or first + n_steps > len(self._wind_block):
+            count = max(n_steps, WIND_BLOCK_STEPS)
+            times = (self._step_count + np.arange(count)) * self.params.physics_step_s
+            self._wind_block = np.ascontiguousarray(sample_wind(self.wind, times), dtype=float)
+            self._wind_model, self._wind_first_step, first = self.wind, self._step_count, 0
+        return self._wind_block[first : first + n_steps]
 
     def _cable_arrays(self) -> tuple:
         if self.cables is not None:
