@@ -24,6 +24,7 @@ import argparse
 import json
 import math
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -75,6 +76,7 @@ class BenchResult:
     sim_s: float
     wall_s: float
     setup_s: float
+    cpu_s: float  # this process's CPU time over the timed steps [s]: the cost on a shared machine
 
     @property
     def real_time_factor(self) -> float:
@@ -85,6 +87,11 @@ class BenchResult:
     def us_per_step(self) -> float:
         """Wall-clock microseconds per 1 ms physics step."""
         return self.wall_s / (self.sim_s / 0.001) * 1e6
+
+    @property
+    def cpu_us_per_step(self) -> float:
+        """CPU microseconds per 1 ms physics step."""
+        return self.cpu_s / (self.sim_s / 0.001) * 1e6
 
 
 def bench_testbed(n_vehicles: int, n_masses: int, kind: str = "xcell60") -> Testbed:
@@ -123,17 +130,26 @@ def run_config(
     total_steps = round(sim_s / testbed.params.physics_step_s)
     done = 0
     wall = 0.0
+    cpu = 0.0
     while done < total_steps:
         _restore(testbed, initial)
-        t_start = time.perf_counter()
+        t_start, cpu_start = time.perf_counter(), time.process_time()
         seg_done = 0
         while seg_done < steps_per_segment and done < total_steps:
             testbed.step(n_steps=chunk)
             seg_done += chunk
             done += chunk
         wall += time.perf_counter() - t_start
+        cpu += time.process_time() - cpu_start
     return BenchResult(
-        kind, n_vehicles, n_masses, testbed._substeps, done * testbed.params.physics_step_s, wall, setup_s
+        kind,
+        n_vehicles,
+        n_masses,
+        testbed._substeps,
+        done * testbed.params.physics_step_s,
+        wall,
+        setup_s,
+        cpu,
     )
 
 
@@ -174,8 +190,10 @@ class RunnerResult:
     bag_messages: int  # messages the run recorded (0 with no bag)
     sim_s: float
     loop_rtf: float  # simulated time / loop wall time, compile excluded
+    loop_cpu_rtf: float  # simulated time / the loop's CPU time
     rtf_with_compile: float  # simulated time / (loop + kernel warm-up)
     command_wall_s: float  # the whole command: start-up, set-up, compile, run, bag, summary
+    command_cpu_s: float  # its CPU time (user + system) [s]
     passed: bool
 
 
@@ -189,10 +207,12 @@ def run_runner(scenario: Path, cold: bool, bag: bool = True) -> RunnerResult:
             env["NUMBA_CACHE_DIR"] = str(Path(tmp, "numba-cache"))
         out = Path(tmp, "run")
         command = [sys.executable, "-m", "nsb_transport.cli", "run", str(scenario), "--out", str(out)]
-        t0 = time.perf_counter()
+        t0, usage = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN)
         output = "--no-plot" if bag else "--no-bag"
         done = subprocess.run([*command, "--quiet", output], env=env, capture_output=True, text=True)
         wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = after.ru_utime - usage.ru_utime + after.ru_stime - usage.ru_stime
         summary_path = out / "summary.json"
         if not summary_path.exists():
             raise RuntimeError(f"nsb-transport run failed (exit {done.returncode}): {done.stderr.strip()}")
@@ -202,8 +222,10 @@ def run_runner(scenario: Path, cold: bool, bag: bool = True) -> RunnerResult:
         sum(summary.get("message_counts", {}).values()),
         summary["sim_time_s"],
         summary["real_time_factor_excluding_compile"],
+        summary["sim_time_s"] / summary["loop_cpu_time_s"],
         summary["real_time_factor"],
         wall,
+        cpu,
         bool(summary.get("passed")),
     )
 
@@ -211,15 +233,16 @@ def run_runner(scenario: Path, cold: bool, bag: bool = True) -> RunnerResult:
 def _runner_bench(scenario: Path, cold: bool, bag: bool, cpu: int) -> int:
     recording = "bag written, no figures" if bag else "no bag"
     print(f"nsb_transport embedded-runner benchmark: {scenario}, {recording}, one core (cpu {cpu})")
-    columns = ("cache", "sim [s]", "loop RTF", "RTF+compile", "command [s]", "checks")
+    columns = ("cache", "sim [s]", "loop RTF", "CPU RTF", "RTF+compile", "command [s]", "CPU [s]", "checks")
     print(" ".join(f"{c:>11}" for c in columns))
     results = []
     for cache_cold in (True, False) if cold else (False,):
         r = run_runner(scenario, cache_cold, bag)
         results.append(r)
         print(
-            f"{r.cache:>11} {r.sim_s:>11.1f} {r.loop_rtf:>10.1f}x {r.rtf_with_compile:>10.1f}x "
-            f"{r.command_wall_s:>11.1f} {'passed' if r.passed else 'missed':>11}",
+            f"{r.cache:>11} {r.sim_s:>11.1f} {r.loop_rtf:>10.1f}x {r.loop_cpu_rtf:>10.1f}x "
+            f"{r.rtf_with_compile:>10.1f}x {r.command_wall_s:>11.1f} {r.command_cpu_s:>11.1f} "
+            f"{'passed' if r.passed else 'missed':>11}",
             flush=True,
         )
     warm = results[-1]
@@ -320,7 +343,7 @@ def run(args: argparse.Namespace) -> int:
         f"nsb_transport testbed benchmark: {args.kind}, hover at trim, LiDAR {LidarParams().rate_hz:g} Hz, "
         f"{args.chunk_steps} physics steps per call, one core (cpu {cpu})"
     )
-    columns = ("vehicles", "masses", "substeps", "sim [s]", "wall [s]", "us/step", "RTF")
+    columns = ("vehicles", "masses", "substeps", "sim [s]", "wall [s]", "us/step", "RTF", "CPU us", "CPU RTF")
     print(" ".join(f"{c:>8}" for c in columns))
     results = []
     for n_vehicles, n_masses in configs:
@@ -330,7 +353,8 @@ def run(args: argparse.Namespace) -> int:
         results.append(r)
         print(
             f"{r.n_vehicles:>8} {r.n_masses:>6} {r.cable_substeps:>8} {r.sim_s:>8.1f} {r.wall_s:>8.2f} "
-            f"{r.us_per_step:>8.1f} {r.real_time_factor:>6.1f}x",
+            f"{r.us_per_step:>8.1f} {r.real_time_factor:>7.1f}x {r.cpu_us_per_step:>8.1f} "
+            f"{r.sim_s / r.cpu_s:>7.1f}x",
             flush=True,
         )
     paper = results[0]

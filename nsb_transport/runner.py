@@ -80,9 +80,12 @@ def run_summary(
     compile_s: float,
     wall_s: float,
     s_m: float,
+    cpu_s: float = math.nan,
 ) -> dict:
     """summary.json of a run: the metrics plus the scenario, outcome, timing and rates.
-    wall_s: wall time of the loop [s], compile time excluded; s_m: the last s(t) [m]."""
+    wall_s: wall time of the loop [s], compile time excluded; cpu_s: the process's CPU time over
+    the loop [s] (on a shared machine the cost, where wall time is the share it got); s_m: the
+    last s(t) [m]."""
     tb = loop.testbed
     length = scenario.path.length_m
     summary = metrics.summary(
@@ -96,6 +99,7 @@ def run_summary(
     summary["scenario"] = scenario.name
     summary["error"] = error
     summary["setup_time_s"] = setup_s
+    summary["loop_cpu_time_s"] = cpu_s
     summary["rates_hz"] = {
         "physics": 1.0 / tb.params.physics_step_s,
         "adaptation": loop.rates.adaptation_hz,
@@ -438,7 +442,7 @@ def _run_scenario(
     complete = False
     counts: dict[str, int] = {}
     previous_sigterm = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
-    t_start = time.perf_counter()
+    t_start, cpu_start = time.perf_counter(), time.process_time()
     writer = None
     try:
         try:
@@ -478,9 +482,10 @@ def _run_scenario(
         progress.update(tb.time_s, state["s_m"] / path_length, force=True)
         progress.close()
     wall_s = time.perf_counter() - t_start
+    cpu_s = time.process_time() - cpu_start
     summary = run_summary(
         metrics, scenario, loop, complete=complete, error=error or fault, setup_s=setup_s,
-        compile_s=compile_s, wall_s=wall_s, s_m=state["s_m"],
+        compile_s=compile_s, wall_s=wall_s, s_m=state["s_m"], cpu_s=cpu_s,
     )  # fmt: skip
     summary["message_counts"] = counts
     with _interrupts_deferred():  # a signal now waits for the whole summary

@@ -218,6 +218,9 @@ def test_runner_benchmark_reports_the_run_it_timed(tmp_path):
     # The loop alone is faster than loop + warm-up, and the command takes longer than either.
     assert result.loop_rtf >= result.rtf_with_compile > 0.0
     assert result.command_wall_s > result.sim_s / result.rtf_with_compile
+    # The loop's CPU time is at most its wall time (one thread), and the command's takes more.
+    assert result.loop_cpu_rtf >= result.loop_rtf * 0.99
+    assert result.command_cpu_s > result.sim_s / result.loop_cpu_rtf
     assert result.bag_messages > 0
 
 
