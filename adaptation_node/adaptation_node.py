@@ -1,9 +1,10 @@
-"""adaptation_node: one vehicle's X-Cell adaptation stage (paper VI-C) as a ROS 2 node, at the
-scenario's ``adaptation.rate_hz`` (500 Hz by default).
+"""adaptation_node: one vehicle's adaptation stage (paper VI-C), its kind's
+(``composition.scenario_adapter``: X-Cell, quadrotor), as a ROS 2 node, at the scenario's
+``adaptation.rate_hz`` (500 Hz by default).
 
 Subscribes (raw CDR bytes, ``nsb_ros.wire``) ``/uav{i}/state_compact``, ``/uav{i}/cmd_vel``,
 ``/uav{i}/cable_force_reading`` (the first reading sets the hover trim, as the embedded
-runner's; then it unsubscribes); publishes ``/uav{i}/servo_cmd`` (bytes)
+runner's; then it unsubscribes); publishes ``/uav{i}/servo_cmd`` (ActuatorCommand, bytes)
 stamped with the state it answers. Lockstep: the node knows the controller schedule itself
 (``engine.Schedule`` on the state stamps), so it answers a state at once, or, at a
 controller tick, once the v_c of the same stamp is there. Real time: every state is answered at
@@ -13,7 +14,9 @@ Parameters: ``scenario`` (path, required), ``mode`` (lockstep | realtime),
 ``/uav{i}``), ``command_timeout_s`` (real time: v_c older than this sim time [s] is stale, 0.1),
 ``fallback_hold_s`` (stale v_c is held this long [s], then v_c = 0, hover; 1.0): the simulator's
 fallback for a silent vehicle, ``realtime.CommandWatchdog``, on the v_c stream; each change is a
-fallback event (JSON) on ``/uav{i}/fallback_events``, which the simulator records.
+fallback event (JSON) on ``/uav{i}/fallback_events``, which the simulator records; ``run_id``
+(the run's id, ``nsb_ros.run_id``: its messages carry it, a message of another run stops the
+node).
 
 ``adaptation_node --compose 1,2,3,4 --ros-args ...`` runs the nodes of several vehicles in one
 process (namespaces /uav1 ...), on one executor.
@@ -39,20 +42,18 @@ from nsb_ros import lockstep as ls
 from nsb_ros import wire
 from nsb_ros.node_main import run_nodes
 from nsb_ros.realtime import FALLBACK_TOPIC, CommandWatchdog, event_line, watchdog_events
-from nsb_transport.bag.writer import MODE_ROTOR_SPEED
 from nsb_transport.composition import scenario_adapter
 from nsb_transport.engine import Schedule
 from nsb_transport.scenario import load_scenario
 from nsb_transport.vehicles.adaptation import VehicleState
-from nsb_transport.vehicles.xcell60.adaptation import XCellAdaptation
-from nsb_transport.vehicles.xcell60.trim import hover_trim
+from nsb_transport.vehicles.kind import FusedAdapter
 
 LINK_CHECK_S = 0.05  # wall-time period [s] of the check that the v_c link has matched
 END_CHECK_S = 0.5  # wall-time period [s] of the check that the simulator is gone
 
 
 class AdaptationNode(Node):
-    """XCellAdaptation of one vehicle between its state and v_c and its servo commands."""
+    """The adaptation stage of one vehicle between its state and v_c and its actuator commands."""
 
     def __init__(self, namespace: str | None = None, vehicle: int | None = None, **kwargs) -> None:
         overrides = list(kwargs.pop("parameter_overrides", []))
@@ -65,7 +66,9 @@ class AdaptationNode(Node):
         self.declare_parameter("vehicle", 0)
         self.declare_parameter("command_timeout_s", 0.1)
         self.declare_parameter("fallback_hold_s", 1.0)
+        self.declare_parameter("run_id", "")
         p = self.get_parameter
+        self.run_id = p("run_id").value
         path = p("scenario").value
         if not path:
             raise ValueError("adaptation_node: parameter scenario (a scenario file) is required")
@@ -93,7 +96,7 @@ class AdaptationNode(Node):
         self.watchdog = CommandWatchdog(
             float(p("command_timeout_s").value), float(p("fallback_hold_s").value), start_s=0.0
         )
-        self.adapter: XCellAdaptation | None = None
+        self.adapter: FusedAdapter | None = None
         self.physics_step_s = dt
         self.period_ns = round(self.adapt_dt * cv.NS_PER_S)
         self.schedule = Schedule(1.0 / rates.controller_hz)
@@ -107,11 +110,12 @@ class AdaptationNode(Node):
         self._warm_up()
         qos = ls.graph_qos()
         vt = ls.vehicle_topic
-        self._state_codec = wire.helicopter_state()
+        kind = self.scenario.vehicles[i - 1].kind
+        self._state_codec = wire.vehicle_state(kind, self.run_id)
         self._cmd_codec = wire.twist_stamped()
-        self._force_codec = wire.cable_force()
-        self._servo_codec = wire.servo_command(i)
-        self.pub_servo = self.create_publisher(cv.ServoCommand, vt(i, "servo_cmd"), qos)
+        self._force_codec = wire.cable_force(self.run_id)
+        self._actuator_codec = wire.actuator_command(i, kind, self.run_id)
+        self.pub_servo = self.create_publisher(cv.ActuatorCommand, vt(i, "servo_cmd"), qos)
         self.pub_fallback = self.create_publisher(String, vt(i, FALLBACK_TOPIC), qos)
         sub = self.create_subscription
         self._cmd_sub = sub(cv.TwistStamped, vt(i, "cmd_vel"), self._on_cmd_vel, qos, raw=True)
@@ -125,19 +129,18 @@ class AdaptationNode(Node):
         )
 
     def _warm_up(self) -> None:
-        """Load the trim solver's and the adaptation kernel's compiled code now (~0.8 s), not at
-        the first cable-force reading, when a real-time run has already started."""
-        sc = self.scenario
-        trim = hover_trim(sc.heli, load_force_ned=np.zeros(3), yaw_ned_rad=0.0)
+        """Load the trim solver's and the adaptation kernel's compiled code (its kind's) now
+        (~0.8 s), not at the first cable-force reading, when a real-time run has already started."""
         still = VehicleState((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 0.0, 0.0, (0.0, 0.0, 0.0), 0.0)
-        XCellAdaptation(sc.adaptation, trim=trim, heli=sc.heli).update(np.zeros(4), still, self.adapt_dt)
+        adapter = scenario_adapter(self.scenario, self.vehicle - 1, np.zeros(3))
+        adapter.update(np.zeros(4), still, self.adapt_dt)
 
     def _subscribe_states(self) -> None:
         if self._cmd_sub.get_publisher_count() == 0:
             return
         self.destroy_timer(self._link_timer)
         self._state_sub = self.create_subscription(
-            cv.HelicopterState, self._state_topic, self._on_state, ls.graph_qos(), raw=True
+            cv.VehicleState, self._state_topic, self._on_state, ls.graph_qos(), raw=True
         )
 
     def _on_force(self, data: bytes) -> None:
@@ -154,7 +157,7 @@ class AdaptationNode(Node):
     def _on_state(self, data: bytes) -> None:
         values = self._state_codec.unpack(data)
         first = self.state is None
-        self.state = cv.vehicle_state(values)
+        self.state = cv.adaptation_input(values)
         self.state_ns = wire.stamp_of(values)
         if first and self.adapter is not None:
             self.adapter.reset(self.state)
@@ -212,9 +215,7 @@ class AdaptationNode(Node):
     def _publish(self, ns: int) -> None:
         cmd = self.adapter.update(self.v_c, self.state, self.adapt_dt)
         self.answered_ns = ns
-        self.pub_servo.publish(
-            self._servo_codec.pack((*wire.stamp_values(ns), *cmd.tolist(), MODE_ROTOR_SPEED))
-        )
+        self.pub_servo.publish(cv.actuator_bytes(self._actuator_codec, ns, cmd.tolist()))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,6 +1,6 @@
 """controller_node: the null-space-based formation controller (Sections III-V) as a ROS 2 node.
 
-Subscribes every vehicle's ``state_telemetry`` (its HelicopterState at the controller's periods),
+Subscribes every vehicle's ``state_telemetry`` (its VehicleState at the controller's periods),
 ``cable_force_reading`` (raw CDR bytes,
 ``nsb_ros.wire``) and ``lidar/points``, /payload/state (raw) and /lockstep/tick; publishes
 ``/uav{i}/cmd_vel`` (v_c, TwistStamped, as bytes) and /controller/status at the scenario's
@@ -8,7 +8,8 @@ Subscribes every vehicle's ``state_telemetry`` (its HelicopterState at the contr
 tick, which the simulator publishes at the controller's periods after their sensor messages.
 Parameters: ``scenario`` (path, required), ``mode`` (lockstep: a tick is answered once its
 inputs of the same stamp are all here; realtime: at once, on the newest inputs, as a controller
-triggered by its sensor frames).
+triggered by its sensor frames); ``run_id`` (the run's id, ``nsb_ros.run_id``: its messages carry
+it, a message of another run stops the node).
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ class ControllerNode(Node):
         self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
         self.declare_parameter("scenario", "")
         self.declare_parameter("mode", "lockstep")
+        self.run_id = self.declare_parameter("run_id", "").value
         path = self.get_parameter("scenario").value
         if not path:
             raise ValueError("controller_node: parameter scenario (a scenario file) is required")
@@ -60,8 +62,8 @@ class ControllerNode(Node):
         self.clouds = [dict() for _ in range(n)]
         self.payload: dict = {}
         self.pending: list[cv.LockstepTick] = []
-        self._state_unpack = wire.helicopter_state().unpack
-        self._force_unpack = wire.cable_force().unpack
+        state_unpack = [wire.vehicle_state(v.kind, self.run_id).unpack for v in sc.vehicles]
+        self._force_unpack = wire.cable_force(self.run_id).unpack
         self._payload_unpack = wire.payload_odometry().unpack
         self.scan_consumed_ns = -1
         self.last_run_ns = -1
@@ -77,9 +79,9 @@ class ControllerNode(Node):
         sub = self.create_subscription
         for i in range(n):
             sub(
-                cv.HelicopterState,
+                cv.VehicleState,
                 vt(i + 1, "state_telemetry"),
-                self._store(self.states[i], self._state_unpack),
+                self._store(self.states[i], state_unpack[i]),
                 qos,
                 raw=True,
             )
@@ -180,7 +182,7 @@ class ControllerNode(Node):
         self.updates += 1
         for i in range(self.n):
             self.pub_cmd[i].publish(cv.cmd_vel_bytes(ns, v_c[i].tolist()))
-        self.pub_status.publish(cv.status_msg(ns, status))
+        self.pub_status.publish(cv.status_msg(ns, status, self.run_id))
 
 
 def main(args: list[str] | None = None) -> int:

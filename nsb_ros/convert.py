@@ -1,6 +1,6 @@
 """Library values <-> messages of the node graph (ENU world frame, FLU body axes, SI units).
 
-The fixed-size messages of the high-rate topics (HelicopterState, ServoCommand, CableForce,
+The fixed-size messages of the high-rate topics (VehicleState, ActuatorCommand, CableForce,
 TwistStamped, Odometry, WrenchStamped, Clock) are built as CDR bytes (``nsb_ros.wire``,
 ``*_bytes``) and read from the raw bytes of their subscriptions (``wire.Codec.unpack`` gives
 the values, the functions here turn them into library values); the variable-size ones
@@ -8,10 +8,12 @@ the values, the functions here turn them into library values); the variable-size
 
 Every field the embedded loop computes in float64 crosses the graph in float64, so a node gets
 the very numbers of the embedded loop: positions, velocities, body rates, the Euler angles of
-``VehicleState`` (``HelicopterState.roll_rad`` ...), cable forces, servo commands, v_c, and the
+``vehicles.adaptation.VehicleState`` (``VehicleState.roll_rad`` ...), cable forces, actuator
+commands, v_c, and the
 LiDAR ranges and angles (the PointCloud2 of ``nsb_transport.bag.clouds``, byte for byte the
 embedded bag's: x, y, z float32 for viewers, range, azimuth, elevation float64). Stamps are
-integer nanoseconds of sim time (``stamp_ns``).
+integer nanoseconds of sim time (``stamp_ns``). The project's messages carry the run id
+(``run_id``), the vehicle ones the vehicle's kind (``wire``: the codecs check both).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import TwistStamped, WrenchStamped
 from nav_msgs.msg import Odometry
-from nsb_transport_msgs.msg import CableForce, ControllerStatus, HelicopterState, LockstepTick, ServoCommand
+from nsb_transport_msgs.msg import ActuatorCommand, CableForce, ControllerStatus, LockstepTick, VehicleState
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
@@ -36,21 +38,21 @@ from nsb_transport.bag.types import default_typestore
 from nsb_transport.bag.writer import _rotate_inverse as rotate_inverse  # the bag's, to the bit
 from nsb_transport.bag.writer import stamp_ns
 from nsb_transport.control.controller import ControllerStatus as LibraryStatus
-from nsb_transport.vehicles.adaptation import VehicleState
+from nsb_transport.vehicles.adaptation import VehicleState as AdaptationInput
 
 WORLD_FRAME = "world"
 NS_PER_S = 1_000_000_000
 # The message classes, for subscriptions and publishers (the bytes go to them).
 __all__ = [
+    "ActuatorCommand",
     "CableForce",
     "Clock",
     "ControllerStatus",
-    "HelicopterState",
     "LockstepTick",
     "Odometry",
     "PointCloud2",
-    "ServoCommand",
     "TwistStamped",
+    "VehicleState",
     "WrenchStamped",
     "stamp_ns",
 ]
@@ -78,12 +80,13 @@ def clock_bytes(ns: int) -> bytes:
 
 
 def tick_msg(
-    ns: int, tick: int, controller_due: bool, scan_ns: int | None, final: bool = False
+    ns: int, tick: int, controller_due: bool, scan_ns: int | None, final: bool = False, run_id: str = ""
 ) -> LockstepTick:
-    """The lockstep marker of period ``tick`` starting at ``ns``; ``scan_ns`` the stamp of the
-    newest scans or None (``nsb_ros.lockstep``)."""
+    """The lockstep marker of period ``tick`` starting at ``ns`` of run ``run_id``; ``scan_ns``
+    the stamp of the newest scans or None (``nsb_ros.lockstep``)."""
     return LockstepTick(
         header=header(ns),
+        run_id=run_id,
         tick=tick,
         controller_due=controller_due,
         has_scans=scan_ns is not None,
@@ -92,13 +95,14 @@ def tick_msg(
     )
 
 
-# HelicopterState values after the stamp (``wire.helicopter_state``): where each field starts.
+# VehicleState values after the stamp (``wire.vehicle_state``): where each field starts.
 S_POS, S_VEL, S_QUAT_XYZW, S_RATES, S_ROTOR, S_A1, S_B1, S_ROLL, S_PITCH, S_YAW = (
     2, 5, 8, 12, 15, 16, 17, 18, 19, 20
 )  # fmt: skip
 
 
-def helicopter_state_bytes(
+def vehicle_state_bytes(
+    codec: wire.Codec,
     ns: int,
     pos_enu: Sequence[float],
     vel_enu: Sequence[float],
@@ -109,19 +113,21 @@ def helicopter_state_bytes(
     flap_b1_rad: float,
     euler_flu_enu_rad: Sequence[float],
 ) -> bytes:
-    """HelicopterState, serialised: position [m], velocity [m/s] (ENU), attitude (scalar-first,
-    FLU -> ENU), body rates [rad/s, FLU], rotor speed [rad/s], flaps a1, b1 [rad], and the
-    (roll, pitch, yaw) [rad] of ``VehicleState``."""
+    """VehicleState of ``codec`` (``wire.vehicle_state``: kind, run id), serialised: position
+    [m], velocity [m/s] (ENU), attitude (scalar-first, FLU -> ENU), body rates [rad/s, FLU],
+    rotor speed [rad/s], flaps a1, b1 [rad], and the (roll, pitch, yaw) [rad] the adaptation
+    stage reads."""
     w, x, y, z = quat_wxyz_enu_flu
-    return wire.helicopter_state().pack(
+    return codec.pack(
         (*wire.stamp_values(ns), *pos_enu, *vel_enu, x, y, z, w, *rates_flu,
          rotor_speed_rad_s, flap_a1_rad, flap_b1_rad, *euler_flu_enu_rad)
     )  # fmt: skip
 
 
-def vehicle_state(values: Sequence) -> VehicleState:
-    """The adaptation stage's ``VehicleState`` of unpacked HelicopterState values."""
-    return VehicleState(
+def adaptation_input(values: Sequence) -> AdaptationInput:
+    """The adaptation stage's ``vehicles.adaptation.VehicleState`` of unpacked VehicleState
+    values."""
+    return AdaptationInput(
         position_m=values[S_POS : S_POS + 3],
         velocity_m_s=values[S_VEL : S_VEL + 3],
         roll_rad=values[S_ROLL],
@@ -132,15 +138,15 @@ def vehicle_state(values: Sequence) -> VehicleState:
     )
 
 
-def servo_bytes(ns: int, i: int, cmd5: Sequence[float], mode: int) -> bytes:
-    """ServoCommand of vehicle ``i`` (from 1), serialised: [collective, lon, lat, tail [rad],
-    rotor-speed reference [rad/s] or throttle [-]] and its ``mode``."""
-    return wire.servo_command(i).pack((*wire.stamp_values(ns), *cmd5, mode))
+def actuator_bytes(codec: wire.Codec, ns: int, command: Sequence[float]) -> bytes:
+    """ActuatorCommand of ``codec`` (``wire.actuator_command``: vehicle, kind, run id),
+    serialised: the kind's commands in its order (ActuatorCommand.msg)."""
+    return codec.pack((*wire.stamp_values(ns), *command))
 
 
-def servo_array(values: Sequence) -> np.ndarray:
-    """The five commands (5,) of unpacked ServoCommand values."""
-    return np.array(values[2:7])
+def actuator_array(values: Sequence) -> np.ndarray:
+    """The commands (the kind's command_size,) of unpacked ActuatorCommand values."""
+    return np.array(values[2:])
 
 
 def cmd_vel_bytes(ns: int, vc4: Sequence[float]) -> bytes:
@@ -155,10 +161,12 @@ def cmd_vel_array(values: Sequence) -> np.ndarray:
     return np.array((values[2], values[3], values[4], values[7]))
 
 
-def cable_force_bytes(ns: int, force_enu: Sequence[float], norm_n: float, filtered_n: float) -> bytes:
-    """CableForce, serialised: force of the cable on its vehicle [N, ENU], its norm and filtered
-    norm [N]."""
-    return wire.cable_force().pack((*wire.stamp_values(ns), *force_enu, norm_n, filtered_n))
+def cable_force_bytes(
+    ns: int, force_enu: Sequence[float], norm_n: float, filtered_n: float, run_id: str = ""
+) -> bytes:
+    """CableForce of run ``run_id``, serialised: force of the cable on its vehicle [N, ENU], its
+    norm and filtered norm [N]."""
+    return wire.cable_force(run_id).pack((*wire.stamp_values(ns), *force_enu, norm_n, filtered_n))
 
 
 def wrench_bytes(ns: int, force_enu: Sequence[float]) -> bytes:
@@ -229,12 +237,14 @@ def cloud_scan(m: PointCloud2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     )
 
 
-def status_msg(ns: int, status: LibraryStatus) -> ControllerStatus:
-    """/controller/status of one controller update, as the embedded runner records it: vehicle
-    numbers from 1, min_distance_m the smallest pair distance [m] (inf for one vehicle)."""
+def status_msg(ns: int, status: LibraryStatus, run_id: str = "") -> ControllerStatus:
+    """/controller/status of one controller update of run ``run_id``, as the embedded runner
+    records it: vehicle numbers from 1, min_distance_m the smallest pair distance [m] (inf for
+    one vehicle)."""
     obstacle = np.flatnonzero(np.any(status.fictitious_force_world != 0.0, axis=1)) + 1
     return ControllerStatus(
         header=header(ns),
+        run_id=run_id,
         path_error_m=float(status.path_error_m),
         formation_error_m=np.asarray(status.formation_error_m, dtype=np.float64),
         s_m=float(status.s_m),

@@ -190,7 +190,7 @@ class ServoStreams:
         if ns <= self.ns[i]:
             return
         self.ns[i] = ns
-        self.cmd[i] = cmd
+        self.cmd[i, : len(cmd)] = cmd  # a kind's commands; zeros past them, as the testbed's rows
         sent = self._sent.get(ns)
         if sent is not None:
             self.latency.add(time.perf_counter() - sent)
@@ -221,7 +221,8 @@ class ServoStreams:
             states = states or vehicle_states(engine.testbed)
             if previous == OK:
                 engine.adapters[i].reset(states[i])
-            cmd[i] = engine.adapters[i].update(watchdog.v_c(v_c[i]), states[i], engine.adaptation_period_s)
+            command = engine.adapters[i].update(watchdog.v_c(v_c[i]), states[i], engine.adaptation_period_s)
+            cmd[i, : command.size] = command
         return cmd
 
     def summary(self) -> dict:

@@ -29,7 +29,9 @@ fully matches; default all), ``exclude_regex`` (string, default ``/rosout|/param
 ``qos_depth`` (int, 1000), ``discovery_period_s`` (float, 0.1 s wall time), ``compression``
 (``zstd`` or ``none``), ``log_time`` (``stamp`` or ``receive``), ``counts_file`` (string,
 default ``<bag_dir>_counts.json``), ``live_port`` (int, 0: off; else every recorded message is
-also served to Foxglove on 127.0.0.1:``live_port``, ``nsb_transport.live``).
+also served to Foxglove on 127.0.0.1:``live_port``, ``nsb_transport.live``), ``vehicle_kinds``
+(string array, one kind per vehicle; default all X-Cell) and ``run_id`` (string, ""): what the
+bag's metadata says of the run.
 """
 
 from __future__ import annotations
@@ -190,6 +192,8 @@ class RecorderNode(Node):
         self.log_time = self.declare_parameter("log_time", "stamp").value
         counts_file = self.declare_parameter("counts_file", "").value
         live_port = self.declare_parameter("live_port", 0).value
+        kinds = self.declare_parameter("vehicle_kinds", Parameter.Type.STRING_ARRAY).value
+        run_id = self.declare_parameter("run_id", "").value
         if self.log_time not in LOG_TIMES:
             raise ValueError(
                 f"recorder_node: parameter log_time must be one of {LOG_TIMES}, got {self.log_time!r}"
@@ -213,8 +217,9 @@ class RecorderNode(Node):
         self.store = make_typestore()
         self.live = _live_view(self.store, live_port)
         self.writer = RunBagWriter(
-            self.bag_dir, n_vehicles, compression=compression, typestore=self.store
-        ).open()
+            self.bag_dir, n_vehicles, compression=compression, typestore=self.store,
+            kinds=list(kinds) if kinds else None, run_id=run_id,
+        ).open()  # fmt: skip
         if self.live is not None:
             self.writer.add_sink(self.live)
         self.counts: dict[str, int] = {}

@@ -40,6 +40,7 @@ from nsb_transport.bag.reader import (
     TopicSeries,
     decode_scan,
     read_run,
+    refuse_old_layout,
 )
 from nsb_transport.composition import scenario_controller
 from nsb_transport.scenario import Scenario
@@ -201,15 +202,18 @@ def _require_exact_inputs(
 
 def bag_topics(bag_dir: Path | str) -> dict[str, str]:
     """Topic -> message type name of the rosbag2 bag ``bag_dir``. BagNotFoundError without a
-    bag there, CorruptBagError when its metadata or MCAP file cannot be opened."""
+    bag there, CorruptBagError when its metadata or MCAP file cannot be opened,
+    OldBagLayoutError for a bag of the old messages."""
     path = Path(bag_dir)
     if not (path / "metadata.yaml").is_file():
         raise BagNotFoundError(f"no rosbag2 bag at {path}: metadata.yaml missing")
     try:
         with Reader(path) as reader:
-            return {c.topic: c.msgtype for c in reader.connections}
+            present = {c.topic: c.msgtype for c in reader.connections}
     except (ReaderError, OSError, ValueError, KeyError) as exc:
         raise CorruptBagError(f"cannot read bag {path}: {exc}") from exc
+    refuse_old_layout(path, present.values())
+    return present
 
 
 def _read_inputs(bag_dir: Path | str, n_vehicles: int) -> dict[str, TopicSeries]:

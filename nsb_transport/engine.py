@@ -101,8 +101,8 @@ class Period:
     v_c: np.ndarray | None = None
 
 
-class HelicopterStates(NamedTuple):
-    """The fleet's state as recorded and sent (``HelicopterState``): ENU position [m] and
+class CompactStates(NamedTuple):
+    """The fleet's state as recorded and sent (``VehicleState`` messages): ENU position [m] and
     velocity [m/s], attitude quaternion (w, x, y, z) body FLU to ENU, FLU body rates [rad/s],
     rotor speed [rad/s], flapping a1, b1 [rad] and Euler angles (roll, pitch, yaw) [rad] with FLU
     pitch and ENU yaw; arrays with one row per vehicle."""
@@ -258,14 +258,11 @@ class LoopEngine:
 
     # -- what is recorded and sent -----------------------------------------------------------
 
-    def helicopter_states(self) -> HelicopterStates:
+    def compact_states(self) -> CompactStates:
         """The fleet's state now (fresh arrays)."""
         tb = self.testbed
-        euler = tb.euler_ned()  # roll, pitch, yaw of the model (NED/FRD)
-        euler[:, 1] *= -1.0  # FLU pitch: the FRD one, sign turned
-        euler[:, 2] = tb.yaw_enu()
         flaps = tb.flapping_rad()
-        return HelicopterStates(
+        return CompactStates(
             tb.position_enu(),
             tb.velocity_enu(),
             tb.attitude_enu(),
@@ -273,15 +270,13 @@ class LoopEngine:
             tb.rotor_speed_rad_s(),
             flaps[:, 0],
             flaps[:, 1],
-            euler,
+            tb.euler_flu_enu(),
         )
 
-    def servo_commands(self) -> np.ndarray:
-        """The commands held now as ServoCommand fields (n, 5), each kind's mapping
-        (``vehicles/<kind>/messages.py``)."""
-        return self.testbed.fleet.by_kind(
-            lambda kind, rows: kind.servo_command(rows), self.testbed.servo_cmd, 5
-        )
+    def actuator_commands(self) -> np.ndarray:
+        """The commands held now (n, command width), each row its kind's commands then zeros
+        (``ActuatorCommand.command``: the first command_size of a row)."""
+        return self.testbed.servo_cmd.copy()
 
     def cable_forces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Cable-force readings now (fresh arrays): forces (n, 3) [N, ENU], norms f_i (n,) [N]

@@ -101,6 +101,17 @@ def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
+def euler_flu_enu(euler_ned_frd: np.ndarray, yaw_enu_rad: np.ndarray | float) -> np.ndarray:
+    """Z-Y-X Euler angles (..., 3) [rad] of the FRD body in NED -> those of the FLU body in ENU,
+    the one place the project turns them: roll the same, pitch with its sign turned (about the
+    left-pointing body y axis), yaw the ENU heading ``yaw_enu_rad`` (...,) [rad] the caller has
+    from the same attitude (the model's own, to the bit; ``yaw_ned_to_enu`` of the NED yaw)."""
+    out = np.array(euler_ned_frd, dtype=float)
+    out[..., 1] = -out[..., 1]
+    out[..., 2] = yaw_enu_rad
+    return out
+
+
 # NED -> ENU is a half turn about (1, 1, 0)/sqrt(2); FLU -> FRD a half turn about x.
 _Q_ENU_FROM_NED = np.array([0.0, math.sqrt(0.5), math.sqrt(0.5), 0.0])
 _Q_FRD_FROM_FLU = np.array([0.0, 1.0, 0.0, 0.0])

@@ -38,7 +38,7 @@ import numpy as np
 
 from nsb_transport.analysis.metrics import RunMetrics
 from nsb_transport.bag.scene import ViewerSample, ViewerStreams
-from nsb_transport.bag.writer import MODE_ROTOR_SPEED, RunBagWriter
+from nsb_transport.bag.writer import RunBagWriter
 from nsb_transport.composition import build_loop, run_metrics, warm_up
 from nsb_transport.control.controller import ControllerStatus
 from nsb_transport.engine import LoopEngine, Period, Schedule
@@ -153,7 +153,7 @@ class Recorder:
                     t,
                     period.state_sample,
                     period.viewer_sample,
-                    *e.helicopter_states(),
+                    *e.compact_states(),
                     *e.cable_forces(),
                     tb.payload_position_enu(),
                     tb.payload_velocity_enu(),
@@ -161,7 +161,7 @@ class Recorder:
             )
             if period.state_sample and period.index > 0:
                 # The commands that flew the period just ended, stamped with its start.
-                self._servo.append((t - e.adaptation_period_s, e.servo_commands()))
+                self._servo.append((t - e.adaptation_period_s, e.actuator_commands()))
         if period.record_scans:
             self._scans += enumerate(period.scans, start=1)
         if (sample := self.viewer.sample(period)) is not None:
@@ -216,7 +216,7 @@ class Recorder:
     def _write_samples(self, w: RunBagWriter) -> None:
         if self._servo:
             servo_t, servo = (np.array(c) for c in zip(*self._servo, strict=True))
-            w.write_servo_cmds(servo_t, servo, MODE_ROTOR_SPEED)
+            w.write_actuator_cmds(servo_t, servo)
         if not self._samples:
             return
         columns = (np.array(column) for column in zip(*self._samples, strict=True))
@@ -226,7 +226,7 @@ class Recorder:
             ts = t[state]
             for time_s in ts.tolist():
                 w.write_clock(time_s)
-            w.write_helicopter_states(
+            w.write_compact_states(
                 ts, pos[state], vel[state], quat[state], rates[state], rotor[state], a1[state], b1[state],
                 euler[state],
             )  # fmt: skip
@@ -447,7 +447,11 @@ def _run_scenario(
     try:
         try:
             with _interrupts_deferred():  # a signal now waits until the writer is open, then closes it
-                writer = RunBagWriter(run_dir / "bag", tb.n_vehicles).open() if record else None
+                writer = (
+                    RunBagWriter(run_dir / "bag", tb.n_vehicles, kinds=[v.kind for v in tb.vehicles]).open()
+                    if record
+                    else None
+                )
             with _live_view(writer, live, live_wait_s, progress.stream):
                 recorder = Recorder(writer, scenario, loop) if writer is not None else None
                 try:

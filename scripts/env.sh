@@ -51,7 +51,7 @@ build_msgs() {  # build_msgs PACKAGE PYTHON_IMPORT_CHECK
     "$VENV/bin/python" -c "$check" >&2
     echo "$wanted" > "$stamp"
 }
-build_msgs nsb_transport_msgs "from nsb_transport_msgs.msg import ServoCommand"
+build_msgs nsb_transport_msgs "from nsb_transport_msgs.msg import ActuatorCommand, VehicleState"
 # tf2_msgs (/tf, /tf_static) has no PyPI wheel: its TFMessage is built from its Jazzy definition
 # (msg_defs/tf2_msgs) only where none is installed; a ROS install's own (or one this set-up did
 # not build) is left alone.

@@ -54,10 +54,10 @@ from nsb_transport.sim.testbed import SimulationDivergedError
 PARAMETERS = {
     "scenario": "", "mode": "lockstep", "duration_s": 0.0, "run_dir": "", "startup_timeout_s": 30.0,
     "lockstep_timeout_s": 10.0, "command_timeout_s": 0.1, "fallback_hold_s": 1.0, "clock_hz": 50.0,
-    "resync_s": 0.05, "record_bag_dir": "",
+    "resync_s": 0.05, "record_bag_dir": "", "run_id": "",
 }  # fmt: skip
 VEHICLE_TOPICS = {
-    "state_compact": cv.HelicopterState, "state_telemetry": cv.HelicopterState, "state": cv.Odometry,
+    "state_compact": cv.VehicleState, "state_telemetry": cv.VehicleState, "state": cv.Odometry,
     "cable_force_reading": cv.CableForce, "cable_force": cv.WrenchStamped, "lidar/points": cv.PointCloud2,
 }  # fmt: skip
 VIEWER_CLASSES = {scene.TF_MESSAGE: TFMessage, scene.MARKER_ARRAY: MarkerArray}
@@ -86,7 +86,7 @@ class SimNode(Node):
                 raise ValueError(f"sim_node: parameter {what}")
         self.scenario = load_scenario(p["scenario"])
         self.duration_s = p["duration_s"] or self.scenario.duration_s
-        self.run_dir, self.record_bag_dir = p["run_dir"], p["record_bag_dir"]
+        self.run_dir, self.record_bag_dir, self.run_id = p["run_dir"], p["record_bag_dir"], p["run_id"]
         self.recorder = None  # the in-process recorder (main sets it), stopped first on a fault
         self.wait_for_nodes = list(
             self.get_parameter_or("wait_for_nodes", Parameter("wait_for_nodes", value=[])).value or []
@@ -125,10 +125,12 @@ class SimNode(Node):
         self.busy_s = {"publish": 0.0, "wait": 0.0, "physics": 0.0}  # wall time per phase [s]
         sub = self.create_subscription
         for i in r:
-            sub(cv.ServoCommand, vt(i, "servo_cmd"), partial(self._on_servo, i - 1), qos, raw=True)
+            sub(cv.ActuatorCommand, vt(i, "servo_cmd"), partial(self._on_servo, i - 1), qos, raw=True)
             sub(cv.TwistStamped, vt(i, "cmd_vel"), partial(self._on_cmd_vel, i - 1), qos, raw=True)
             sub(String, vt(i, FALLBACK_TOPIC), self._on_fallback, qos)
-        self._servo_unpack = [wire.servo_command(i).unpack for i in r]
+        kinds = [v.kind for v in self.tb.vehicles]
+        self._servo_unpack = [wire.actuator_command(i, kinds[i - 1], self.run_id).unpack for i in r]
+        self._state_codecs = [wire.vehicle_state(kind, self.run_id) for kind in kinds]
         self._cmd_unpack = wire.twist_stamped().unpack
         self.create_subscription(cv.ControllerStatus, ls.STATUS_TOPIC, self._on_status, qos)
         self.viewer = scene.ViewerStreams(self.scenario, self.engine, default_typestore())
@@ -138,7 +140,7 @@ class SimNode(Node):
 
     def _on_servo(self, index: int, data: bytes) -> None:
         values = self._servo_unpack[index](data)
-        self.servo.received(index, wire.stamp_of(values), values[2:7])
+        self.servo.received(index, wire.stamp_of(values), values[2:])
 
     def _on_cmd_vel(self, index: int, data: bytes) -> None:
         values = self._cmd_unpack(data)
@@ -165,9 +167,12 @@ class SimNode(Node):
 
     def _publish(self, period: Period, ns: int) -> None:
         e = self.engine
-        heli = [a.tolist() for a in e.helicopter_states()]
-        pos, vel, quat, rates = heli[:4]
-        states = [cv.helicopter_state_bytes(ns, *(column[i] for column in heli)) for i in range(self.n)]
+        compact = [a.tolist() for a in e.compact_states()]
+        pos, vel, quat, rates = compact[:4]
+        states = [
+            cv.vehicle_state_bytes(codec, ns, *(column[i] for column in compact))
+            for i, codec in enumerate(self._state_codecs)
+        ]
         # The states first and back to back: they are what the adaptation nodes wait for.
         self.servo.sent(ns)
         for publish, state in zip(self.pub["state_compact"], states, strict=True):
@@ -189,7 +194,7 @@ class SimNode(Node):
             force, norm, filtered = (a.tolist() for a in e.cable_forces())
         if period.controller_due or period.state_sample:
             for i, publish in enumerate(self.pub["cable_force_reading"]):
-                publish(cv.cable_force_bytes(ns, force[i], norm[i], filtered[i]))
+                publish(cv.cable_force_bytes(ns, force[i], norm[i], filtered[i], self.run_id))
             payload = (self.tb.payload_position_enu().tolist(), self.tb.payload_velocity_enu().tolist())
             self.pub_payload.publish(cv.payload_odometry_bytes(ns, *payload))
         if period.viewer_sample:
@@ -202,7 +207,7 @@ class SimNode(Node):
             for message in self.viewer.messages(sample):
                 self.pub_viewer[message.topic](message.data)
         if period.controller_due:
-            self.pub_tick.publish(cv.tick_msg(ns, period.index, True, self._scan_ns))
+            self.pub_tick.publish(cv.tick_msg(ns, period.index, True, self._scan_ns, run_id=self.run_id))
 
     def _event(self, event: dict) -> None:
         """A fallback event: to /sim/events and to stdout as one ``EVENT_LOG_PREFIX`` JSON line
@@ -252,7 +257,9 @@ class SimNode(Node):
                 return 1
         if self.context.ok():  # after Ctrl-C rclpy has shut the context down: no one to tell
             self.pub_tick.publish(
-                cv.tick_msg(cv.stamp_ns(self.tb.time_s), 0, False, self._scan_ns, final=True)
+                cv.tick_msg(
+                    cv.stamp_ns(self.tb.time_s), 0, False, self._scan_ns, final=True, run_id=self.run_id
+                )
             )
         if error == "interrupted":
             return 130
@@ -324,7 +331,10 @@ def main(args: list[str] | None = None) -> int:
         if not sim.record_bag_dir:
             return [sim]
         try:
-            recorder = RecorderNode(bag_dir=sim.record_bag_dir, n_vehicles=sim.n, use_sim_time=True)
+            recorder = RecorderNode(
+                bag_dir=sim.record_bag_dir, n_vehicles=sim.n, use_sim_time=True,
+                vehicle_kinds=[v.kind for v in sim.tb.vehicles], run_id=sim.run_id,
+            )  # fmt: skip
         except (BagError, FileExistsError) as exc:
             sim.destroy_node()
             raise ValueError(f"record_bag_dir: {exc}") from exc

@@ -23,12 +23,11 @@ from mcap_ros2.decoder import DecoderFactory
 from scipy.spatial.transform import Rotation
 
 from nsb_transport.bag import (
-    MODE_ROTOR_SPEED,
-    MODE_THROTTLE,
     BagExistsError,
     BagNotFoundError,
     CorruptBagError,
     MsgDefinitionError,
+    OldBagLayoutError,
     RunBagWriter,
     TopicNotFoundError,
     decode_scan,
@@ -38,11 +37,23 @@ from nsb_transport.bag import (
     read_run,
 )
 from nsb_transport.bag.clouds import CLOUD_DTYPE, CLOUD_FIELDS
-from nsb_transport.bag.types import FIXED_FIELDS, OWN_TYPES, FixedLayout, default_message, fixed_paths
+from nsb_transport.bag.types import (
+    ACTUATOR_COMMAND,
+    FIXED_FIELDS,
+    OWN_TYPES,
+    FixedLayout,
+    default_message,
+    fixed_fields,
+    fixed_paths,
+)
+from nsb_transport.bag.writer import message_template
 
 ROOT = Path(__file__).resolve().parents[1]
 MSG_PKG = ROOT / "msg_defs" / "nsb_transport_msgs"
 N_VEHICLES = 3
+KINDS = ("xcell60", "quadrotor", "xcell60")  # a mixed fleet: 5 and 4 actuator commands
+COMMAND_SIZES = (5, 4, 5)
+RUN_ID = "bagtest7"
 STEPS = 300
 DT_S = 0.01
 SLOW_EVERY = 10  # scans, markers and status every 10 steps
@@ -51,11 +62,11 @@ CYLINDERS = np.array([[-30.0, 12.0, 4.0, 0.0, 40.0], [5.0, 40.0, 2.5, 10.0, 25.0
 PATH = np.column_stack((np.cos(np.linspace(0, 6, 50)), np.sin(np.linspace(0, 6, 50)), np.full(50, 8.0)))
 FIXED_TOPICS = {
     "state": "nav_msgs/msg/Odometry",
-    "state_compact": "nsb_transport_msgs/msg/HelicopterState",
+    "state_compact": "nsb_transport_msgs/msg/VehicleState",
     "cable_force": "geometry_msgs/msg/WrenchStamped",
     "cable_force_reading": "nsb_transport_msgs/msg/CableForce",
     "cmd_vel": "geometry_msgs/msg/TwistStamped",
-    "servo_cmd": "nsb_transport_msgs/msg/ServoCommand",
+    "servo_cmd": "nsb_transport_msgs/msg/ActuatorCommand",
 }
 
 
@@ -68,7 +79,7 @@ def _write_run(bag_dir: Path) -> dict:
     """Write the synthetic run; return what was written, by topic, for comparison."""
     rng = np.random.default_rng(7)
     sent: dict = defaultdict(list)
-    with RunBagWriter(bag_dir, N_VEHICLES) as writer:
+    with RunBagWriter(bag_dir, N_VEHICLES, kinds=KINDS, run_id=RUN_ID) as writer:
         for k in range(STEPS):
             t = k * DT_S
             writer.write_clock(t)
@@ -78,7 +89,7 @@ def _write_run(bag_dir: Path) -> dict:
                 quat = _unit_quat(rng)
                 writer.write_vehicle_state(t, i, pos, quat, vel, rates)
                 rotor, a1, b1 = 160.0 + rng.normal(), 0.01 * rng.normal(), 0.01 * rng.normal()
-                writer.write_helicopter_state(t, i, pos, vel, quat, rates, rotor, a1, b1)
+                writer.write_compact_state(t, i, pos, vel, quat, rates, rotor, a1, b1)
                 sent[f"/uav{i}/state"].append((t, pos, quat, vel, rates))
                 sent[f"/uav{i}/state_compact"].append((t, pos, vel, quat, rates, rotor, a1, b1))
                 force = rng.normal(size=3) * 10.0
@@ -88,9 +99,9 @@ def _write_run(bag_dir: Path) -> dict:
                 vc = rng.normal(size=4)
                 writer.write_cmd_vel(t, i, vc)
                 sent[f"/uav{i}/cmd_vel"].append((t, vc))
-                cmd, mode = rng.normal(size=5) * 0.1, (MODE_THROTTLE, MODE_ROTOR_SPEED)[k % 2]
-                writer.write_servo_cmd(t, i, cmd, mode)
-                sent[f"/uav{i}/servo_cmd"].append((t, cmd, mode))
+                cmd = rng.normal(size=COMMAND_SIZES[i - 1]) * 0.1
+                writer.write_actuator_cmd(t, i, cmd)
+                sent[f"/uav{i}/servo_cmd"].append((t, cmd))
             payload_pos, payload_vel = rng.normal(size=(2, 3))
             writer.write_payload_state(t, payload_pos, payload_vel)
             sent["/payload/state"].append((t, payload_pos, payload_vel))
@@ -235,6 +246,7 @@ def test_vehicle_states_decode_to_what_was_written(run, decoded):
             assert np.allclose(_wxyz(state.orientation), quat, atol=1e-15)
             assert np.allclose(_xyz(state.body_rates), rates, atol=1e-15)
             assert (state.rotor_speed_rad_s, state.flap_a1_rad, state.flap_b1_rad) == (rotor, a1, b1)
+            assert (state.kind, state.run_id) == (KINDS[i - 1], RUN_ID)
     for (_, pos, vel), (_, _, odom) in zip(sent["/payload/state"], messages["/payload/state"], strict=True):
         assert odom.child_frame_id == "payload"
         assert np.allclose(_xyz(odom.pose.pose.position), pos, atol=1e-15)
@@ -261,17 +273,11 @@ def test_forces_and_commands_decode_to_what_was_written(run, decoded):
         ):
             assert np.allclose([*_xyz(twist.twist.linear), twist.twist.angular.z], vc, atol=1e-15)
             assert (twist.twist.angular.x, twist.twist.angular.y) == (0.0, 0.0)
-        for (_, cmd, mode), (_, _, servo) in zip(
+        for (_, cmd), (_, _, servo) in zip(
             sent[f"/uav{i}/servo_cmd"], messages[f"/uav{i}/servo_cmd"], strict=True
         ):
-            got = [
-                servo.collective_rad,
-                servo.lon_cyclic_rad,
-                servo.lat_cyclic_rad,
-                servo.tail_pitch_rad,
-                servo.throttle_or_rotor_speed,
-            ]
-            assert np.allclose(got, cmd, atol=1e-15) and servo.mode == mode
+            assert len(servo.command) == COMMAND_SIZES[i - 1] and np.array_equal(servo.command, cmd)
+            assert (servo.kind, servo.run_id) == (KINDS[i - 1], RUN_ID)
             assert servo.header.frame_id == f"uav{i}/base_link"
 
 
@@ -343,6 +349,8 @@ def test_metadata_and_embedded_custom_schemas(run):
     assert info["custom_data"] == {
         "nsb_transport.complete": "true",
         "nsb_transport.n_vehicles": str(N_VEHICLES),
+        "nsb_transport.vehicle_kinds": ",".join(KINDS),
+        "nsb_transport.run_id": RUN_ID,
     }
     (mcap_file,) = bag_dir.glob("*.mcap")
     with mcap_file.open("rb") as stream:
@@ -400,9 +408,12 @@ def test_read_run_returns_the_written_arrays(run):
         assert np.array_equal(bag[f"/uav{i}/cable_force"]["force_n"], force)
         _, vc = (np.array(c) for c in zip(*sent[f"/uav{i}/cmd_vel"], strict=True))
         assert np.array_equal(bag[f"/uav{i}/cmd_vel"]["v_c"], vc)
-        _, cmd, mode = (np.array(c) for c in zip(*sent[f"/uav{i}/servo_cmd"], strict=True))
-        assert np.array_equal(bag[f"/uav{i}/servo_cmd"]["command"], cmd)
-        assert np.array_equal(bag[f"/uav{i}/servo_cmd"]["mode"], mode)
+        _, cmd = (np.array(c) for c in zip(*sent[f"/uav{i}/servo_cmd"], strict=True))
+        servo = bag[f"/uav{i}/servo_cmd"]
+        assert servo["command"].shape == (STEPS, COMMAND_SIZES[i - 1])
+        assert np.array_equal(servo["command"], cmd)
+        for series in (servo, compact):
+            assert set(series["kind"]) == {KINDS[i - 1]} and set(series["run_id"]) == {RUN_ID}
         scans = bag[f"/uav{i}/lidar/points"]
         for (_, points, rng_m, az, el), cloud in zip(
             sent[f"/uav{i}/lidar/points"], scans.messages, strict=True
@@ -450,23 +461,29 @@ def test_read_run_per_message_fallback_equals_the_vectorised_path(tmp_path):
 def test_fixed_layouts_pack_what_rosbags_deserialises():
     store = default_typestore()
     rng = np.random.default_rng(5)
-    for typename, groups in FIXED_FIELDS.items():
-        template = default_message(store, typename)
-        if hasattr(template, "header"):
-            template.header.frame_id = "uav12/base_link"
-        layout = FixedLayout(store, typename, template, fixed_paths(typename))
-        n_float = sum(len(paths) for _, paths in groups)
+    for typename in FIXED_FIELDS:
+        size = 4 if typename == ACTUATOR_COMMAND else 0
+        template = message_template(
+            store, typename, "uav12/base_link", run_id="r1", kind="quadrotor", command_size=size
+        )
+        layout = FixedLayout(store, typename, template, fixed_paths(typename, size))
+        n_float = sum(len(paths) for _, paths in fixed_fields(typename, size))
         values = [1234, 567_890_123, *rng.normal(size=n_float).tolist()]
-        if typename.endswith("ServoCommand"):
-            values[-1] = 1
         message = store.deserialize_cdr(bytes(layout.pack(values)), typename)
-        for path, value in zip(fixed_paths(typename), values, strict=True):
+        for path, value in zip(fixed_paths(typename, size), values, strict=True):
             got = message
             for name in path.split("."):
-                got = getattr(got, name)
+                name, _, index = name.partition("[")
+                got = getattr(got, name)[int(index[:-1])] if index else getattr(got, name)
             assert got == value, (typename, path)
         table = np.frombuffer(bytes(layout.pack(values)) * 3, dtype=np.uint8).reshape(3, -1)
         assert layout.matches(table) and np.array_equal(layout.unpack(table)[2], values)
+        if hasattr(template, "run_id"):  # another run's messages are not of this layout
+            other = message_template(
+                store, typename, "uav12/base_link", run_id="r2", kind="quadrotor", command_size=size
+            )
+            raw = bytes(FixedLayout(store, typename, other, fixed_paths(typename, size)).pack(values))
+            assert not layout.matches(np.frombuffer(raw, dtype=np.uint8).reshape(1, -1)), typename
 
 
 # -- interrupted writers -----------------------------------------------------------------------
@@ -544,8 +561,6 @@ def test_msg_files_parse_with_rosidl_and_register_with_rosbags():
         spec = parse_message_file("nsb_transport_msgs", str(path))
         names = [name for name, _ in store.fielddefs[f"nsb_transport_msgs/msg/{path.stem}"][1]]
         assert names == [f.name for f in spec.fields]
-    servo = store.types["nsb_transport_msgs/msg/ServoCommand"]
-    assert (servo.MODE_THROTTLE, servo.MODE_ROTOR_SPEED) == (MODE_THROTTLE, MODE_ROTOR_SPEED)
 
 
 def test_interface_package_lists_every_msg_file():
@@ -621,8 +636,12 @@ def test_writer_rejects_bad_arguments(run, tmp_path):
             writer.write_clock(-1.0)
         with pytest.raises(ValueError, match="vc4"):
             writer.write_cmd_vel(0.0, 1, np.zeros(3))
-        with pytest.raises(ValueError, match="servo mode"):
-            writer.write_servo_cmd(0.0, 1, np.zeros(5), 2)
+        with pytest.raises(ValueError, match="commands"):
+            writer.write_actuator_cmd(0.0, 1, np.zeros(4))  # an X-Cell has five
+        with pytest.raises(ValueError, match="one kind per vehicle"):
+            RunBagWriter(tmp_path / "c", 2, kinds=["xcell60"])
+        with pytest.raises(ValueError, match="unknown vehicle type"):
+            RunBagWriter(tmp_path / "c", 1, kinds=["blimp"])
         with pytest.raises(ValueError, match="load_share"):
             writer.write_status(0.0, 0.0, np.zeros(2), 0.0, 0.0, np.zeros(3), np.zeros(2), [], 1.0)
         with pytest.raises(ValueError, match="active_pairs"):
@@ -676,6 +695,7 @@ def test_status_and_scan_bytes_equal_rosbags_serialisation(tmp_path):
         header = types["std_msgs/msg/Header"](types["builtin_interfaces/msg/Time"](sec, nanosec), "world")
         expected = types["nsb_transport_msgs/msg/ControllerStatus"](
             header=header,
+            run_id="",
             path_error_m=status["path_error_m"],
             formation_error_m=status["formation_error_m"],
             s_m=status["s_m"],
@@ -737,19 +757,20 @@ def test_all_vehicle_writes_equal_per_vehicle_writes(tmp_path):
                 servo=rng.normal(size=(n, 5)),
             )
         )
-    with RunBagWriter(tmp_path / "all", n) as writer:
+    kinds = ("quadrotor", "xcell60", "quadrotor")
+    with RunBagWriter(tmp_path / "all", n, kinds=kinds) as writer:
         for s in steps:
-            writer.write_helicopter_states(
+            writer.write_compact_states(
                 s["t"], s["pos"], s["vel"], s["quat"], s["rates"], s["rotor"], s["a1"], s["b1"], s["euler"]
             )
             writer.write_vehicle_states(s["t"], s["pos"], s["quat"], s["vel"], s["rates"])
             writer.write_cable_forces(s["t"], s["force"], s["norm"], s["filtered"])
             writer.write_cmd_vels(s["t"], s["v_c"])
-            writer.write_servo_cmds(s["t"], s["servo"], MODE_THROTTLE)
-    with RunBagWriter(tmp_path / "each", n) as writer:
+            writer.write_actuator_cmds(s["t"], s["servo"])  # rows cut to each kind's commands
+    with RunBagWriter(tmp_path / "each", n, kinds=kinds) as writer:
         for s in steps:
             for i in range(n):
-                writer.write_helicopter_state(
+                writer.write_compact_state(
                     s["t"],
                     i + 1,
                     s["pos"][i],
@@ -766,12 +787,12 @@ def test_all_vehicle_writes_equal_per_vehicle_writes(tmp_path):
                 )
                 writer.write_cable_force(s["t"], i + 1, s["force"][i], s["norm"][i], s["filtered"][i])
                 writer.write_cmd_vel(s["t"], i + 1, s["v_c"][i])
-                writer.write_servo_cmd(s["t"], i + 1, s["servo"][i], MODE_THROTTLE)
+                writer.write_actuator_cmd(s["t"], i + 1, s["servo"][i][: 4 if kinds[i] == "quadrotor" else 5])
     every, each = _raw_messages(tmp_path / "all"), _raw_messages(tmp_path / "each")
     assert len(every) == 6 * n
     assert every == each
     with RunBagWriter(tmp_path / "bad", n) as writer, pytest.raises(ValueError, match="vel_enu"):
-        writer.write_helicopter_states(
+        writer.write_compact_states(
             0.0,
             np.zeros((n, 3)),
             np.zeros((n - 1, 3)),
@@ -823,3 +844,51 @@ def test_message_appender_writes_the_file_rosbags_writes(tmp_path):
         files.append((bag / "bag" / "bag.mcap").read_bytes())
     assert len(files[0]) > 2 * 2**20  # chunks were closed on the way
     assert files[0] == files[1]
+
+
+# The X-Cell state message of bags before VehicleState / ActuatorCommand (commit 51d14db).
+OLD_HELICOPTER_STATE = """std_msgs/Header header
+geometry_msgs/Point position
+geometry_msgs/Vector3 velocity
+geometry_msgs/Quaternion orientation
+geometry_msgs/Vector3 body_rates
+float64 rotor_speed_rad_s
+float64 flap_a1_rad
+float64 flap_b1_rad
+float64 roll_rad
+float64 pitch_rad
+float64 yaw_rad
+"""
+
+
+def test_a_bag_of_the_old_messages_is_refused_in_one_line(tmp_path):
+    """A bag with the old HelicopterState: the reader, ``info``, ``plot`` and ``replay`` say in one
+    line that it is of the old layout, and the CLI exits 2."""
+    import json
+    import subprocess
+    import sys
+
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    old = "nsb_transport_msgs/msg/HelicopterState"
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(get_types_from_msg(OLD_HELICOPTER_STATE, old))
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    with Writer(run_dir / "bag", version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connection = writer.add_connection("/uav1/state_compact", old, typestore=store)
+        message = default_message(store, old)
+        message.rotor_speed_rad_s = 160.0
+        writer.write(connection, 1_000, store.serialize_cdr(message, old))
+    with pytest.raises(OldBagLayoutError, match="old message layout.*HelicopterState"):
+        read_run(run_dir / "bag")
+    summary = {"scenario": "paper", "complete": True, "n_vehicles": 1, "zones": [], "scene": {}}
+    (run_dir / "summary.json").write_text(json.dumps(summary))
+    for command in (["info", str(run_dir)], ["plot", str(run_dir)], ["replay", str(run_dir)]):
+        done = subprocess.run(
+            [sys.executable, "-m", "nsb_transport.cli", *command], capture_output=True, text=True, timeout=120
+        )
+        assert done.returncode == 2, (command, done.stdout, done.stderr)
+        lines = done.stderr.strip().splitlines()
+        assert len(lines) == 1 and "old message layout" in lines[0], (command, done.stderr)

@@ -18,7 +18,6 @@ from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.rosbag2.metadata import dump_qos_v9
 
 from nsb_transport.bag import BagError, RunBagWriter, default_typestore, read_run
-from nsb_transport.bag.writer import MODE_ROTOR_SPEED
 
 N = 2
 INFINITE = QosTime(9_223_372_036, 854_775_807)  # RMW_DURATION_INFINITE as rosbag2 writes it
@@ -73,7 +72,7 @@ def _write(bag_dir: Path) -> tuple[int, int, int]:
             times += [round(t * 1e9)] * (1 + N)
             for i in range(1, N + 1):
                 writer.write_cmd_vel(t, i, rng.normal(size=4))
-                writer.write_servo_cmd(t, i, rng.normal(size=5), MODE_ROTOR_SPEED)
+                writer.write_actuator_cmd(t, i, rng.normal(size=5))
                 points = rng.normal(size=(3000, 3)).astype(np.float32)  # 72 kB a cloud
                 scan_t = t - 0.2  # a scan describes a moment before the states written with it
                 writer.write_scan(scan_t, i, points, np.ones(3000), np.zeros(3000), np.zeros(3000))
@@ -83,7 +82,7 @@ def _write(bag_dir: Path) -> tuple[int, int, int]:
             writer.write_markers(t, rng.normal(size=(N, 5, 3)), np.zeros(3), 0.4)
             times += [round(t * 1e9)] * (2 + 2 * N)
         batch = 3.0 + 0.002 * np.arange(1, 6)
-        writer.write_helicopter_states(batch, *(rng.normal(size=(5, N, w)) for w in (3, 3, 4, 3, 1, 1, 1, 3)))
+        writer.write_compact_states(batch, *(rng.normal(size=(5, N, w)) for w in (3, 3, 4, 3, 1, 1, 1, 3)))
         times += [round(t * 1e9) for t in batch for _ in range(N)]
         string = default_typestore().types["std_msgs/msg/String"]
         data = default_typestore().serialize_cdr(string("note"), "std_msgs/msg/String")
@@ -205,7 +204,9 @@ def test_qos_and_type_hashes_are_what_ros2_bag_record_writes(bags):
         assert yaml.safe_load(channel.metadata["offered_qos_profiles"]) == expected
         # The hash the type's rosidl build generated (what a publisher reports to a recorder).
         package, _, name = topic["type"].split("/")
-        generated = Path(sys.prefix, "share", package, "msg", f"{name}.json")
+        prefixes = [*filter(None, os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)), sys.prefix]
+        candidates = [Path(prefix, "share", package, "msg", f"{name}.json") for prefix in prefixes]
+        generated = next(path for path in candidates if path.is_file())
         rihs01 = yaml.safe_load(generated.read_text())["type_hashes"][0]["hash_string"]
         assert topic["type_description_hash"] == channel.metadata["topic_type_hash"] == rihs01, topic["name"]
 

@@ -35,7 +35,7 @@ def test_colcon_builds_both_packages_and_the_messages_import(tmp_path):
     assert (install / "nsb_transport" / "share" / "nsb_transport" / "package.xml").exists()
     site = install / "nsb_transport_msgs" / "lib" / "python3.11" / "site-packages"
     probe = subprocess.run(
-        [sys.executable, "-c", "import nsb_transport_msgs.msg as m; print(m.__file__); m.ServoCommand()"],
+        [sys.executable, "-c", "import nsb_transport_msgs.msg as m; print(m.__file__); m.ActuatorCommand()"],
         env=dict(env, PYTHONPATH=str(site), LD_LIBRARY_PATH=str(install / "nsb_transport_msgs" / "lib")),
         cwd=tmp_path, capture_output=True, text=True, timeout=120,
     )  # fmt: skip

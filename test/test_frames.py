@@ -58,3 +58,17 @@ def test_attitude_conversion_to_enu_flu_matches_rotation_matrices():
     # Level, nose north in NED (yaw 0) is yaw +90 deg in ENU.
     q_enu = frames.quat_ned_frd_to_enu_flu(frames.euler_to_quat(0.0, 0.0, 0.0))
     assert np.allclose(frames.quat_to_euler(q_enu), [0.0, 0.0, math.pi / 2], atol=1e-12)
+
+
+def test_the_flu_pitch_is_the_frd_pitch_turned_and_matches_the_flu_attitude():
+    """euler_flu_enu: a nose-up FRD attitude (pitch > 0 in FRD) has a negative FLU pitch (> 0 is
+    nose down), the same as the Euler angles of the FLU -> ENU quaternion of that attitude."""
+    for roll, pitch, yaw in ((0.0, 0.2, 0.3), (0.1, -0.35, -2.0), (-0.4, 0.05, 3.0)):
+        q_ned_frd = frames.euler_to_quat(roll, pitch, yaw)
+        euler_ned = frames.quat_to_euler(q_ned_frd)
+        flu = frames.euler_flu_enu(euler_ned, frames.yaw_ned_to_enu(euler_ned[2]))
+        assert flu[1] == -euler_ned[1] and flu[0] == euler_ned[0]
+        # The Euler angles of the same attitude as FLU body -> ENU: the same three.
+        assert np.allclose(flu, frames.quat_to_euler(frames.quat_ned_frd_to_enu_flu(q_ned_frd)), atol=1e-12)
+    rows = frames.euler_flu_enu(np.array([[0.1, 0.2, 0.3], [0.0, -0.1, 1.0]]), np.array([1.5, -1.5]))
+    assert np.array_equal(rows, [[0.1, -0.2, 1.5], [0.0, 0.1, -1.5]])

@@ -69,9 +69,9 @@ def _graph(ctx, executor_cls):
 
     qos = ls.graph_qos()
     for topic, msg_type in [
-        (ls.vehicle_topic(1, "state_compact"), cv.HelicopterState),
-        (ls.vehicle_topic(2, "servo_cmd"), cv.ServoCommand),
-        (ls.vehicle_topic(4, "servo_cmd"), cv.ServoCommand),
+        (ls.vehicle_topic(1, "state_compact"), cv.VehicleState),
+        (ls.vehicle_topic(2, "servo_cmd"), cv.ActuatorCommand),
+        (ls.vehicle_topic(4, "servo_cmd"), cv.ActuatorCommand),
         (ls.vehicle_topic(3, "cmd_vel"), cv.TwistStamped),
         (ls.vehicle_topic(1, "lidar/points"), cv.PointCloud2),
         (ls.vehicle_topic(1, "state"), cv.Odometry),
@@ -106,8 +106,8 @@ def test_lockstep_graph_in_one_process_equals_the_embedded_loop(context, executo
         assert all(n.get_parameter("use_sim_time").value for n in (controller, *adapters))
         # Topic types as the graph sees them.
         types = dict(probe.get_topic_names_and_types())
-        assert types["/uav1/state_compact"] == ["nsb_transport_msgs/msg/HelicopterState"]
-        assert types["/uav2/servo_cmd"] == ["nsb_transport_msgs/msg/ServoCommand"]
+        assert types["/uav1/state_compact"] == ["nsb_transport_msgs/msg/VehicleState"]
+        assert types["/uav2/servo_cmd"] == ["nsb_transport_msgs/msg/ActuatorCommand"]
         assert types["/uav3/cmd_vel"] == ["geometry_msgs/msg/TwistStamped"]
         assert types["/uav1/lidar/points"] == ["sensor_msgs/msg/PointCloud2"]
         assert types["/lockstep/tick"] == ["nsb_transport_msgs/msg/LockstepTick"]
@@ -170,40 +170,50 @@ def test_messages_carry_the_library_numbers_exactly():
     from nsb_ros import wire
 
     euler = (0.1 / 3.0, -math.pi / 7.0, 2.0 / 3.0)
-    data = cv.helicopter_state_bytes(
-        123_000_000, [1.0, 2.0, 3.0], [0.1, 0.2, 0.3], [0.5, 0.5, -0.5, 0.5], [0.01, 0.02, 0.03], 167.0,
-        0.001, -0.002, euler,
+    codec = wire.vehicle_state("quadrotor", "run-a")
+    data = cv.vehicle_state_bytes(
+        codec, 123_000_000, [1.0, 2.0, 3.0], [0.1, 0.2, 0.3], [0.5, 0.5, -0.5, 0.5], [0.01, 0.02, 0.03],
+        167.0, 0.001, -0.002, euler,
     )  # fmt: skip
-    # The bytes are a HelicopterState to rclpy, with the quaternion's scalar where ROS puts it.
-    msg = deserialize_message(data, cv.HelicopterState)
+    # The bytes are a VehicleState to rclpy, with the quaternion's scalar where ROS puts it.
+    msg = deserialize_message(data, cv.VehicleState)
     assert (msg.orientation.w, msg.orientation.y, msg.flap_b1_rad) == (0.5, -0.5, -0.002)
+    assert (msg.kind, msg.run_id) == ("quadrotor", "run-a")
     assert msg.header.frame_id == "world" and cv.time_ns(msg.header.stamp) == 123_000_000
     # Read back from the template's bytes and from rclpy's own serialisation alike.
-    codec = wire.helicopter_state()
     for raw in (data, serialize_message(msg)):
-        vs = cv.vehicle_state(codec.unpack(raw))
+        vs = cv.adaptation_input(codec.unpack(raw))
         assert (vs.roll_rad, vs.pitch_rad, vs.yaw_rad) == euler
         assert vs.position_m == (1.0, 2.0, 3.0) and vs.rotor_speed_rad_s == 167.0
     # Another frame id changes the size: rclpy deserialises it instead.
     msg.header.frame_id = "map_frame"
     assert wire.stamp_of(codec.unpack(serialize_message(msg))) == 123_000_000
-    servo = [0.1 / 3.0, -0.05, 0.02, 0.3, 167.0]
-    servo_msg = deserialize_message(cv.servo_bytes(0, 2, servo, 1), cv.ServoCommand)
-    assert servo_msg.header.frame_id == "uav2/base_link" and servo_msg.mode == 1
-    assert np.array_equal(cv.servo_array(wire.servo_command(2).unpack(serialize_message(servo_msg))), servo)
-    # As Fast DDS delivers it, padded to 80 bytes: read by the template, no rclpy fallback; a
-    # padded message whose frame id has another length is deserialised instead.
-    padded = cv.servo_bytes(0, 2, servo, 1) + bytes(3)
-    servo_msg.header.frame_id = "uav2/base_link_x"
-    longer = serialize_message(servo_msg) + bytes(3)
-    assert len(padded) == len(longer) == 80
-    codec = wire.servo_command(2)
-    assert np.array_equal(cv.servo_array(codec.unpack(longer)), servo)
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(wire, "deserialize_message", None)
-        assert np.array_equal(cv.servo_array(codec.unpack(padded)), servo)
-        with pytest.raises(TypeError):
-            codec.unpack(longer)
+    # Another run's state (an id of the same length: the template's size) or another kind's.
+    msg.header.frame_id, msg.run_id = "world", "run-b"
+    with pytest.raises(wire.ForeignRunError, match="run 'run-b'") as foreign:
+        codec.unpack(serialize_message(msg))
+    assert (foreign.value.run_id, foreign.value.expected) == ("run-b", "run-a")
+    msg.run_id, msg.kind = "run-a", "xcell60"
+    with pytest.raises(ValueError, match="xcell60"):
+        codec.unpack(serialize_message(msg))
+    # Actuator commands: an X-Cell's five, a quadrotor's four, each read back exactly.
+    for kind, command in (
+        ("xcell60", [0.1 / 3.0, -0.05, 0.02, 0.3, 167.0]),
+        ("quadrotor", [0.4, 0.5, 1 / 3, 0.6]),
+    ):
+        actuator = wire.actuator_command(2, kind, "run-a")
+        servo_msg = deserialize_message(cv.actuator_bytes(actuator, 0, command), cv.ActuatorCommand)
+        assert servo_msg.header.frame_id == "uav2/base_link" and servo_msg.kind == kind
+        assert list(servo_msg.command) == command
+        assert np.array_equal(cv.actuator_array(actuator.unpack(serialize_message(servo_msg))), command)
+        with pytest.MonkeyPatch.context() as patch:  # the template's bytes: no rclpy at all
+            patch.setattr(wire, "deserialize_message", None)
+            assert np.array_equal(
+                cv.actuator_array(actuator.unpack(cv.actuator_bytes(actuator, 0, command))), command
+            )
+    servo_msg.command = [0.5] * 5
+    with pytest.raises(ValueError, match="5 commands"):
+        actuator.unpack(serialize_message(servo_msg))
     v_c = [1.0 / 3.0, -2.0 / 7.0, 0.5, math.pi / 100.0]
     twist = deserialize_message(cv.cmd_vel_bytes(0, v_c), cv.TwistStamped)
     assert twist.twist.angular.z == v_c[3] and twist.twist.angular.x == 0.0

@@ -374,7 +374,7 @@ def test_replay_into_recorder_round_trip_with_project_types(tiny_run, tmp_path, 
             np.testing.assert_array_equal(copy[topic][name], values, err_msg=f"{topic} {name}")
         assert all(_fields_equal(a, b) for a, b in zip(copy[topic].messages, series.messages, strict=True))
     compact = copy["/uav2/state_compact"]
-    assert compact.msgtype == "nsb_transport_msgs/msg/HelicopterState"
+    assert compact.msgtype == "nsb_transport_msgs/msg/VehicleState"
     np.testing.assert_array_equal(
         compact.log_time_s, series_log := original["/uav2/state_compact"].log_time_s
     )

@@ -88,7 +88,7 @@ def test_bag_reads_back_with_the_independent_reader_at_the_scenario_rates(short_
     assert schemas["/uav1/cable_force"] == "geometry_msgs/msg/WrenchStamped"
     assert schemas["/uav1/lidar/points"] == "sensor_msgs/msg/PointCloud2"
     assert schemas["/markers"] == "visualization_msgs/msg/MarkerArray"
-    assert schemas["/uav1/servo_cmd"] == "nsb_transport_msgs/msg/ServoCommand"
+    assert schemas["/uav1/servo_cmd"] == "nsb_transport_msgs/msg/ActuatorCommand"
     # Rates over 4 s: states 50 Hz, viewer copies 10 Hz, controller 60 Hz, LiDAR 10 Hz.
     for i in range(1, 5):
         assert abs(counts[f"/uav{i}/state_compact"] - 200) <= 2

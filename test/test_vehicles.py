@@ -29,6 +29,9 @@ from nsb_transport.vehicles.registry import KIND_MODULES, vehicle_kind
 from nsb_transport.vehicles.xcell60 import dynamics_kernel as xk
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+ACTUATOR_MSG = (
+    Path(__file__).resolve().parents[1] / "msg_defs" / "nsb_transport_msgs" / "msg" / "ActuatorCommand.msg"
+).read_text()
 MIXED = [Vehicle("xcell60"), Vehicle("xcell60"), Vehicle("quadrotor"), Vehicle("quadrotor")]
 SQUARE = np.array([[2.0, 2.0, 15.0], [-2.0, 2.0, 15.0], [-2.0, -2.0, 15.0], [2.0, -2.0, 15.0]])
 # The X500s' joints hang 0.1 m under their c.g., the X-Cells' 0.2 m: all four joints level.
@@ -43,6 +46,9 @@ def test_every_registered_kind_implements_the_interface():
         params = kind.params_type()
         state, cmd = kind.hover(params, np.array([1.0, 2.0, 10.0]), 0.3, np.array([0.0, 0.0, -5.0]))
         assert state.shape == (kind.state_size,) and cmd.shape == (kind.command_size,)
+        # Its actuator commands are named, one name a command, each named in ActuatorCommand.msg.
+        assert len(kind.command_names) == kind.command_size == len(set(kind.command_names))
+        assert all(name in ACTUATOR_MSG for name in (kind.name, *kind.command_names))
         adapter = kind.adapter(kind.adaptation_params_type(), params, 0.3, np.array([0.0, 0.0, -5.0]))
         assert isinstance(adapter, FusedAdapter) and adapter.kind == name
         observed = kind.vehicle_state(state)

@@ -22,11 +22,11 @@ find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/ActuatorCommand.msg"
   "msg/CableForce.msg"
   "msg/ControllerStatus.msg"
-  "msg/HelicopterState.msg"
   "msg/LockstepTick.msg"
-  "msg/ServoCommand.msg"
+  "msg/VehicleState.msg"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )
 

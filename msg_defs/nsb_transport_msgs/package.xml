@@ -3,8 +3,8 @@
 <package format="3">
   <name>nsb_transport_msgs</name>
   <version>0.1.0</version>
-  <description>Messages of nsb_transport that no standard message carries well: servo commands,
-    a compact helicopter state, cable-force readings and the formation controller's status.</description>
+  <description>Messages of nsb_transport that no standard message carries well: actuator commands and a
+    compact state of a vehicle of any kind, cable-force readings and the formation controller's status.</description>
   <maintainer email="nsb-transport@example.com">nsb_transport developers</maintainer>
   <license>Apache-2.0</license>
 

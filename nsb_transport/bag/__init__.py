@@ -8,6 +8,7 @@ arrays per topic. Errors are ``BagError`` subclasses.
 from nsb_transport.bag.reader import (
     BagNotFoundError,
     CorruptBagError,
+    OldBagLayoutError,
     RunBag,
     Scan,
     TopicNotFoundError,
@@ -22,16 +23,15 @@ from nsb_transport.bag.types import (
     find_msg_dir,
     make_typestore,
 )
-from nsb_transport.bag.writer import MODE_ROTOR_SPEED, MODE_THROTTLE, BagExistsError, RunBagWriter
+from nsb_transport.bag.writer import BagExistsError, RunBagWriter
 
 __all__ = [
-    "MODE_ROTOR_SPEED",
-    "MODE_THROTTLE",
     "BagError",
     "BagExistsError",
     "BagNotFoundError",
     "CorruptBagError",
     "MsgDefinitionError",
+    "OldBagLayoutError",
     "RunBag",
     "RunBagWriter",
     "Scan",

@@ -8,13 +8,16 @@ type                                   fields
 =====================================  ==================================================
 nav_msgs/Odometry                      position_m (n, 3) ENU, quat_wxyz (n, 4) child->world,
                                        velocity_m_s (n, 3) world ENU, rates_rad_s (n, 3) child
-nsb_transport_msgs/HelicopterState     position_m, velocity_m_s, quat_wxyz, rates_rad_s,
-                                       rotor_speed_rad_s (n,), flap_a1_rad, flap_b1_rad
+nsb_transport_msgs/VehicleState        position_m, velocity_m_s, quat_wxyz, rates_rad_s,
+                                       rotor_speed_rad_s (n,), flap_a1_rad, flap_b1_rad,
+                                       roll_rad, pitch_rad, yaw_rad, kind, run_id (n,) str
 geometry_msgs/TwistStamped             linear_m_s (n, 3), angular_rad_s (n, 3),
                                        v_c (n, 4) = [vx, vy, vz, yaw rate]
 geometry_msgs/WrenchStamped            force_n (n, 3), torque_n_m (n, 3)
-nsb_transport_msgs/CableForce          force_n (n, 3), norm_n (n,), filtered_norm_n (n,)
-nsb_transport_msgs/ServoCommand        command (n, 5), mode (n,)
+nsb_transport_msgs/CableForce          force_n (n, 3), norm_n (n,), filtered_norm_n (n,),
+                                       run_id (n,) str
+nsb_transport_msgs/ActuatorCommand     command (n, the kind's command_size), kind, run_id
+                                       (n,) str
 nsb_transport_msgs/ControllerStatus    path_error_m, s_m, nu_m_s, min_distance_m,
                                        min_obstacle_distance_m (n,); formation_error_m,
                                        load_share, load_share_target (n, vehicles); messages
@@ -24,12 +27,13 @@ sensor_msgs/PointCloud2, MarkerArray   messages (``decode_scan`` turns a cloud i
 
 Fixed-size messages are decoded all at once from their bytes (``FixedLayout``); a topic whose
 messages do not share one layout (other writers, changing frame ids) falls back to rosbags'
-per-message deserialisation with the same result.
+per-message deserialisation with the same result. Bags of the old, X-Cell-only messages
+(``types.OLD_TYPES``) are refused with ``OldBagLayoutError``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
@@ -41,13 +45,17 @@ from rosbags.serde import SerdeError
 from rosbags.typesys.store import Typestore
 
 from nsb_transport.bag.types import (
+    ACTUATOR_COMMAND,
     CONTROLLER_STATUS,
     FIXED_FIELDS,
     ODOMETRY,
+    OLD_TYPES,
+    STRING_FIELDS,
     TWIST_STAMPED,
     BagError,
     FixedLayout,
     default_typestore,
+    fixed_fields,
     fixed_paths,
 )
 from nsb_transport.bag.writer import COMPLETE_KEY, VEHICLES_KEY
@@ -59,6 +67,10 @@ class BagNotFoundError(BagError, FileNotFoundError):
 
 class CorruptBagError(BagError):
     """The bag exists but its metadata or MCAP data cannot be read."""
+
+
+class OldBagLayoutError(BagError):
+    """The bag holds the old X-Cell-only messages (HelicopterState, ServoCommand)."""
 
 
 class TopicNotFoundError(BagError, KeyError):
@@ -173,27 +185,46 @@ def decode_scan(cloud: object) -> Scan:
     return Scan(points, column("range"), column("azimuth"), column("elevation"))
 
 
+def _command_size(message: object) -> int:
+    command = getattr(message, "command", None)
+    return 0 if command is None else len(command)
+
+
 def _get(message: object, path: str) -> float:
     for name in path.split("."):
-        message = getattr(message, name)
+        if name.endswith("]"):
+            name, index = name[:-1].split("[")
+            message = getattr(message, name)[int(index)]
+        else:
+            message = getattr(message, name)
     return message
 
 
-def _fixed_values(store: Typestore, typename: str, raws: list[bytes]) -> np.ndarray:
+def _fixed_values(
+    store: Typestore, typename: str, raws: list[bytes]
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """(n, len(fixed_paths)) values of fixed-layout messages, vectorised when they share the
-    first message's layout."""
-    paths = fixed_paths(typename)
+    first message's layout (and strings), and their ``STRING_FIELDS`` (n,) str."""
     first = store.deserialize_cdr(raws[0], typename)
+    paths = fixed_paths(typename, _command_size(first))
+    names = [s for s in STRING_FIELDS if hasattr(first, s)]
     layout = FixedLayout(store, typename, first, paths)
     if all(len(r) == layout.size for r in raws):
         table = np.frombuffer(b"".join(raws), dtype=np.uint8).reshape(len(raws), layout.size)
         if layout.matches(table):
-            return layout.unpack(table)
+            return layout.unpack(table), {s: np.full(len(raws), getattr(first, s)) for s in names}
     out = np.empty((len(raws), len(paths)))
+    strings: dict[str, list[str]] = {s: [] for s in names}
     for row, raw in enumerate(raws):
         message = store.deserialize_cdr(raw, typename)
+        if _command_size(message) != _command_size(first):
+            raise BagError(
+                f"{typename}: messages with {_command_size(first)} and {_command_size(message)} commands"
+            )
         out[row] = [_get(message, p) for p in paths]
-    return out
+        for s in names:
+            strings[s].append(getattr(message, s))
+    return out, {s: np.array(v) for s, v in strings.items()}
 
 
 def _quat_rotate(q_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -207,13 +238,14 @@ def _quat_rotate(q_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
 def _fixed_series(
     store: Typestore, topic: str, typename: str, raws: list[bytes], log_ns: np.ndarray
 ) -> TopicSeries:
-    values = _fixed_values(store, typename, raws)
+    values, strings = _fixed_values(store, typename, raws)
     stamp_s = values[:, 0] + 1e-9 * values[:, 1]
-    fields: dict[str, np.ndarray] = {}
+    fields: dict[str, np.ndarray] = dict(strings)
     column = 2
-    for name, paths in FIXED_FIELDS[typename]:
+    for name, paths in fixed_fields(typename, values.shape[1] - 2):
         block = values[:, column : column + len(paths)]
-        fields[name] = block[:, 0].copy() if len(paths) == 1 else block.copy()
+        keep_2d = len(paths) != 1 or typename == ACTUATOR_COMMAND
+        fields[name] = block.copy() if keep_2d else block[:, 0].copy()
         column += len(paths)
     if "orientation_xyzw" in fields:
         fields["quat_wxyz"] = np.roll(fields.pop("orientation_xyzw"), 1, axis=1)
@@ -222,8 +254,6 @@ def _fixed_series(
         fields["rates_rad_s"] = fields.pop("rates_child_rad_s")
     if typename == TWIST_STAMPED:
         fields["v_c"] = np.column_stack((fields["linear_m_s"], fields["angular_rad_s"][:, 2]))
-    if "mode" in fields:
-        fields["mode"] = fields["mode"].astype(np.uint8)
     return TopicSeries(topic, typename, stamp_s, log_ns * 1e-9, fields)
 
 
@@ -259,6 +289,18 @@ def _message_series(
             if len({r.shape for r in rows}) == 1:
                 fields[name] = np.stack(rows)
     return TopicSeries(topic, typename, stamp_s, log_ns * 1e-9, fields, messages)
+
+
+def refuse_old_layout(path: Path, msgtypes: Iterable[str], store: Typestore | None = None) -> None:
+    """OldBagLayoutError, in one line, if the bag ``path`` holds the old X-Cell-only messages
+    (``types.OLD_TYPES``) that ``store`` (default: the project's) does not know."""
+    known = (store or default_typestore()).fielddefs
+    old = sorted({t for t in msgtypes if t in OLD_TYPES and t not in known})
+    if old:
+        raise OldBagLayoutError(
+            f"bag {path} is of the old message layout ({', '.join(old)}, before vehicle kinds and run"
+            " ids): this version cannot read it; run its scenario again to record it anew"
+        )
 
 
 def _damage(path: Path) -> str:
@@ -308,6 +350,7 @@ def read_run(
     try:
         with Reader(path) as reader:
             present = {c.topic: c.msgtype for c in reader.connections}
+            refuse_old_layout(path, present.values(), store)
             wanted = list(present) if topics is None else list(topics)
             missing = [t for t in wanted if t not in present]
             if missing:

@@ -26,10 +26,10 @@ from rosbags.typesys.store import Typestore
 MSG_PACKAGE = "nsb_transport_msgs"
 
 # Type names (rosbags / rosbag2 spelling).
-SERVO_COMMAND = f"{MSG_PACKAGE}/msg/ServoCommand"
+ACTUATOR_COMMAND = f"{MSG_PACKAGE}/msg/ActuatorCommand"
 CABLE_FORCE = f"{MSG_PACKAGE}/msg/CableForce"
 CONTROLLER_STATUS = f"{MSG_PACKAGE}/msg/ControllerStatus"
-HELICOPTER_STATE = f"{MSG_PACKAGE}/msg/HelicopterState"
+VEHICLE_STATE = f"{MSG_PACKAGE}/msg/VehicleState"
 LOCKSTEP_TICK = f"{MSG_PACKAGE}/msg/LockstepTick"
 ODOMETRY = "nav_msgs/msg/Odometry"
 TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
@@ -39,7 +39,10 @@ MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 CLOCK = "rosgraph_msgs/msg/Clock"
 
-OWN_TYPES = (CABLE_FORCE, CONTROLLER_STATUS, HELICOPTER_STATE, LOCKSTEP_TICK, SERVO_COMMAND)
+OWN_TYPES = (ACTUATOR_COMMAND, CABLE_FORCE, CONTROLLER_STATUS, LOCKSTEP_TICK, VEHICLE_STATE)
+# The X-Cell-only messages of bags written before the messages carried any vehicle kind and a
+# run id (``VehicleState``, ``ActuatorCommand``): readers name them and refuse the bag.
+OLD_TYPES = (f"{MSG_PACKAGE}/msg/HelicopterState", f"{MSG_PACKAGE}/msg/ServoCommand")
 
 
 class BagError(Exception):
@@ -222,7 +225,7 @@ def _walk_base(primitive: str, value: object, pos: int, path: str, out: dict) ->
 
 class FixedLayout:
     """Byte layout of one message whose serialised size is fixed once its strings and sequence
-    lengths are (an Odometry with given frame ids, a ServoCommand, ...).
+    lengths are (an Odometry with given frame ids, an ActuatorCommand of a kind, ...).
 
     ``template`` is a message instance fixing the strings; ``paths`` are the dotted primitive
     fields (``'pose.pose.position.x'``) that change from message to message, in the order
@@ -245,11 +248,15 @@ class FixedLayout:
         fields = [(offsets[p][0] + _CDR_HEADER, offsets[p][1]) for p in self.paths]
         # (byte offset in the serialised message, struct code) of each path, in path order.
         self.fields = tuple(fields)
-        # Strings: (offset of the length word, length word) that every message must repeat.
+        # Strings: (offset of the length word, length word) that every message must repeat, and
+        # (offset, bytes) of each string with its length word: frame ids, run id, vehicle kind.
         self.string_words = tuple(
             (off + _CDR_HEADER, int.from_bytes(self.template[off + 4 : off + 8], "little"))
             for off, code in offsets.values()
             if code == "string"
+        )
+        self.strings = tuple(
+            (offset, self.template[offset : offset + 4 + length]) for offset, length in self.string_words
         )
         # Contiguous fields packed by one struct call each: (struct, offset, first, stop).
         runs: list[list] = []
@@ -270,12 +277,13 @@ class FixedLayout:
 
     def matches(self, raw: np.ndarray) -> bool:
         """Whether every row of ``raw`` (n, size) uint8 is a little-endian message of this layout
-        (same size, same string lengths), so that ``unpack`` reads it right."""
+        (same size, the template's strings), so that ``unpack`` reads it right and its strings
+        are the template's."""
         if raw.ndim != 2 or raw.shape[1] != self.size or not np.all(raw[:, 1] == 1):
             return False
-        for offset, word in self.string_words:
-            lengths = raw[:, offset : offset + 4].copy().view("<u4")[:, 0]
-            if not np.all(lengths == word):
+        for offset, data in self.strings:
+            expected = np.frombuffer(data, dtype=np.uint8)
+            if not np.all(raw[:, offset : offset + len(data)] == expected):
                 return False
         return True
 
@@ -317,7 +325,7 @@ FIXED_FIELDS: dict[str, tuple[tuple[str, tuple[str, ...]], ...]] = {
         ("velocity_child_m_s", xyz("twist.twist.linear")),
         ("rates_child_rad_s", xyz("twist.twist.angular")),
     ),
-    HELICOPTER_STATE: (
+    VEHICLE_STATE: (
         ("position_m", xyz("position")),
         ("velocity_m_s", xyz("velocity")),
         ("orientation_xyzw", xyzw("orientation")),
@@ -342,21 +350,24 @@ FIXED_FIELDS: dict[str, tuple[tuple[str, tuple[str, ...]], ...]] = {
         ("norm_n", ("norm_n",)),
         ("filtered_norm_n", ("filtered_norm_n",)),
     ),
-    SERVO_COMMAND: (
-        (
-            "command",
-            (
-                "collective_rad",
-                "lon_cyclic_rad",
-                "lat_cyclic_rad",
-                "tail_pitch_rad",
-                "throttle_or_rotor_speed",
-            ),
-        ),
-        ("mode", ("mode",)),
-    ),
+    ACTUATOR_COMMAND: (),  # ("command", command[0] ...): as long as its kind's (``fixed_paths``)
     CLOCK: (),
 }
+# The strings of the fixed-layout types that say what a message is: the reader gives each as a
+# field (n,) of str, the codecs of the node graph check them.
+STRING_FIELDS = ("run_id", "kind")
+
+
+def command_paths(command_size: int) -> tuple[str, ...]:
+    """Paths of an ActuatorCommand's ``command`` of ``command_size`` entries."""
+    return tuple(f"command[{k}]" for k in range(command_size))
+
+
+def fixed_fields(typename: str, command_size: int = 0) -> tuple[tuple[str, tuple[str, ...]], ...]:
+    """FIXED_FIELDS of ``typename``; an ActuatorCommand's: ("command", ``command_paths``)."""
+    if typename == ACTUATOR_COMMAND:
+        return (("command", command_paths(command_size)),)
+    return FIXED_FIELDS[typename]
 
 
 def stamp_paths(typename: str) -> tuple[str, str]:
@@ -364,9 +375,11 @@ def stamp_paths(typename: str) -> tuple[str, str]:
     return ("clock.sec", "clock.nanosec") if typename == CLOCK else STAMP_PATHS
 
 
-def fixed_paths(typename: str) -> tuple[str, ...]:
-    """All packed paths of a fixed-layout type: stamp first, then its FIXED_FIELDS."""
-    return stamp_paths(typename) + tuple(p for _, paths in FIXED_FIELDS[typename] for p in paths)
+def fixed_paths(typename: str, command_size: int = 0) -> tuple[str, ...]:
+    """All packed paths of a fixed-layout type: stamp first, then its ``fixed_fields``
+    (``command_size``: an ActuatorCommand's number of commands)."""
+    fields = fixed_fields(typename, command_size)
+    return stamp_paths(typename) + tuple(p for _, paths in fields for p in paths)
 
 
 def default_message(store: Typestore, typename: str) -> object:

@@ -8,11 +8,11 @@ Topics, with vehicles numbered from 1:
 topic                           type                                  method
 ==============================  ====================================  =========================
 /uav{i}/state                   nav_msgs/Odometry                     write_vehicle_state
-/uav{i}/state_compact           nsb_transport_msgs/HelicopterState    write_helicopter_state
+/uav{i}/state_compact           nsb_transport_msgs/VehicleState       write_compact_state
 /uav{i}/cable_force             geometry_msgs/WrenchStamped           write_cable_force
 /uav{i}/cable_force_reading     nsb_transport_msgs/CableForce         write_cable_force
 /uav{i}/cmd_vel                 geometry_msgs/TwistStamped            write_cmd_vel
-/uav{i}/servo_cmd               nsb_transport_msgs/ServoCommand       write_servo_cmd
+/uav{i}/servo_cmd               nsb_transport_msgs/ActuatorCommand    write_actuator_cmd
 /uav{i}/lidar/points            sensor_msgs/PointCloud2               write_scan
 /payload/state                  nav_msgs/Odometry                     write_payload_state
 /controller/status              nsb_transport_msgs/ControllerStatus   write_status
@@ -22,6 +22,8 @@ topic                           type                                  method
 /clock                          rosgraph_msgs/Clock                   write_clock
 ==============================  ====================================  =========================
 
+The project's messages carry the run's id (``run_id``) and, the vehicle ones, the vehicle's kind
+(``kinds``; an ActuatorCommand's ``command`` as long as its kind's ``command_size``).
 A connection is added on the first message of its topic, so topics never written are absent.
 metadata.yaml and the MCAP channels hold what ``ros2 bag record`` (Jazzy) writes for the same
 messages: start, duration and counts over every message, the type hashes, and per topic the
@@ -72,15 +74,16 @@ from nsb_transport.bag.mcap_append import MessageAppender, set_zstd_level
 from nsb_transport.bag.scene import ViewerMessage
 from nsb_transport.bag.transforms import PAYLOAD_FRAME, WORLD_FRAME, vehicle_frame
 from nsb_transport.bag.types import (
+    ACTUATOR_COMMAND,
     CABLE_FORCE,
     CLOCK,
     CONTROLLER_STATUS,
-    HELICOPTER_STATE,
     ODOMETRY,
+    OWN_TYPES,
     POINT_CLOUD2,
-    SERVO_COMMAND,
     STAMP_PATHS,
     TWIST_STAMPED,
+    VEHICLE_STATE,
     WRENCH_STAMPED,
     BagError,
     FixedLayout,
@@ -92,9 +95,11 @@ from nsb_transport.bag.types import (
 BAG_VERSION = 9
 COMPRESSIONS = ("none", "zstd")
 ZSTD_LEVEL = 1  # chunk compression level: as small as rosbags' default 3 within 1 %, 2.4x faster
-MODE_THROTTLE, MODE_ROTOR_SPEED = 0, 1  # ServoCommand.mode values
 COMPLETE_KEY = "nsb_transport.complete"
 VEHICLES_KEY = "nsb_transport.n_vehicles"
+KINDS_KEY = "nsb_transport.vehicle_kinds"  # comma-separated, vehicle 1 first
+RUN_ID_KEY = "nsb_transport.run_id"
+DEFAULT_KIND = "xcell60"  # the vehicles' kind when a writer is not told (``kinds``)
 _NS_PER_S = 1_000_000_000
 _STATUS_LAYOUTS_KEPT = 64  # (active pair, obstacle vehicle) counts seen: few in a run
 # ControllerStatus fields after the header, in message order.
@@ -249,6 +254,33 @@ class _Rosbag2Writer(Writer):
         self.max_timestamp = max(self.max_timestamp, *times_ns)
 
 
+def message_template(
+    store: Typestore,
+    typename: str,
+    frame_id: str = WORLD_FRAME,
+    child_frame_id: str | None = None,
+    *,
+    run_id: str = "",
+    kind: str | None = None,
+    command_size: int = 0,
+) -> object:
+    """A message of ``typename`` with every number zero, as the graph and the bag send it: in
+    ``frame_id`` (and ``child_frame_id``), the project's types with ``run_id``, the vehicle ones
+    with ``kind``, an ActuatorCommand with ``command_size`` commands."""
+    template = default_message(store, typename)
+    if typename != CLOCK:
+        template.header.frame_id = frame_id
+    if child_frame_id is not None:
+        template.child_frame_id = child_frame_id
+    if typename in OWN_TYPES:
+        template.run_id = run_id
+    if typename in (VEHICLE_STATE, ACTUATOR_COMMAND):
+        template.kind = kind or DEFAULT_KIND
+    if typename == ACTUATOR_COMMAND:
+        template.command = np.zeros(command_size)
+    return template
+
+
 def _rotate_inverse(q_wxyz: list[float], v: list[float]) -> tuple[float, float, float]:
     """R(q)^T v: a world vector in the body frame of the scalar-first unit quaternion q."""
     w, x, y, z = q_wxyz
@@ -277,11 +309,13 @@ def _table(n: int, *columns: tuple[str, object, int]) -> list[list[float]]:
 
 
 class RunBagWriter:
-    """Writes one run of ``n_vehicles`` helicopters to the rosbag2 MCAP bag ``bag_dir``.
+    """Writes one run of ``n_vehicles`` vehicles to the rosbag2 MCAP bag ``bag_dir``.
 
     ``bag_dir`` must not exist (BagExistsError). ``compression`` is ``'zstd'`` (MCAP chunk
-    compression, default: smaller and as fast) or ``'none'``. Use as a context manager, or call
-    ``open()`` and ``close()``.
+    compression, default: smaller and as fast) or ``'none'``. ``kinds``: each vehicle's kind (a
+    ``vehicles.registry`` name; default all ``DEFAULT_KIND``); ``run_id``: the run's id, in every
+    project message (``nsb_ros.run_id``). Use as a context manager, or call ``open()`` and
+    ``close()``.
     """
 
     def __init__(
@@ -291,13 +325,22 @@ class RunBagWriter:
         *,
         compression: str = "zstd",
         typestore: Typestore | None = None,
+        kinds: Sequence[str] | None = None,
+        run_id: str = "",
     ) -> None:
+        from nsb_transport.vehicles.registry import vehicle_kind  # not at import: bag stays light
+
         if int(n_vehicles) != n_vehicles or n_vehicles < 1:
             raise ValueError(f"n_vehicles must be an integer >= 1, got {n_vehicles!r}")
         if compression not in COMPRESSIONS:
             raise ValueError(f"compression must be one of {COMPRESSIONS}, got {compression!r}")
         self.bag_dir = Path(bag_dir)
         self.n_vehicles = int(n_vehicles)
+        self.kinds = tuple(kinds) if kinds is not None else (DEFAULT_KIND,) * self.n_vehicles
+        if len(self.kinds) != self.n_vehicles:
+            raise ValueError(f"kinds must name one kind per vehicle ({self.n_vehicles}), got {self.kinds}")
+        command_sizes = [vehicle_kind(k).command_size for k in self.kinds]
+        self.run_id = str(run_id)
         self.compression = compression
         self.store = typestore or default_typestore()
         self._bag: _Rosbag2Writer | None = None
@@ -307,13 +350,19 @@ class RunBagWriter:
 
         vehicles = range(1, self.n_vehicles + 1)
         self._state = [self._fixed(f"/uav{i}/state", ODOMETRY, vehicle_frame(i)) for i in vehicles]
-        self._compact = [self._fixed(f"/uav{i}/state_compact", HELICOPTER_STATE) for i in vehicles]
+        self._compact = [
+            self._fixed(f"/uav{i}/state_compact", VEHICLE_STATE, kind=self.kinds[i - 1]) for i in vehicles
+        ]
         self._wrench = [self._fixed(f"/uav{i}/cable_force", WRENCH_STAMPED) for i in vehicles]
         self._reading = [self._fixed(f"/uav{i}/cable_force_reading", CABLE_FORCE) for i in vehicles]
         self._cmd_vel = [self._fixed(f"/uav{i}/cmd_vel", TWIST_STAMPED) for i in vehicles]
-        self._servo = [
-            self._fixed(f"/uav{i}/servo_cmd", SERVO_COMMAND, frame=vehicle_frame(i)) for i in vehicles
-        ]
+        self._actuator = [
+            self._fixed(
+                f"/uav{i}/servo_cmd", ACTUATOR_COMMAND, frame=vehicle_frame(i), kind=self.kinds[i - 1],
+                command_size=command_sizes[i - 1],
+            )
+            for i in vehicles
+        ]  # fmt: skip
         self._scan = [self._variable(f"/uav{i}/lidar/points", POINT_CLOUD2) for i in vehicles]
         self._payload = self._fixed("/payload/state", ODOMETRY, PAYLOAD_FRAME)
         self._status = self._variable("/controller/status", CONTROLLER_STATUS)
@@ -331,15 +380,19 @@ class RunBagWriter:
     # -- set-up ---------------------------------------------------------------------------------
 
     def _fixed(
-        self, topic: str, typename: str, child_frame: str | None = None, frame: str = WORLD_FRAME
+        self,
+        topic: str,
+        typename: str,
+        child_frame: str | None = None,
+        frame: str = WORLD_FRAME,
+        kind: str | None = None,
+        command_size: int = 0,
     ) -> _Channel:
-        template = default_message(self.store, typename)
-        if typename != CLOCK:
-            template.header.frame_id = frame
-        if child_frame is not None:
-            template.child_frame_id = child_frame
+        template = message_template(
+            self.store, typename, frame, child_frame, run_id=self.run_id, kind=kind, command_size=command_size
+        )
         channel = _Channel(
-            topic, typename, FixedLayout(self.store, typename, template, fixed_paths(typename))
+            topic, typename, FixedLayout(self.store, typename, template, fixed_paths(typename, command_size))
         )
         self._add_topic(channel)
         return channel
@@ -365,6 +418,8 @@ class RunBagWriter:
         if self.compression == "zstd":
             bag.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         bag.set_custom_data(VEHICLES_KEY, str(self.n_vehicles))
+        bag.set_custom_data(KINDS_KEY, ",".join(self.kinds))
+        bag.set_custom_data(RUN_ID_KEY, self.run_id)
         try:
             bag.open()
         except WriterError as exc:
@@ -533,7 +588,7 @@ class RunBagWriter:
             datas.append(channel.layout.pack(values))
         self._emit_many(channels, times, datas)
 
-    def write_helicopter_state(
+    def write_compact_state(
         self,
         t_s: float,
         i: int,
@@ -546,16 +601,16 @@ class RunBagWriter:
         flap_b1_rad: float,
         euler_rad: tuple[float, float, float] = (0.0, 0.0, 0.0),
     ) -> None:
-        """/uav{i}/state_compact (HelicopterState): position (3,) [m, ENU], velocity (3,) [m/s,
-        ENU], attitude (4,) (scalar-first, FLU -> ENU), body rates (3,) [rad/s, FLU], rotor speed
-        [rad/s], the flapping angles a1, b1 [rad] and the (roll, pitch, yaw) of ``VehicleState``
-        [rad]."""
-        self._helicopter_states(
+        """/uav{i}/state_compact (VehicleState of the vehicle's kind): position (3,) [m, ENU],
+        velocity (3,) [m/s, ENU], attitude (4,) (scalar-first, FLU -> ENU), body rates (3,)
+        [rad/s, FLU], rotor speed [rad/s], the flapping angles a1, b1 [rad] and the (roll, pitch,
+        yaw) of ``VehicleState`` [rad]."""
+        self._compact_states(
             [self._vehicle(self._compact, i)], t_s, pos_enu, vel_enu, quat_wxyz_enu_flu, rates_flu,
             rotor_speed_rad_s, flap_a1_rad, flap_b1_rad, euler_rad,
         )  # fmt: skip
 
-    def write_helicopter_states(
+    def write_compact_states(
         self,
         t_s: float,
         pos_enu: np.ndarray,
@@ -567,14 +622,14 @@ class RunBagWriter:
         flap_b1_rad: np.ndarray,
         euler_rad: np.ndarray,
     ) -> None:
-        """``write_helicopter_state`` for every vehicle at once: arrays (n, 3), (n, 3), (n, 4),
+        """``write_compact_state`` for every vehicle at once: arrays (n, 3), (n, 3), (n, 4),
         (n, 3), (n,), (n,), (n,), (n, 3); or for k samples at once: t_s (k,), arrays (k, n, .)."""
-        self._helicopter_states(
+        self._compact_states(
             self._compact, t_s, pos_enu, vel_enu, quat_wxyz_enu_flu, rates_flu,
             rotor_speed_rad_s, flap_a1_rad, flap_b1_rad, euler_rad,
         )  # fmt: skip
 
-    def _helicopter_states(
+    def _compact_states(
         self,
         channels: list[_Channel],
         t_s: float,
@@ -688,22 +743,28 @@ class RunBagWriter:
         ]
         self._emit_many(channels, times, datas)
 
-    def write_servo_cmd(self, t_s: float, i: int, cmd5: np.ndarray, mode: int) -> None:
-        """/uav{i}/servo_cmd (ServoCommand): [collective, lon cyclic, lat cyclic, tail pitch
-        [rad], throttle [-] or rotor-speed reference [rad/s]]; ``mode`` is MODE_THROTTLE (0) or
-        MODE_ROTOR_SPEED (1) and says which."""
-        self._servo_cmds([self._vehicle(self._servo, i)], t_s, cmd5, mode)
+    def write_actuator_cmd(self, t_s: float, i: int, command: np.ndarray) -> None:
+        """/uav{i}/servo_cmd (ActuatorCommand): the commands of vehicle i's kind, (command_size,)
+        in its order (``msg_defs/nsb_transport_msgs/msg/ActuatorCommand.msg``)."""
+        channel = self._vehicle(self._actuator, i)
+        size = len(channel.layout.paths) - 2
+        self._actuator_cmds([channel], t_s, np.asarray(command, dtype=float).reshape(-1), size)
 
-    def write_servo_cmds(self, t_s: float, cmd5: np.ndarray, mode: int) -> None:
-        """``write_servo_cmd`` for every vehicle at once: cmd5 (n, 5), one ``mode`` for all; or for
-        k samples at once: t_s (k,), cmd5 (k, n, 5)."""
-        self._servo_cmds(self._servo, t_s, cmd5, mode)
+    def write_actuator_cmds(self, t_s: float, commands: np.ndarray) -> None:
+        """``write_actuator_cmd`` for every vehicle at once: commands (n, width), width the
+        fleet's longest kind's (each vehicle's row cut to its own kind's); or for k samples at
+        once: t_s (k,), commands (k, n, width)."""
+        commands = np.asarray(commands, dtype=float)
+        self._actuator_cmds(self._actuator, t_s, commands, commands.shape[-1])
 
-    def _servo_cmds(self, channels: list[_Channel], t_s: float, cmd5: object, mode: int) -> None:
-        if mode not in (MODE_THROTTLE, MODE_ROTOR_SPEED):
-            raise ValueError(f"servo mode must be MODE_THROTTLE (0) or MODE_ROTOR_SPEED (1), got {mode!r}")
-        channels, times, stamps, rows = self._rows(channels, t_s, ("cmd5", cmd5, 5))
-        datas = [c.layout.pack((*st, *r, int(mode))) for c, st, r in zip(channels, stamps, rows, strict=True)]
+    def _actuator_cmds(self, channels: list[_Channel], t_s: float, commands: np.ndarray, width: int) -> None:
+        channels, times, stamps, rows = self._rows(channels, t_s, ("commands", commands, width))
+        datas = []
+        for c, st, r in zip(channels, stamps, rows, strict=True):
+            size = len(c.layout.paths) - 2
+            if size > width:
+                raise ValueError(f"{c.topic}: {c.typename} of a {size}-command kind, got rows of {width}")
+            datas.append(c.layout.pack((*st, *r[:size])))
         self._emit_many(channels, times, datas)
 
     # -- variable-size topics -----------------------------------------------------------------
@@ -806,8 +867,7 @@ class RunBagWriter:
         if layout is not None:
             return layout
         n = self.n_vehicles
-        template = default_message(self.store, CONTROLLER_STATUS)
-        template.header.frame_id = WORLD_FRAME
+        template = message_template(self.store, CONTROLLER_STATUS, run_id=self.run_id)
         lengths = {
             "formation_error_m": n,
             "load_share": n,

@@ -17,6 +17,7 @@ import numpy as np
 
 from nsb_transport.cables.cable import CableSystem
 from nsb_transport.cables.cable_params import CableSystemParams
+from nsb_transport.frames import euler_flu_enu
 from nsb_transport.sensors.lidar import Lidar, LidarParams, LidarScan
 from nsb_transport.sim import testbed_kernel as tk
 from nsb_transport.sim.fused import fused_loop, kernel_array, kinds_in_order
@@ -423,6 +424,12 @@ class Testbed:
         """Roll, pitch, yaw (n, 3) [rad] in the model's NED/FRD convention."""
         return self._observation()[:, rb.OBS_EULER_NED : rb.OBS_EULER_NED + 3].copy()
 
+    def euler_flu_enu(self) -> np.ndarray:
+        """Roll, pitch, yaw (n, 3) [rad] of the FLU bodies in ENU (``frames.euler_flu_enu``):
+        what the adaptation stages read and the state messages carry."""
+        obs = self._observation()
+        return euler_flu_enu(obs[:, rb.OBS_EULER_NED : rb.OBS_EULER_NED + 3], obs[:, rb.OBS_YAW_ENU])
+
     def yaw_enu(self) -> np.ndarray:
         """Headings (n,) [rad] from +x (east), counter-clockwise."""
         return self._observation()[:, rb.OBS_YAW_ENU].copy()
@@ -484,17 +491,16 @@ def vehicle_states(testbed: Testbed) -> list[VehicleState]:
     """One ``VehicleState`` per vehicle of the testbed, from its world-frame accessors."""
     pos = testbed.position_enu().tolist()
     vel = testbed.velocity_enu().tolist()
-    euler_ned = testbed.euler_ned().tolist()
-    yaw = testbed.yaw_enu().tolist()
+    euler = testbed.euler_flu_enu().tolist()
     rates = testbed.body_rates_flu().tolist()
     rotor = testbed.rotor_speed_rad_s().tolist()
     return [
         VehicleState(
             position_m=tuple(pos[i]),
             velocity_m_s=tuple(vel[i]),
-            roll_rad=euler_ned[i][0],
-            pitch_rad=-euler_ned[i][1],  # FLU pitch is the FRD pitch with the sign turned
-            yaw_rad=yaw[i],
+            roll_rad=euler[i][0],
+            pitch_rad=euler[i][1],
+            yaw_rad=euler[i][2],
             body_rates_rad_s=tuple(rates[i]),
             rotor_speed_rad_s=rotor[i],
         )

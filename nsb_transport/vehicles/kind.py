@@ -21,9 +21,11 @@ from nsb_transport.vehicles.adaptation import VehicleAdapter, VehicleState
 class VehicleKind(ABC):
     """One vehicle kind.
 
-    name: its ``vehicles.type`` in a scenario. loop_kernel: the module of its part of the fused
-    loop (``vehicles/xcell60/loop_kernel.py`` states the contract). state_size, command_size:
-    lengths of its kernel state and actuator commands. params_type, adaptation_params_type: the
+    name: its ``vehicles.type`` in a scenario, and the ``kind`` of its messages. loop_kernel:
+    the module of its part of the fused loop (``vehicles/xcell60/loop_kernel.py`` states the
+    contract). state_size, command_size: lengths of its kernel state and actuator commands;
+    command_names: what each command is, with its unit (``messages.COMMAND_NAMES``, the order
+    of ``ActuatorCommand.command``). params_type, adaptation_params_type: the
     frozen dataclasses of its model and its adaptation stage; params_section,
     adaptation_section: the scenario sections that set them; fixed_params: model fields a
     scenario cannot set, and why.
@@ -31,6 +33,7 @@ class VehicleKind(ABC):
 
     name: str
     loop_kernel: str
+    command_names: tuple[str, ...]
     state_size: int
     command_size: int
     params_type: type
@@ -71,10 +74,6 @@ class VehicleKind(ABC):
     def flapping_rad(self, states: np.ndarray) -> np.ndarray:
         """(m, 2) rotor flapping a1, b1 [rad] of kernel states (m, >= state_size) for the state
         message (``messages``); zeros for a kind without a flapping rotor."""
-
-    @abstractmethod
-    def servo_command(self, commands: np.ndarray) -> np.ndarray:
-        """(m, 5) ServoCommand fields of command rows (m, >= command_size) (``messages``)."""
 
     @abstractmethod
     def vehicle_state(self, state: np.ndarray) -> VehicleState:

@@ -2,6 +2,7 @@
 # Per-vehicle arrays have one entry per vehicle, vehicle 1 first.
 
 std_msgs/Header header             # stamp: sim time; frame_id: world (ENU)
+string run_id                       # the run that sent it: a node of another run stops on it
 
 float64 path_error_m               # payload distance to its closest path point xi*(s) [m]
 float64[] formation_error_m        # |formation position error| of each vehicle [m]

@@ -1,9 +1,10 @@
 # Lockstep marker of the node graph (nsb_ros.lockstep): the simulator publishes one at each
 # period the formation controller runs (60 Hz), after that period's sensor messages, and a last
 # one with final set when the run ends. The adaptation nodes do not take it: they know the
-# controller schedule and answer each state (the barrier is the state / ServoCommand pair).
+# controller schedule and answer each state (the barrier is the state / ActuatorCommand pair).
 
 std_msgs/Header header              # stamp: sim time t_k at the start of the period; frame_id: world
+string run_id                       # the run that sent it: a node of another run stops on it
 
 uint64 tick                         # k: adaptation periods since the start of the run
 bool controller_due                 # the formation controller runs at t_k (true but on the final

@@ -25,6 +25,7 @@ class Quadrotor(VehicleKind):
 
     name = "quadrotor"
     loop_kernel = "nsb_transport.vehicles.quadrotor.loop_kernel"
+    command_names = messages.COMMAND_NAMES
     state_size = qk.STATE_SIZE
     command_size = qk.CMD_SIZE
     params_type = QuadrotorParams
@@ -76,9 +77,6 @@ class Quadrotor(VehicleKind):
 
     def flapping_rad(self, states: np.ndarray) -> np.ndarray:
         return messages.flapping_rad(states)
-
-    def servo_command(self, commands: np.ndarray) -> np.ndarray:
-        return messages.servo_command(commands)
 
     def vehicle_state(self, state: np.ndarray) -> VehicleState:
         return vehicle_state(state)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nsb_transport.frames import ned_to_enu, quat_to_euler, quat_to_rotmat, yaw_ned_to_enu
+from nsb_transport.frames import euler_flu_enu, ned_to_enu, quat_to_euler, quat_to_rotmat, yaw_ned_to_enu
 from nsb_transport.vehicles.adaptation import VehicleState
 from nsb_transport.vehicles.quadrotor import dynamics_kernel as qk
 
@@ -14,14 +14,15 @@ def vehicle_state(state: np.ndarray) -> VehicleState:
     """``VehicleState`` of one quadrotor kernel state (STATE_SIZE,); rotor_speed_rad_s is the
     mean of the four rotor speeds."""
     q = state[qk.I_QUAT : qk.I_QUAT + 4]
-    roll, pitch_frd, yaw_ned = quat_to_euler(q)
+    euler_ned = quat_to_euler(q)
+    roll, pitch, yaw = euler_flu_enu(euler_ned, yaw_ned_to_enu(euler_ned[2])).tolist()
     p, q_rate, r = state[qk.I_RATES : qk.I_RATES + 3]
     return VehicleState(
         position_m=tuple(float(x) for x in ned_to_enu(state[qk.I_POS : qk.I_POS + 3])),
         velocity_m_s=tuple(float(x) for x in ned_to_enu(quat_to_rotmat(q) @ state[qk.I_VEL : qk.I_VEL + 3])),
-        roll_rad=float(roll),
-        pitch_rad=float(-pitch_frd),  # FLU pitch is the FRD pitch with the sign turned
-        yaw_rad=float(yaw_ned_to_enu(yaw_ned)),
+        roll_rad=roll,
+        pitch_rad=pitch,
+        yaw_rad=yaw,
         body_rates_rad_s=(float(p), float(-q_rate), float(-r)),  # FRD -> FLU
         rotor_speed_rad_s=float(np.mean(state[qk.I_ROTOR_SPEED : qk.I_ROTOR_SPEED + 4])),
     )

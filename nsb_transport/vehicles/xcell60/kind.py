@@ -37,6 +37,7 @@ class XCell60(VehicleKind):
 
     name = "xcell60"
     loop_kernel = "nsb_transport.vehicles.xcell60.loop_kernel"
+    command_names = messages.COMMAND_NAMES
     state_size = xk.STATE_SIZE
     command_size = xk.CMD_SIZE
     params_type = XCellParams
@@ -87,9 +88,6 @@ class XCell60(VehicleKind):
 
     def flapping_rad(self, states: np.ndarray) -> np.ndarray:
         return messages.flapping_rad(states)
-
-    def servo_command(self, commands: np.ndarray) -> np.ndarray:
-        return messages.servo_command(commands)
 
     def vehicle_state(self, state: np.ndarray) -> VehicleState:
         return vehicle_state(state)
