@@ -10,16 +10,16 @@ stamped with the state it answers. Lockstep: the node knows the controller sched
 controller tick, once the v_c of the same stamp is there. Real time: every state is answered at
 once with the newest v_c, as an onboard loop clocked by its state estimate.
 Parameters: ``scenario`` (path, required), ``mode`` (lockstep | realtime),
-``vehicle`` (from 1; 0: from the namespace
-``/uav{i}``), ``command_timeout_s`` (real time: v_c older than this sim time [s] is stale, 0.1),
+``vehicle`` (from 1; 0: from the namespace ``/uav{i}`` or ``/run_<id>/uav{i}``),
+``command_timeout_s`` (real time: v_c older than this sim time [s] is stale, 0.1),
 ``fallback_hold_s`` (stale v_c is held this long [s], then v_c = 0, hover; 1.0): the simulator's
 fallback for a silent vehicle, ``realtime.CommandWatchdog``, on the v_c stream; each change is a
 fallback event (JSON) on ``/uav{i}/fallback_events``, which the simulator records; ``run_id``
 (the run's id, ``nsb_ros.run_id``: its messages carry it, a message of another run stops the
 node).
 
-``adaptation_node --compose 1,2,3,4 --ros-args ...`` runs the nodes of several vehicles in one
-process (namespaces /uav1 ...), on one executor.
+``adaptation_node --compose 1,2,3,4 [--namespace /run_<id>] --ros-args ...`` runs the nodes of
+several vehicles in one process (namespaces /uav1 ..., under the run's), on one executor.
 """
 
 from __future__ import annotations
@@ -42,6 +42,7 @@ from nsb_ros import lockstep as ls
 from nsb_ros import wire
 from nsb_ros.node_main import run_nodes
 from nsb_ros.realtime import FALLBACK_TOPIC, CommandWatchdog, event_line, watchdog_events
+from nsb_ros.run_id import RunGuard, check_run_id, on_topic
 from nsb_transport.composition import scenario_adapter
 from nsb_transport.engine import Schedule
 from nsb_transport.scenario import load_scenario
@@ -68,7 +69,7 @@ class AdaptationNode(Node):
         self.declare_parameter("fallback_hold_s", 1.0)
         self.declare_parameter("run_id", "")
         p = self.get_parameter
-        self.run_id = p("run_id").value
+        self.run_id = check_run_id(p("run_id").value)
         path = p("scenario").value
         if not path:
             raise ValueError("adaptation_node: parameter scenario (a scenario file) is required")
@@ -79,10 +80,10 @@ class AdaptationNode(Node):
         n = len(self.scenario.vehicle_pos_enu)
         i = int(p("vehicle").value)
         if i == 0:
-            found = re.fullmatch(r"/uav(\d+)", self.get_namespace())
+            found = re.fullmatch(r"(?:/run_[0-9a-z]+)?/uav(\d+)", self.get_namespace())
             if not found:
                 raise ValueError(
-                    "adaptation_node: set parameter vehicle or run in namespace /uav<i>, "
+                    "adaptation_node: set parameter vehicle or run in namespace [/run_<id>]/uav<i>, "
                     f"not {self.get_namespace()!r}"
                 )
             i = int(found.group(1))
@@ -119,7 +120,10 @@ class AdaptationNode(Node):
         self.pub_fallback = self.create_publisher(String, vt(i, FALLBACK_TOPIC), qos)
         sub = self.create_subscription
         self._cmd_sub = sub(cv.TwistStamped, vt(i, "cmd_vel"), self._on_cmd_vel, qos, raw=True)
-        self._force_sub = sub(cv.CableForce, vt(i, "cable_force_reading"), self._on_force, qos, raw=True)
+        force_topic = vt(i, "cable_force_reading")
+        on_force = on_topic(self._on_force, force_topic)
+        self._force_sub = sub(cv.CableForce, force_topic, on_force, qos, raw=True)
+        self.guard = RunGuard(self, self.run_id, [vt(i, "cmd_vel")]).start()  # v_c: a standard type
         # The state subscription (what the simulator waits for) comes once the v_c link has
         # matched: a v_c sent before would be lost and the lockstep would stall.
         self._state_topic = vt(i, "state_compact")
@@ -140,7 +144,11 @@ class AdaptationNode(Node):
             return
         self.destroy_timer(self._link_timer)
         self._state_sub = self.create_subscription(
-            cv.VehicleState, self._state_topic, self._on_state, ls.graph_qos(), raw=True
+            cv.VehicleState,
+            self._state_topic,
+            on_topic(self._on_state, self._state_topic),
+            ls.graph_qos(),
+            raw=True,
         )
 
     def _on_force(self, data: bytes) -> None:
@@ -223,11 +231,14 @@ def main(args: list[str] | None = None) -> int:
     argv = sys.argv if args is None else args
     parser = argparse.ArgumentParser(prog="adaptation_node")
     parser.add_argument("--compose", help="vehicles (from 1) to run in this process, e.g. 1,2,3,4")
+    parser.add_argument("--namespace", default="", help="the run's namespace, e.g. /run_<id> (default: root)")
     options = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
 
     def make_nodes() -> list:
         if options.compose:
-            return [AdaptationNode(f"/uav{int(v)}", int(v)) for v in options.compose.split(",")]
+            return [
+                AdaptationNode(f"{options.namespace}/uav{int(v)}", int(v)) for v in options.compose.split(",")
+            ]
         return [AdaptationNode()]
 
     def spin(executor: object, nodes: list) -> int:

@@ -25,6 +25,7 @@ from nsb_ros import convert as cv
 from nsb_ros import lockstep as ls
 from nsb_ros import wire
 from nsb_ros.node_main import run_nodes
+from nsb_ros.run_id import RunGuard, check_message, check_run_id, on_topic
 from nsb_transport.composition import scenario_controller
 from nsb_transport.scenario import load_scenario
 
@@ -45,7 +46,7 @@ class ControllerNode(Node):
         self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
         self.declare_parameter("scenario", "")
         self.declare_parameter("mode", "lockstep")
-        self.run_id = self.declare_parameter("run_id", "").value
+        self.run_id = check_run_id(self.declare_parameter("run_id", "").value)
         path = self.get_parameter("scenario").value
         if not path:
             raise ValueError("controller_node: parameter scenario (a scenario file) is required")
@@ -78,17 +79,18 @@ class ControllerNode(Node):
         self.pub_status = self.create_publisher(cv.ControllerStatus, ls.STATUS_TOPIC, qos)
         sub = self.create_subscription
         for i in range(n):
+            state_topic, force_topic = vt(i + 1, "state_telemetry"), vt(i + 1, "cable_force_reading")
             sub(
                 cv.VehicleState,
-                vt(i + 1, "state_telemetry"),
-                self._store(self.states[i], state_unpack[i]),
+                state_topic,
+                on_topic(self._store(self.states[i], state_unpack[i]), state_topic),
                 qos,
                 raw=True,
             )
             sub(
                 cv.CableForce,
-                vt(i + 1, "cable_force_reading"),
-                self._store(self.forces[i], self._force_unpack),
+                force_topic,
+                on_topic(self._store(self.forces[i], self._force_unpack), force_topic),
                 qos,
                 raw=True,
             )
@@ -101,6 +103,9 @@ class ControllerNode(Node):
             raw=True,
         )
         sub(cv.LockstepTick, ls.TICK_TOPIC, self._on_tick, qos)
+        # The standard types it takes carry no run id: their publishers are checked instead.
+        standard = [ls.PAYLOAD_TOPIC, *(vt(i, "lidar/points") for i in range(1, n + 1))]
+        self.guard = RunGuard(self, self.run_id, standard).start()
 
     def _store(self, buffer: dict, unpack):
         """Callback keeping unpacked values by stamp; an arrival may complete a pending tick."""
@@ -120,6 +125,7 @@ class ControllerNode(Node):
         return callback
 
     def _on_tick(self, m: cv.LockstepTick) -> None:
+        check_message(m, self.run_id, ls.TICK_TOPIC)
         if m.final:
             self.finished = True
         elif self.mode == "realtime":

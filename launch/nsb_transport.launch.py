@@ -1,7 +1,7 @@
 """ros2 launch nsb_transport nsb_transport.launch.py scenario:=FILE [mode:=lockstep|realtime]
 [duration:=S] [run_dir:=DIR] [network:=false] [compose_adaptation:=false]
-[separate_recorder:=false] [record:=true] [live:=false] [live_port:=8765]: the node graph of
-``nsb-transport launch`` for machines with ros2launch, built from the same table
+[separate_recorder:=false] [record:=true] [live:=false] [live_port:=8765] [run_id:=ID]: the node
+graph of ``nsb-transport launch`` for machines with ros2launch, built from the same table
 (``nsb_ros.graph_table``): the simulator (writing ``run_dir/summary.json``), the controller, one
 adaptation node per vehicle, the recorder (bag ``run_dir/bag``; in the simulator's process unless
 ``separate_recorder:=true``; with ``live:=true`` it serves the Foxglove live view on
@@ -18,6 +18,7 @@ from pathlib import Path
 from nsb_ros.graph_table import PACKAGE, NodeSpec, graph_nodes
 from nsb_ros.isolation import write_loopback_profile
 from nsb_ros.launch import PROFILE_NAME
+from nsb_ros.run_id import new_run_id
 from nsb_transport.live import LIVE_PORT
 from nsb_transport.scenario import load_scenario
 
@@ -33,6 +34,7 @@ LAUNCH_ARGUMENTS = (
     ("record", "true", "record the bag (no: no recorder)"),
     ("live", "false", "serve the run to Foxglove (WebSocket on 127.0.0.1:live_port)"),
     ("live_port", str(LIVE_PORT), "TCP port of the live view"),
+    ("run_id", "", "the run's id (nsb_ros.run_id); empty: a new one"),
 )
 
 
@@ -65,6 +67,7 @@ def node_table(arguments: Mapping[str, str], run_dir: Path) -> list[NodeSpec]:
         record=_flag(arguments, "record"),
         separate_recorder=_flag(arguments, "separate_recorder"),
         live_port=int(arguments["live_port"]) if _flag(arguments, "live") else 0,
+        run_id=arguments["run_id"] or new_run_id(),
     )
 
 

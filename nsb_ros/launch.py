@@ -55,6 +55,7 @@ from nsb_ros import isolation
 from nsb_ros.graph_table import RECORDER_NICE, NodeSpec, graph_nodes
 from nsb_ros.node_main import LAUNCHER_PID_ENV
 from nsb_ros.realtime import EVENT_LOG_PREFIX, event_line
+from nsb_ros.run_id import EXIT_FOREIGN_RUN, foreign_run_line, new_run_id
 from nsb_transport.commands import (
     EXIT_BAD_INPUT,
     EXIT_CHECKS_FAILED,
@@ -139,15 +140,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 @dataclass
 class Graph:
     """The processes of one launched graph, in one process group, and where their output goes;
-    ``domain`` is the domain lock they share (None: a graph on an unlocked domain)."""
+    ``domain`` is the domain lock they share (None: a graph on an unlocked domain), ``run_id``
+    the run's id (``nsb_ros.run_id``)."""
 
     domain: isolation.DomainLock | None = None
+    run_id: str = ""
     processes: dict[str, subprocess.Popen] = field(default_factory=dict)
     logs: dict[str, Path] = field(default_factory=dict)
     pgid: int = 0
     shm: dict[str, set[str]] = field(default_factory=dict)  # name -> Fast DDS segments it owns
     signalled: set[str] = field(default_factory=set)  # nodes this launcher stopped or killed
     reported: set[str] = field(default_factory=set)
+    foreign: tuple[str, str, str] | None = None  # (line, run id, topic) of a node another run stopped
     _events_read: int = 0  # bytes of the simulator's log looked at for fallback events
 
     def print_events(self) -> None:
@@ -248,6 +252,17 @@ class Graph:
             if process.poll() is None:
                 self.shm.setdefault(name, set()).update(isolation.shm_locks_of(process.pid))
 
+    def check_foreign(self) -> tuple[str, str, str] | None:
+        """(line, foreign run id, topic) of the first node that stopped on another run's traffic
+        (exit status ``EXIT_FOREIGN_RUN``, its line from its log), kept in ``foreign``."""
+        if self.foreign is None:
+            for name, process in self.processes.items():
+                if process.poll() == EXIT_FOREIGN_RUN and self.logs[name].exists():
+                    self.foreign = foreign_run_line(self.logs[name].read_text(errors="replace"))
+                    if self.foreign is not None:
+                        break
+        return self.foreign
+
     def check_nodes(self) -> list[str]:
         """Remove the shared-memory files of each node that died of a signal since the last call
         and report those this launcher did not signal (name, pid, signal, log); returns the
@@ -328,14 +343,16 @@ def start_graph(
     recorder_nice: int = RECORDER_NICE,
     separate_recorder: bool = False,
     live_port: int = 0,
+    run_id: str | None = None,
 ) -> Graph:
     """Start every process of the graph for ``scenario_path`` on ROS domain ``domain_id``
     (None: a free one; DomainBusyError if it is in use) or on the acquired ``domain`` (released
     by ``Graph.close``, also if this fails), on loopback unless ``network``; the
     simulator writes ``run_dir/summary.json`` when it ends. The recorder (``record``) runs in the
     simulator's process unless ``separate_recorder``; ``live_port`` > 0: it serves the live view
-    there (``nsb_ros.graph_table``)."""
-    graph = Graph(domain=domain or isolation.acquire_domain(domain_id))
+    there (``nsb_ros.graph_table``). ``run_id``: the run's id, in every node's name and message
+    (None or empty: a new one, ``run_id.new_run_id``)."""
+    graph = Graph(domain=domain or isolation.acquire_domain(domain_id), run_id=run_id or new_run_id())
     try:
         n = len(load_scenario(scenario_path).vehicle_pos_enu)
         log_dir = log_dir or run_dir / "logs"
@@ -347,7 +364,7 @@ def start_graph(
             scenario_path, run_dir, n, mode=mode, compose_adaptation=compose_adaptation,
             duration_s=duration_s, record=record, separate_recorder=separate_recorder,
             recorder_nice=recorder_nice, live_port=live_port,
-            sim_params=sim_params,
+            sim_params=sim_params, run_id=graph.run_id,
         )  # fmt: skip
         for name, argv, nice in process_commands(nodes):
             graph.start(name, argv, env, log_dir, nice=nice)
@@ -370,9 +387,11 @@ def process_commands(nodes: list[NodeSpec]) -> list[tuple[str, list[str], int]]:
 
 def supervise(graph: Graph, drain_s: float = 1.0) -> int:
     """Wait for the simulator to end the run (Ctrl-C stops it first); a recorder that dies stops
-    the run (the bag would be lost). Other nodes that die are the simulator's business (lockstep
-    timeout, real-time fallback); one killed by a signal is reported at once. Leaves ``drain_s``
-    [s] for the recorder to take the last messages; returns the simulator's exit status."""
+    the run (the bag would be lost), and so does a node that another run's traffic stopped
+    (``Graph.check_foreign``: status 1). Other nodes that die are the simulator's business
+    (lockstep timeout, real-time fallback); one killed by a signal is reported at once. Leaves
+    ``drain_s`` [s] for the recorder to take the last messages; returns the simulator's exit
+    status."""
     try:
         polls = 0
         while (status := graph.processes["/sim"].poll()) is None:
@@ -386,6 +405,9 @@ def supervise(graph: Graph, drain_s: float = 1.0) -> int:
                 print("nsb-transport launch: the recorder exited early; stopping", file=sys.stderr)
                 graph.stop(["/sim"])
                 return 1
+            if graph.check_foreign() is not None:
+                graph.stop(["/sim"])
+                return EXIT_CHECKS_FAILED
             time.sleep(POLL_S)
     except KeyboardInterrupt:
         graph.stop(["/sim"])
@@ -459,6 +481,21 @@ def finish_run(run_dir: Path, record: bool, plot: bool) -> dict:
     return summary
 
 
+def note_foreign_run(run_dir: Path, summary: dict, graph: Graph) -> dict:
+    """summary.json of a run that another run's traffic stopped through one of its nodes
+    (``Graph.foreign``): not complete, ``error`` that node's line, ``foreign_run`` the run and
+    topic; written and returned."""
+    line, run, topic = graph.foreign
+    summary = summary | {
+        "run_id": summary.get("run_id", graph.run_id),
+        "complete": False,
+        "error": line.strip(),
+        "foreign_run": {"run_id": run, "topic": topic},
+    }
+    write_summary(run_dir, summary)
+    return summary
+
+
 def ran(run_dir: Path) -> bool:
     """Whether the graph in ``run_dir`` left anything of a run: a summary, or a bag with a whole
     chunk (a recorder that started but got nothing leaves a bag with no chunk)."""
@@ -529,7 +566,7 @@ def run(args: argparse.Namespace) -> int:
             )
             stop.graph = graph
             print(
-                f"nsb-transport launch: {len(graph.processes)} processes on ROS domain "
+                f"nsb-transport launch: run {graph.run_id}, {len(graph.processes)} processes on ROS domain "
                 f"{graph.domain.domain_id} ({'every interface' if args.network else 'loopback only'}), "
                 f"logs in {graph.logs['/sim'].parent}"
                 + (f"; live view ws://{LIVE_HOST}:{args.live_port} (the recorder's)" if args.live else ""),
@@ -538,6 +575,8 @@ def run(args: argparse.Namespace) -> int:
             status = supervise(graph)
             codes = graph.stop()
             summary = finish_run(run_dir, record, not args.no_plot and status != EXIT_INTERRUPTED)
+            if graph.check_foreign() is not None and "foreign_run" not in summary:
+                summary = note_foreign_run(run_dir, summary, graph)
         except ValueError as exc:  # bad parameters
             print(f"nsb-transport launch: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT

@@ -52,6 +52,8 @@ from collections.abc import Callable, Iterable
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from nsb_ros.run_id import without_run_namespace
+
 MODES = ("lockstep", "realtime")
 QOS_DEPTH = 1000  # messages kept per topic and endpoint: 2 s of a 500 Hz topic
 
@@ -100,7 +102,9 @@ def latched_qos() -> QoSProfile:
 
 
 def subscriptions_of(node_name: str, n_vehicles: int) -> list[str]:
-    """Topics the graph's node ``node_name`` subscribes (what the simulator waits for)."""
+    """Topics the graph's node ``node_name`` (with or without its run's namespace) subscribes
+    (what the simulator waits for)."""
+    node_name = without_run_namespace(node_name)
     if node_name == CONTROLLER_NODE:
         topics = [TICK_TOPIC, PAYLOAD_TOPIC]
         for i in range(1, n_vehicles + 1):
@@ -188,13 +192,15 @@ def awaited_subscriptions(node_names: list[str], n_vehicles: int) -> list[tuple[
     """(node, topic) of every subscription the waited-for nodes ``node_names`` must have."""
     wanted = []
     for name in node_names:
-        topics = graph_topics(n_vehicles) if name == RECORDER_NODE else subscriptions_of(name, n_vehicles)
+        recorder = without_run_namespace(name) == RECORDER_NODE
+        topics = graph_topics(n_vehicles) if recorder else subscriptions_of(name, n_vehicles)
         wanted += [(name, t) for t in topics]
     return wanted
 
 
 def publishers_of(node_names: list[str], n_vehicles: int) -> set[str]:
     """Topics the simulator subscribes that the waited-for nodes ``node_names`` publish."""
+    node_names = [without_run_namespace(name) for name in node_names]
     topics = {STATUS_TOPIC, *(vehicle_topic(i, "cmd_vel") for i in range(1, n_vehicles + 1))}
     topics = topics if CONTROLLER_NODE in node_names else set()
     for i in range(1, n_vehicles + 1):
@@ -211,7 +217,7 @@ def wait_for_nodes(
     command subscriptions by their publisher)."""
     wanted = awaited_subscriptions(node_names, n_vehicles)
     publishers = [vehicle_topic(i, "servo_cmd") for i in range(1, n_vehicles + 1)]
-    if CONTROLLER_NODE in node_names:
+    if CONTROLLER_NODE in [without_run_namespace(name) for name in node_names]:
         publishers.append(STATUS_TOPIC)
     readers: dict[str, int] = {}
     for _, topic in wanted:

@@ -1,6 +1,7 @@
 """The common ``main`` of the graph's node processes: init rclpy, build the node(s) (a bad
 parameter or scenario exits 2 with one line), spin them on a ``WaitSetExecutor`` until done, and
-always shut down cleanly.
+always shut down cleanly; traffic of another run (``run_id.ForeignRunError``) ends them with one
+line and exit status ``run_id.EXIT_FOREIGN_RUN``.
 
 A node started by ``nsb-transport launch`` (``LAUNCHER_PID_ENV`` set) does not outlive its
 launcher, also when that is killed with -9: the kernel signals it when the launcher dies
@@ -23,6 +24,8 @@ from collections.abc import Callable, Sequence
 
 import rclpy
 from rclpy.node import Node
+
+from nsb_ros.run_id import EXIT_FOREIGN_RUN, ForeignRunError
 
 LAUNCHER_PID_ENV = "NSB_TRANSPORT_LAUNCHER_PID"
 ORPHAN_GRACE_S = 15.0  # launcher gone -> SIGKILL of a node still running [s]
@@ -90,6 +93,10 @@ def run_nodes(
     except KeyboardInterrupt:  # stopped while setting up: nothing ran
         rclpy.try_shutdown()
         return interrupted_status
+    except ForeignRunError as exc:  # another run's publisher seen while setting up
+        print(error_message(program, exc), file=sys.stderr)
+        rclpy.try_shutdown()
+        return EXIT_FOREIGN_RUN
     executor = WaitSetExecutor()
     for node in nodes:
         executor.add_node(node)
@@ -97,6 +104,9 @@ def run_nodes(
         return spin(executor, nodes)
     except KeyboardInterrupt:
         return interrupted_status
+    except ForeignRunError as exc:  # another run's traffic on this domain (``nsb_ros.run_id``)
+        print(error_message(program, exc), file=sys.stderr)
+        return EXIT_FOREIGN_RUN
     finally:
         # The run is over: a Ctrl-C now (the launcher stopping a node that is ending by itself)
         # must not kill the teardown with an uncaught KeyboardInterrupt (exit status -2).

@@ -22,6 +22,7 @@ from collections.abc import Sequence
 
 from rclpy.serialization import deserialize_message
 
+from nsb_ros.run_id import ForeignRunError
 from nsb_transport.bag.types import (
     ACTUATOR_COMMAND,
     CABLE_FORCE,
@@ -38,15 +39,6 @@ from nsb_transport.bag.writer import PAYLOAD_FRAME, WORLD_FRAME, message_templat
 from nsb_transport.vehicles.registry import vehicle_kind
 
 NS_PER_S = 1_000_000_000
-
-
-class ForeignRunError(RuntimeError):
-    """A message of another run: ``run_id`` is its run id, ``expected`` this run's."""
-
-    def __init__(self, typename: str, run_id: str, expected: str) -> None:
-        super().__init__(f"a {typename.rsplit('/', 1)[-1]} of run {run_id!r} (this run is {expected!r})")
-        self.run_id = run_id
-        self.expected = expected
 
 
 class Codec:
@@ -105,7 +97,7 @@ class Codec:
             return self._reader.unpack_from(data)
         msg = deserialize_message(data, self.msg_class)
         if self.checks_run and msg.run_id != self.run_id:
-            raise ForeignRunError(self.typename, msg.run_id, self.run_id)
+            raise ForeignRunError(msg.run_id, self.run_id, what=f"a {self.typename.rsplit('/', 1)[-1]}")
         if self.kind is not None and msg.kind != self.kind:
             raise ValueError(f"a {self.typename} of a {msg.kind!r}, not of the {self.kind!r} expected")
         if self.typename == ACTUATOR_COMMAND and len(msg.command) != len(self.paths) - 2:

@@ -17,7 +17,8 @@ leaves the whole run without figures (``RunInterruptedError`` says which). A wri
 directory is left as consistent as the disk allows: the bag's writer is stopped (its whole
 chunks stay, ``nsb-transport recover RUN_DIR`` rebuilds the index and metadata.yaml; the runner
 does that at once if the disk has room), and summary.json is written with ``error`` set, into
-the space the run held free until then (``nsb_transport.faults``).
+the space the run held free until then (``nsb_transport.faults``). Each run has an id
+(``new_run_id``, or the caller's): in every project message of its bag and in summary.json.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import secrets
 import shutil
 import signal
 import sys
@@ -69,6 +71,14 @@ class RunResult:
     error: str | None = None
 
 
+RUN_ID_BYTES = 4  # a run id is this many random bytes in hex: 8 digits, 4e9 ids
+
+
+def new_run_id() -> str:
+    """A fresh run id: ``RUN_ID_BYTES`` random bytes as lower-case hex (``nsb_ros.run_id``)."""
+    return secrets.token_hex(RUN_ID_BYTES)
+
+
 def run_summary(
     metrics: RunMetrics,
     scenario: Scenario,
@@ -81,11 +91,12 @@ def run_summary(
     wall_s: float,
     s_m: float,
     cpu_s: float = math.nan,
+    run_id: str = "",
 ) -> dict:
     """summary.json of a run: the metrics plus the scenario, outcome, timing and rates.
     wall_s: wall time of the loop [s], compile time excluded; cpu_s: the process's CPU time over
     the loop [s] (on a shared machine the cost, where wall time is the share it got); s_m: the
-    last s(t) [m]."""
+    last s(t) [m]; run_id: the run's id."""
     tb = loop.testbed
     length = scenario.path.length_m
     summary = metrics.summary(
@@ -97,6 +108,7 @@ def run_summary(
         path_points_m=scenario.path.position(np.linspace(0.0, length, PATH_SUMMARY_POINTS)),
     )
     summary["scenario"] = scenario.name
+    summary["run_id"] = run_id
     summary["error"] = error
     summary["setup_time_s"] = setup_s
     summary["loop_cpu_time_s"] = cpu_s
@@ -373,15 +385,18 @@ def run_scenario(
     record: bool = True,
     live_port: int | None = None,
     live_wait_s: float = 0.0,
+    run_id: str | None = None,
 ) -> RunResult:
     """Run ``scenario`` and leave its run directory (see the module docstring). ``record=False``
     writes no bag and no figures (scenario and summary only, as sweeps run), sparing the
     recording's quarter of the loop's time. ``live_port``: serve the bag's messages to Foxglove
     on that port as they are written (``nsb_transport.live``; 0: a free port; started first, so
     a client can connect while the kernels compile), after waiting up to ``live_wait_s`` [s] for
-    a client to subscribe; LiveViewError, before anything is written, if it cannot serve."""
+    a client to subscribe; LiveViewError, before anything is written, if it cannot serve.
+    ``run_id``: the run's id in its messages and summary (None: ``new_run_id()``)."""
+    run_id = new_run_id() if run_id is None else run_id
     if live_port is None or not record:
-        return _run_scenario(scenario, run_dir, progress_stream, plot, overwrite, record, None, 0.0)
+        return _run_scenario(scenario, run_dir, progress_stream, plot, overwrite, record, None, 0.0, run_id)
     from nsb_transport.bag.types import default_typestore
     from nsb_transport.live import LiveView
 
@@ -389,7 +404,9 @@ def run_scenario(
         stream = progress_stream or sys.stderr
         stream.write(f"live view: {live.url} (Foxglove: Open connection > Foxglove WebSocket)\n")
         stream.flush()
-        return _run_scenario(scenario, run_dir, progress_stream, plot, overwrite, record, live, live_wait_s)
+        return _run_scenario(
+            scenario, run_dir, progress_stream, plot, overwrite, record, live, live_wait_s, run_id
+        )
 
 
 def _run_scenario(
@@ -401,6 +418,7 @@ def _run_scenario(
     record: bool,
     live: LiveView | None,
     live_wait_s: float,
+    run_id: str,
 ) -> RunResult:
     run_dir = Path(run_dir)
     prepare_run_dir(run_dir, overwrite)
@@ -448,7 +466,9 @@ def _run_scenario(
         try:
             with _interrupts_deferred():  # a signal now waits until the writer is open, then closes it
                 writer = (
-                    RunBagWriter(run_dir / "bag", tb.n_vehicles, kinds=[v.kind for v in tb.vehicles]).open()
+                    RunBagWriter(
+                        run_dir / "bag", tb.n_vehicles, kinds=[v.kind for v in tb.vehicles], run_id=run_id
+                    ).open()
                     if record
                     else None
                 )
@@ -489,7 +509,7 @@ def _run_scenario(
     cpu_s = time.process_time() - cpu_start
     summary = run_summary(
         metrics, scenario, loop, complete=complete, error=error or fault, setup_s=setup_s,
-        compile_s=compile_s, wall_s=wall_s, s_m=state["s_m"], cpu_s=cpu_s,
+        compile_s=compile_s, wall_s=wall_s, s_m=state["s_m"], cpu_s=cpu_s, run_id=run_id,
     )  # fmt: skip
     summary["message_counts"] = counts
     with _interrupts_deferred():  # a signal now waits for the whole summary

@@ -18,7 +18,10 @@ end. summary.json: the embedded runner's keys plus ``graph`` (mode, real-time fa
 events, wall ms per period publishing / waiting / stepping; in real time latency, missed
 deadlines, late commands, overruns, resyncs, lag). Fallback events, its own and the adaptation
 nodes' (``/uav{i}/fallback_events``, controller lost), go to /sim/events and to stdout as JSON
-lines (``realtime.EVENT_LOG_PREFIX``, printed by the launcher).
+lines (``realtime.EVENT_LOG_PREFIX``, printed by the launcher). ``run_id``: the run's id
+(``nsb_ros.run_id``), in its messages; a message or publisher of another run on what it takes
+ends the run with an error naming that run and the topic (summary.json ``error`` and
+``foreign_run``, exit status 1).
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ from nsb_ros import lockstep as ls
 from nsb_ros import wire
 from nsb_ros.node_main import run_nodes
 from nsb_ros.realtime import EVENT_LOG_PREFIX, FALLBACK_TOPIC, Pacer, ServoStreams
+from nsb_ros.run_id import ForeignRunError, RunGuard, check_message, check_run_id, on_topic
 from nsb_transport.bag import scene
 from nsb_transport.bag.types import default_typestore
 from nsb_transport.composition import build_loop, run_metrics, warm_up
@@ -86,7 +90,9 @@ class SimNode(Node):
                 raise ValueError(f"sim_node: parameter {what}")
         self.scenario = load_scenario(p["scenario"])
         self.duration_s = p["duration_s"] or self.scenario.duration_s
-        self.run_dir, self.record_bag_dir, self.run_id = p["run_dir"], p["record_bag_dir"], p["run_id"]
+        self.run_dir, self.record_bag_dir = p["run_dir"], p["record_bag_dir"]
+        self.run_id = check_run_id(p["run_id"])
+        self.foreign_run: dict | None = None  # the foreign run that ended this one, and where
         self.recorder = None  # the in-process recorder (main sets it), stopped first on a fault
         self.wait_for_nodes = list(
             self.get_parameter_or("wait_for_nodes", Parameter("wait_for_nodes", value=[])).value or []
@@ -125,7 +131,8 @@ class SimNode(Node):
         self.busy_s = {"publish": 0.0, "wait": 0.0, "physics": 0.0}  # wall time per phase [s]
         sub = self.create_subscription
         for i in r:
-            sub(cv.ActuatorCommand, vt(i, "servo_cmd"), partial(self._on_servo, i - 1), qos, raw=True)
+            on_servo = on_topic(partial(self._on_servo, i - 1), vt(i, "servo_cmd"))
+            sub(cv.ActuatorCommand, vt(i, "servo_cmd"), on_servo, qos, raw=True)
             sub(cv.TwistStamped, vt(i, "cmd_vel"), partial(self._on_cmd_vel, i - 1), qos, raw=True)
             sub(String, vt(i, FALLBACK_TOPIC), self._on_fallback, qos)
         kinds = [v.kind for v in self.tb.vehicles]
@@ -135,6 +142,9 @@ class SimNode(Node):
         self.create_subscription(cv.ControllerStatus, ls.STATUS_TOPIC, self._on_status, qos)
         self.viewer = scene.ViewerStreams(self.scenario, self.engine, default_typestore())
         self._scan_ns: int | None = None
+        # The standard types it takes carry no run id: their publishers are checked instead.
+        standard = [vt(i, topic) for i in r for topic in ("cmd_vel", FALLBACK_TOPIC)]
+        self.guard = RunGuard(self, self.run_id, standard).start()
 
     # -- subscriptions -----------------------------------------------------------------------
 
@@ -154,6 +164,7 @@ class SimNode(Node):
         self._event(event)
 
     def _on_status(self, m: cv.ControllerStatus) -> None:
+        check_message(m, self.run_id, ls.STATUS_TOPIC)
         ns = cv.time_ns(m.header.stamp)
         if ns <= self.status_ns:
             return
@@ -220,14 +231,20 @@ class SimNode(Node):
     def run(self, executor) -> int:
         """Wait for the graph, run the scenario, write the summary; exit status as the embedded
         CLI's (0 complete, 3 diverged, 130 interrupted, 1 a node stopped answering)."""
-        ls.wait_for_nodes(self, executor, self.wait_for_nodes, self.n, self.startup_timeout_s)
-        self.get_logger().info(f"graph up: {self.scenario.name}, {self.mode}, {self.duration_s:g} s")
         error, complete = None, False
+        t_start = time.perf_counter()
+        try:
+            ls.wait_for_nodes(self, executor, self.wait_for_nodes, self.n, self.startup_timeout_s)
+        except ForeignRunError as exc:  # another run on this domain: nothing of this one ran
+            return self._finish(False, self._foreign(exc), 0.0)
+        self.get_logger().info(f"graph up: {self.scenario.name}, {self.mode}, {self.duration_s:g} s")
         t_start = time.perf_counter()
         try:
             complete = self._run_periods(executor)
         except KeyboardInterrupt:
             error = "interrupted"
+        except ForeignRunError as exc:
+            error = self._foreign(exc)
         except (SimulationDivergedError, TimeoutError) as exc:
             error = str(exc)
             self.get_logger().error(error)
@@ -245,6 +262,13 @@ class SimNode(Node):
             return self._finish(complete, error, time.perf_counter() - t_start)
         finally:
             signal.signal(signal.SIGINT, previous_sigint)
+
+    def _foreign(self, exc: ForeignRunError) -> str:
+        """The error of a run ended by another's traffic, logged; noted for the summary."""
+        self.foreign_run = {"run_id": exc.run_id, "topic": exc.topic}
+        error = f"sim_node: {exc}"
+        self.get_logger().error(error)
+        return error
 
     def _finish(self, complete: bool, error: str | None, wall_time_s: float) -> int:
         """Write the summary and tell the graph the run has ended; the exit status of ``run``."""
@@ -305,8 +329,10 @@ class SimNode(Node):
         t, periods = self.tb.time_s, max(1, self.engine.index)
         summary = run_summary(
             self.metrics, self.scenario, self.engine, complete=complete, error=error,
-            setup_s=self.setup_s, compile_s=self.compile_s, wall_s=wall_s, s_m=self.s_m,
+            setup_s=self.setup_s, compile_s=self.compile_s, wall_s=wall_s, s_m=self.s_m, run_id=self.run_id,
         )  # fmt: skip
+        if self.foreign_run is not None:
+            summary["foreign_run"] = self.foreign_run
         graph = {
             "mode": self.mode,
             "real_time_factor": t / wall_s if wall_s > 0.0 else None,

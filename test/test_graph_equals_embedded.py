@@ -115,7 +115,10 @@ def bags(request, tmp_path_factory):
         graph.close()
     assert all(code == 0 for code in codes.values()), codes
     scenario = dataclasses.replace(load_scenario(scenario_path), duration_s=duration_s)
-    result = run_scenario(scenario, root / "embedded", plot=False, progress_stream=io.StringIO())
+    # The graph's run id: the messages of the two runs then differ in nothing else.
+    result = run_scenario(
+        scenario, root / "embedded", plot=False, progress_stream=io.StringIO(), run_id=graph.run_id
+    )
     assert result.error is None
     return _read_bag(graph_dir / "bag"), _read_bag(root / "embedded" / "bag"), duration_s, kinds
 
@@ -147,8 +150,11 @@ def test_graph_records_what_the_embedded_runner_records_field_by_field(bags):
 
 
 def test_each_vehicle_sends_its_own_kinds_messages(bags):
-    """Every state and command says its vehicle's kind; a command has that kind's length."""
+    """Every state and command says its vehicle's kind and the run's id; a command has that
+    kind's length."""
     graph, embedded, _, kinds = bags
+    run_ids = {dict(m)["run_id"] for m in graph["/uav1/state_compact"].values()}
+    assert len(run_ids) == 1 and len(run_ids.pop()) == 8  # the launcher's id, one for the run
     for bag in (graph, embedded):
         for i, kind in enumerate(kinds, start=1):
             assert {dict(m)["kind"] for m in bag[f"/uav{i}/state_compact"].values()} == {kind}

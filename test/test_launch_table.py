@@ -103,6 +103,10 @@ CASES = {
 @pytest.mark.parametrize("case", CASES)
 def test_the_launch_file_starts_what_the_launcher_starts(monkeypatch, tmp_path, case):
     launcher_options, launch_arguments = CASES[case]
+    launcher_options, launch_arguments = (
+        {**launcher_options, "run_id": "ab12"},
+        {**launch_arguments, "run_id": "ab12"},
+    )
     run_dir = tmp_path / "run"
     run_dir.mkdir()
     launcher = _launcher_processes(monkeypatch, run_dir, **launcher_options)

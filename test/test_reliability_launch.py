@@ -20,7 +20,7 @@ import pytest
 pytest.importorskip("rclpy")
 pytest.importorskip("nsb_transport_msgs.msg")
 
-from nsb_ros import isolation  # noqa: E402
+from nsb_ros import isolation, lockstep  # noqa: E402
 from nsb_ros.launch import PROFILE_NAME  # noqa: E402
 from nsb_ros.node_main import ORPHAN_GRACE_S  # noqa: E402
 from nsb_transport.bag import read_run  # noqa: E402
@@ -249,6 +249,78 @@ def test_two_launches_at_once_keep_apart(tmp_path):
             _, ia, ib = np.intersect1d(ref_stamps, stamps, return_indices=True)
             assert len(ia) >= len(ref[topic]) - 1
             assert np.abs(ref[topic]["position_m"][ia] - bag[topic]["position_m"][ib]).max() < 1e-9
+
+
+# `nsb-transport launch` with both of its domain checks off: the lock file in a directory of its
+# own (NSB_TRANSPORT_DOMAIN_LOCK_DIR) and the bound-ports check, which would refuse the domain of
+# the running first launch. The rest is the launcher as it is.
+_UNGUARDED_LAUNCH = (
+    "import sys; from nsb_ros import isolation; isolation.bound_udp_ports = set;"
+    " from nsb_transport.cli import main; sys.exit(main(sys.argv[1:]))"
+)
+
+
+def _launch_on_domain(run_dir: Path, domain: int, duration_s: float) -> subprocess.Popen:
+    """A launch forced onto ``domain`` whoever else is on it; its stderr in RUN_DIR.stderr."""
+    lock_dir = run_dir.with_name(f"{run_dir.name}-locks")
+    lock_dir.mkdir()
+    err = open(run_dir.with_suffix(".stderr"), "w")  # noqa: SIM115 (the child keeps it)
+    return subprocess.Popen(
+        [
+            sys.executable, "-c", _UNGUARDED_LAUNCH, "launch", str(HOVER), "--out", str(run_dir),
+            "--compose-adaptation", "--no-plot", "--domain-id", str(domain), "--duration", str(duration_s),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=err,
+        text=True,
+        env={**os.environ, "NSB_TRANSPORT_DOMAIN_LOCK_DIR": str(lock_dir)},
+    )  # fmt: skip
+
+
+# What the graph's nodes take: where a node sees another run (its messages or its publishers).
+TAKEN_TOPICS = {*lockstep.graph_topics(4), *(f"/uav{i}/fallback_events" for i in range(1, 5))}
+
+
+def _run_id(run_dir: Path) -> str:
+    return re.search(r"nsb-transport launch: run ([0-9a-f]+),", _stderr(run_dir)).group(1)
+
+
+def test_two_launches_forced_onto_one_domain_detect_each_other(tmp_path):
+    """Two launches on the same domain id (both locks bypassed): each sees the other's traffic
+    and stops with one line naming the foreign run and the topic, exit 1, and a summary that
+    says so; neither reports a complete run (issue 13 case 3: one ran on the other's commands
+    and said `complete: true`)."""
+    domain = 200 + os.getpid() % 30
+    first = _launch_on_domain(tmp_path / "a", domain, 120.0)
+    second = None
+    try:
+        _wait_graph_up(tmp_path / "a", first)
+        second = _launch_on_domain(tmp_path / "b", domain, 120.0)
+        second.communicate(timeout=300)
+        first.communicate(timeout=300)
+    finally:
+        for launcher in (first, second):
+            if launcher is not None:
+                launcher.kill()
+                launcher.wait()
+    runs = {name: _run_id(tmp_path / name) for name in ("a", "b")}
+    assert runs["a"] != runs["b"]
+    for name, other in (("a", "b"), ("b", "a")):
+        run_dir = tmp_path / name
+        err = _stderr(run_dir)
+        assert (first if name == "a" else second).returncode == 1, err
+        summary = json.loads((run_dir / "summary.json").read_text())
+        assert summary["run_id"] == runs[name] and not summary["complete"]
+        assert summary["foreign_run"]["run_id"] == runs[other], summary.get("error")
+        topic = summary["foreign_run"]["topic"]
+        assert topic in TAKEN_TOPICS, topic
+        # The launcher says it in one line: the foreign run and the topic.
+        lines = [line for line in err.splitlines() if f"foreign run '{runs[other]}'" in line]
+        assert lines and f"on {topic}" in lines[0], err
+        assert summary["error"] in lines[0], err
+    # A's bag is closed readable and says whose it is.
+    bag = read_run(tmp_path / "a" / "bag")
+    assert bag.custom_data["nsb_transport.run_id"] == runs["a"]
 
 
 def test_a_node_killed_with_9_is_reported_and_its_shared_memory_removed(tmp_path):

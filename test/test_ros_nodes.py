@@ -190,7 +190,7 @@ def test_messages_carry_the_library_numbers_exactly():
     assert wire.stamp_of(codec.unpack(serialize_message(msg))) == 123_000_000
     # Another run's state (an id of the same length: the template's size) or another kind's.
     msg.header.frame_id, msg.run_id = "world", "run-b"
-    with pytest.raises(wire.ForeignRunError, match="run 'run-b'") as foreign:
+    with pytest.raises(wire.ForeignRunError, match="foreign run 'run-b'.*a VehicleState") as foreign:
         codec.unpack(serialize_message(msg))
     assert (foreign.value.run_id, foreign.value.expected) == ("run-b", "run-a")
     msg.run_id, msg.kind = "run-a", "xcell60"
