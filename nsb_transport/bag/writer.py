@@ -50,7 +50,7 @@ from collections.abc import Sequence
 from io import BytesIO
 from pathlib import Path
 from types import TracebackType
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from rosbags.interfaces import (
@@ -267,7 +267,7 @@ def message_template(
     """A message of ``typename`` with every number zero, as the graph and the bag send it: in
     ``frame_id`` (and ``child_frame_id``), the project's types with ``run_id``, the vehicle ones
     with ``kind``, an ActuatorCommand with ``command_size`` commands."""
-    template = default_message(store, typename)
+    template: Any = default_message(store, typename)
     if typename != CLOCK:
         template.header.frame_id = frame_id
     if child_frame_id is not None:

@@ -16,7 +16,7 @@ float64 flap_a1_rad                 # xcell60: longitudinal tip-path-plane flap 
                                     # 0 for a kind whose rotors do not flap (quadrotor)
 float64 flap_b1_rad                 # xcell60: lateral tip-path-plane flap b1, > 0 right [rad]; 0 else
 # The Z-Y-X Euler angles of the same attitude as the adaptation stage reads them
-# (nsb_transport.control.adaptation.VehicleState, nsb_transport.frames.euler_flu_enu), computed by
+# (nsb_transport.vehicles.adaptation.VehicleState, nsb_transport.frames.euler_flu_enu), computed by
 # the model from its own attitude: carried so that a node gets the very numbers of the embedded
 # loop (recomputing them from the quaternion differs in the last bits).
 float64 roll_rad                    # roll of the FLU body in ENU, > 0 lowers the right side [rad]
