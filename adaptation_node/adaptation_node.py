@@ -42,7 +42,7 @@ from nsb_ros import lockstep as ls
 from nsb_ros import wire
 from nsb_ros.node_main import run_nodes
 from nsb_ros.realtime import FALLBACK_TOPIC, CommandWatchdog, event_line, watchdog_events
-from nsb_ros.run_id import RunGuard, check_run_id, on_topic
+from nsb_ros.run_id import RunGuard, check_run_id, on_topic, without_run_namespace
 from nsb_transport.composition import scenario_adapter
 from nsb_transport.engine import Schedule
 from nsb_transport.scenario import load_scenario
@@ -210,8 +210,9 @@ class AdaptationNode(Node):
         t_s, previous = self.state_ns / cv.NS_PER_S, self.watchdog.mode
         change = self.watchdog.update(t_s)
         if change is not None:
+            node = without_run_namespace(self.get_fully_qualified_name())  # the run's is the summary's
             for event in watchdog_events(
-                previous, change, t_s=t_s, vehicle=self.vehicle, node=self.get_fully_qualified_name(),
+                previous, change, t_s=t_s, vehicle=self.vehicle, node=node,
                 lost="/controller", stream="v_c commands", kind="v_c", silent_s=t_s - self.watchdog.last_s,
                 hold_s=self.watchdog.hold_s, held_v_c=self.v_c,
             ):  # fmt: skip

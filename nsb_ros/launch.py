@@ -72,6 +72,7 @@ from nsb_transport.scenario import load_scenario
 HELP = "run a scenario as a ROS 2 node graph and record it"  # in `nsb-transport --help`
 STOP_TIMEOUT_S = 20.0  # SIGINT -> exit of a node, before SIGTERM and SIGKILL
 KILL_TIMEOUT_S = 5.0  # SIGTERM -> exit, before SIGKILL
+FOREIGN_GRACE_S = 10.0  # a node stopped on another run's traffic -> the simulator's own end [s]
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 PROFILE_NAME = "fastdds_loopback.xml"
 PROCESSES_NAME = "processes.json"  # RUN_DIR/logs/: name -> pid of every node
@@ -388,10 +389,10 @@ def process_commands(nodes: list[NodeSpec]) -> list[tuple[str, list[str], int]]:
 def supervise(graph: Graph, drain_s: float = 1.0) -> int:
     """Wait for the simulator to end the run (Ctrl-C stops it first); a recorder that dies stops
     the run (the bag would be lost), and so does a node that another run's traffic stopped
-    (``Graph.check_foreign``: status 1). Other nodes that die are the simulator's business
-    (lockstep timeout, real-time fallback); one killed by a signal is reported at once. Leaves
-    ``drain_s`` [s] for the recorder to take the last messages; returns the simulator's exit
-    status."""
+    (``Graph.check_foreign``: status 1; the simulator gets ``FOREIGN_GRACE_S`` to end by
+    itself). Other nodes that die are the simulator's business (lockstep timeout, real-time
+    fallback); one killed by a signal is reported at once. Leaves ``drain_s`` [s] for the
+    recorder to take the last messages; returns the simulator's exit status."""
     try:
         polls = 0
         while (status := graph.processes["/sim"].poll()) is None:
@@ -406,6 +407,10 @@ def supervise(graph: Graph, drain_s: float = 1.0) -> int:
                 graph.stop(["/sim"])
                 return 1
             if graph.check_foreign() is not None:
+                # The simulator sees the other run too, most often at once: a stop signal would
+                # land while it closes its bag (aborted then).
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    graph.processes["/sim"].wait(timeout=FOREIGN_GRACE_S)
                 graph.stop(["/sim"])
                 return EXIT_CHECKS_FAILED
             time.sleep(POLL_S)

@@ -1,16 +1,20 @@
 """The node graph as separate processes (issue 5): a lockstep run end to end against the embedded
-runner, and an adaptation node killed mid-run in real time."""
+runner, a quadrotor fleet launched with `nsb-transport launch` (issue 10, item 5), and an
+adaptation node killed mid-run in real time."""
 
 import dataclasses
 import io
 import json
 import os
 import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 pytest.importorskip("rclpy")
 pytest.importorskip("nsb_transport_msgs.msg")
@@ -99,6 +103,36 @@ def _recovered_episodes(kinds: list[str]) -> bool:
             return False
         k += len(episode)
     return True
+
+
+def test_a_quadrotor_fleet_launched_passes_every_check(tmp_path):
+    """paper_quadrotors.yaml on a 20 m line (its fleet, payload, cables, obstacles and gains; the
+    figure-eight takes ~15 min of this machine in lockstep): `nsb-transport launch` flies the four
+    X500s through the graph to the end of the path, every applicable check passes (exit 0), and
+    the bag holds their four-motor commands."""
+    data = yaml.safe_load((ROOT / "scenarios" / "paper_quadrotors.yaml").read_text())
+    data["name"] = "paper_quadrotors_line"
+    data["path"] = {"type": "line", "start": [60.0, 0.0, 8.0], "end": [60.0, 20.0, 8.0], "nu_max": 2.5}
+    scenario = tmp_path / "paper_quadrotors_line.yaml"
+    scenario.write_text(yaml.safe_dump(data))
+    run_dir = tmp_path / "run"
+    nsb = str(Path(sys.executable).parent / "nsb-transport")
+    done = subprocess.run(
+        [nsb, "launch", str(scenario), "--out", str(run_dir), "--compose-adaptation", "--no-plot"],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert done.returncode == 0, done.stderr
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["complete"] and summary["error"] is None
+    statuses = {name: check["status"] for name, check in summary["checks"].items()}
+    assert statuses["path_completed"] == "passed" and "failed" not in statuses.values(), statuses
+    bag = read_run(run_dir / "bag")
+    for i in range(1, 5):
+        servo = bag[f"/uav{i}/servo_cmd"]
+        assert servo["command"].shape[1] == 4 and set(servo["kind"]) == {"quadrotor"}
+        assert np.all((servo["command"] >= 0.0) & (servo["command"] <= 1.0))
 
 
 def test_killed_adaptation_node_in_real_time_falls_back_and_the_run_ends_cleanly(tmp_path):
