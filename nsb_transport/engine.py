@@ -38,7 +38,7 @@ import numpy as np
 
 from nsb_transport.analysis.metrics import RunMetrics
 from nsb_transport.control.controller import ControllerStatus, NsbController
-from nsb_transport.control.objectives import MovingAverage
+from nsb_transport.control.objectives import END_OF_PATH_TOLERANCE_M, MovingAverage
 from nsb_transport.scenario.schema import RecordRates
 from nsb_transport.sensors.lidar import LidarScan
 from nsb_transport.sim.closed_loop import TIME_TOLERANCE_S, LoopRates, ticks_until
@@ -50,10 +50,6 @@ from nsb_transport.vehicles.kind import FusedAdapter
 # (time [s], testbed) -> v_c (n, 4) [m/s, m/s, m/s, rad/s].
 VelocitySource = Callable[[float, Testbed], np.ndarray]
 
-# A run on an open path has reached its end when s(t) is this close to the path's length and
-# the payload this close to the path [m] (``reached_path_end``); the controller slows nu* to
-# zero over its last metres, so s approaches the end asymptotically.
-END_OF_PATH_TOLERANCE_M = 0.5
 
 
 def reached_path_end(path_length_m: float, s_m: float, path_error_m: float) -> bool:

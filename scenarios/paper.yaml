@@ -31,6 +31,12 @@ controller:
   # (14) as printed: no integral of the path error (it removes the steady error of a turn; on
   # this path's alternating lobes it gives RMS outside the zones 0.357 m instead of 0.350 m).
   path_integral_gain_1_s2: 0.0
+  # (14) as printed: h-dot unfiltered (the default low-passes it: light payloads on long cables).
+  swing_rate_filter_s: 0.0
+  # Not in the paper: nu* slows linearly over the last 12 m, the stop its figures were measured
+  # with (the default, a smooth stop over 36 m, is gentler on light payloads).
+  end_slowdown_profile: linear
+  end_slowdown_distance_m: 12.0
 
 payload:
   mass: 4.5                    # kg

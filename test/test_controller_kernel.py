@@ -115,7 +115,9 @@ def test_kernel_equals_plain_form_open_path_reaching_its_end():
     path = LinePath([0.0, 0.0, 10.0], [30.0, 0.0, 10.0])
     # 15 s: the random scans hold the fleet back (readings inside D_min count, near_return_weight).
     statuses = []
-    for outputs in _run_both(path, _square(), LoadShares.even(4), ControllerParams(), 26.0, steps=900):
+    # The smooth end slowdown over 12 m (the default 36 m would take longer than 15 s).
+    params = ControllerParams(end_slowdown_distance_m=12.0)
+    for outputs in _run_both(path, _square(), LoadShares.even(4), params, 26.0, steps=900):
         _assert_same(*outputs)
         statuses.append(outputs[1])
     assert statuses[-1].s_m > path.length_m - 0.5

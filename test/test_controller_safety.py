@@ -3,6 +3,7 @@ bounded near singular configurations, v_c is saturated, and the scheduled load-d
 (7) holds unequal shares without a limit cycle for 2, 3, 5 and 8 vehicles."""
 
 import dataclasses
+import json
 import math
 from pathlib import Path
 
@@ -416,11 +417,66 @@ def test_end_of_path_time_bound_leaves_room_for_the_slow_turns(tmp_path):
         )
         scenario = load_scenario(scenario_path)
         bounds[accel] = scenario.duration_s
-        flying_s = traversal_time_s(scenario.path, 2.5, accel)
+        flying_s = traversal_time_s(scenario.path, 2.5, accel, 36.0, True)
         assert scenario.duration_s == pytest.approx(flying_s * 1.5 + 30.0)
-    length_m = figure_eight_path(28.0, 10.0).length_m
-    assert bounds[0.0] == pytest.approx(length_m / 2.5 * 1.5 + 30.0)
     assert bounds[0.3] > 1.08 * bounds[0.0]
+
+
+@pytest.mark.parametrize("smooth", [True, False])
+def test_traversal_time_includes_the_end_slowdown(smooth):
+    """On a line the flying time is (L - D) / nu* plus the slowdown's integral of ds / nu*(s) to
+    0.5 m from the end: D / nu* ln(D / 0.5) for nu* x, D / (2 nu*) ln((2 - x0) / x0) for
+    x (2 - x), x0 = 0.5 / D; the smooth stop over 36 m takes longer than 12 m linear."""
+    from nsb_transport.control.objectives import traversal_time_s
+
+    line = LinePath(np.array([0.0, 0.0, 10.0]), np.array([100.0, 0.0, 10.0]))
+    distance_m, speed = (36.0, 2.0) if smooth else (12.0, 2.0)
+    x0 = 0.5 / distance_m
+    stop_s = (
+        distance_m / (2.0 * speed) * math.log((2.0 - x0) / x0)
+        if smooth
+        else distance_m / speed * math.log(1.0 / x0)
+    )
+    expected = (100.0 - distance_m) / speed + stop_s
+    assert traversal_time_s(line, speed, 0.3, distance_m, smooth) == pytest.approx(expected, rel=5e-3)
+    assert traversal_time_s(line, speed, 0.0, distance_m, smooth) == pytest.approx(expected, rel=5e-3)
+
+
+def _stop_share_error_pp(tmp_path: Path, controller: str) -> float:
+    """The load-share check's value [pp] of three vehicles stopping with 1.13 kg on 5 m cables at
+    the end of an 80 m line at 1.9 m/s in a 9.8 m/s crosswind (issue 9's sample 131, whose shares
+    left their targets in the stop)."""
+    from nsb_transport.cli import main
+
+    scenario_path = tmp_path / f"stop_{abs(hash(controller))}.yaml"
+    scenario_path.write_text(
+        f"""
+name: light_stop
+vehicles: {{count: 3, yaw: path}}
+path: {{type: line, start: [0.0, 0.0, 11.0], end: [-80.0, 0.0, 11.0], nu_max: 1.9}}
+formation: {{side: 5.0}}
+rho: [0.33, 0.35, 0.32]
+wind: {{toward: [0.0, 1.0, 0.0], speed: 9.8}}
+payload: {{mass: 1.13}}
+cable: {{length: 5.0}}
+controller: {controller}
+"""
+    )
+    out = tmp_path / f"run_{abs(hash(controller))}"
+    assert main(["run", str(scenario_path), "--out", str(out), "--quiet", "--no-bag"]) in (0, 1)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"]
+    return float(summary["checks"]["load_shares"]["value"])
+
+
+def test_a_smooth_stop_keeps_a_light_payload_on_its_shares(tmp_path):
+    """The default stop (x (2 - x) over 36 m) brakes from zero and at most 0.77 nu*^2 / D; the
+    linear 12 m stop brakes at nu*^2 / D at once, swings the payload forward and moves its load
+    between the cables faster than (7) follows (measured: 3.2 pp against 6.1 pp)."""
+    smooth = _stop_share_error_pp(tmp_path, "{}")
+    linear = _stop_share_error_pp(tmp_path, "{end_slowdown_profile: linear, end_slowdown_distance_m: 12.0}")
+    assert smooth <= 5.0 < linear
+    assert smooth < 0.7 * linear
 
 
 def test_swing_damping_acts_only_where_the_payload_can_swing_about_a_line():

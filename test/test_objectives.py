@@ -147,3 +147,22 @@ def test_kinematic_load_distribution_converges_to_the_shares():
             measured[round(t)] = force / force.sum()
     assert np.allclose(measured[29], 0.25, atol=0.005)
     assert np.allclose(measured[69], [0.4, 0.2, 0.2, 0.2], atol=0.005)
+
+
+def test_end_slowdown_profiles():
+    """x (2 - x) leaves nu* at full speed with zero slope where the slowdown begins (no jump in
+    the braking), brakes at most 0.77 nu*^2 / D and approaches the end at twice linear's rate."""
+    factor = objectives.end_slowdown_factor
+    assert factor(50.0, 36.0, True) == factor(36.0, 36.0, True) == 1.0
+    assert factor(0.0, 36.0, True) == factor(-1.0, 36.0, True) == 0.0
+    assert factor(35.99, 36.0, True) == pytest.approx(1.0, abs=1e-6)
+    assert factor(0.01, 36.0, True) == pytest.approx(2.0 * factor(0.01, 36.0, False), rel=1e-3)
+    assert factor(6.0, 12.0, False) == 0.5
+    # Deceleration nu dnu/ds of the stop at 2 m/s over 36 m: zero at its start, peak 0.77 v^2 / D.
+    remaining = np.linspace(0.0, 36.0, 36001)
+    speed = 2.0 * np.array([factor(d, 36.0, True) for d in remaining])
+    decel = speed * np.gradient(speed, remaining)
+    assert decel[-1] == pytest.approx(0.0, abs=1e-3)
+    assert decel.max() == pytest.approx(0.7698 * 4.0 / 36.0, rel=2e-3)
+    linear = 2.0 * remaining / 36.0
+    assert (linear * np.gradient(linear, remaining))[-2] == pytest.approx(4.0 / 36.0, rel=1e-3)

@@ -360,6 +360,7 @@ PROBE_OF = {
     "lidar.rate_hz": loop_probe,
 }
 VALUES = {
+    "controller.end_slowdown_profile": ["linear"],
     # Where 1.5 x and 0.5 x the default do not fit (a choice) or do not act on the probe (a limit
     # the probe must reach, an iteration it must stop early).
     "controller.swing_rate_gain": [0.0, 1.0],

@@ -81,6 +81,8 @@ def kernel_constants(
     k[ck.K_PATH_GAIN_2 : ck.K_PATH_GAIN_2 + 3] = p.path_gain_2_1_m
     k[ck.K_SWING] = p.swing_rate_gain
     k[ck.K_END_SLOWDOWN] = p.end_slowdown_distance_m
+    k[ck.K_END_SMOOTH] = 1.0 if p.end_slowdown_profile == "smooth" else 0.0
+    k[ck.K_SWING_RATE_FILTER] = p.swing_rate_filter_s
     k[ck.K_HEADING_STEP] = p.heading_rate_step_m
     k[ck.K_FORMATION_GAIN] = p.formation_gain_m_s
     k[ck.K_FORMATION_GAIN_2] = p.formation_gain_2_1_m
@@ -228,6 +230,7 @@ class NsbController:
             # Held per vehicle: varsigma_i (ENU, 3), varsigma_i without F_lon (ENU, 3), F_lon (1).
             self._force_hold = avoidance.ForceHold(n_vehicles, ck.HOLD_SIZE, params.force_hold_s)
             self._swing_low_pass = objectives.SwingLowPass(params.swing_washout_s)
+            self._swing_rate_low_pass = objectives.RateLowPass(params.swing_rate_filter_s, stages=2)
             self._path_integral = objectives.PathIntegral(
                 params.path_integral_gain_1_s2,
                 params.path_integral_limit_m_s,
@@ -465,7 +468,9 @@ class NsbController:
         q = tasks.configuration(pos, yaw)
         relative = pos - pos.mean(axis=0)
         # h = mean - payload (III-B); h-dot from the velocities.
-        h_rate = vel.mean(axis=0) - np.asarray(payload_vel, dtype=float).reshape(3)
+        h_rate = self._swing_rate_low_pass.update(
+            t_s, vel.mean(axis=0) - np.asarray(payload_vel, dtype=float).reshape(3)
+        )
         swing = np.zeros(3)
         swing[:2] = self._swing_low_pass.update(t_s, pos.mean(axis=0)[:2] - payload[:2])
 
@@ -492,7 +497,9 @@ class NsbController:
             float(force_frontal.mean()), p.speed_reduction_max, p.speed_reduction_force_scale
         )
         if not self.path.closed:
-            speed *= min(1.0, max(0.0, (self.path.length_m - s) / p.end_slowdown_distance_m))
+            speed *= objectives.end_slowdown_factor(
+                self.path.length_m - s, p.end_slowdown_distance_m, p.end_slowdown_profile == "smooth"
+            )
         speed = min(
             speed,
             objectives.turn_speed_limit(

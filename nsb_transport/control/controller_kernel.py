@@ -29,15 +29,17 @@ K_HOLD, K_FLEX, K_REDUCTION_MAX, K_REDUCTION_SCALE = 33, 34, 35, 36
 K_TRACKER_WINDOW, K_TRACKER_STEP, K_TRACKER_ITERATIONS, K_TRACKER_TOLERANCE = 37, 38, 39, 40
 K_SPEED_LIMIT, K_YAW_RATE_LIMIT, K_TEAMMATE_RADIUS, K_NEAR_WEIGHT = 41, 42, 43, 44
 K_TURN_ACCELERATION, K_TURN_LOOKAHEAD, K_SWING_DAMPING, K_SWING_WASHOUT = 45, 46, 47, 48
-K_PATH_INTEGRAL, K_PATH_INTEGRAL_LIMIT, K_OFFSET_ACROSS = 49, 50, 51
-CONSTANTS_SIZE = 52
+K_PATH_INTEGRAL, K_PATH_INTEGRAL_LIMIT, K_OFFSET_ACROSS, K_END_SMOOTH = 49, 50, 51, 52
+K_SWING_RATE_FILTER = 53
+CONSTANTS_SIZE = 54
 
 # What an update keeps for the next (MEMORY_SIZE floats): the swing damping's low-passed h_x,
 # h_y [m] (ControllerParams.swing_damping_gain_1_s), the time of the last update [s], 1.0 once
 # started, the path error's integral across the path, horizontal and vertical [m s]
-# (ControllerParams.path_integral_gain_1_s2).
-M_SWING, M_TIME, M_STARTED, M_PATH_INTEGRAL = 0, 2, 3, 4
-MEMORY_SIZE = 6
+# (ControllerParams.path_integral_gain_1_s2), h-dot after the first and the second stage of its
+# low-pass, 3 each [m/s] (ControllerParams.swing_rate_filter_s).
+M_SWING, M_TIME, M_STARTED, M_PATH_INTEGRAL, M_SWING_RATE = 0, 2, 3, 4, 6
+MEMORY_SIZE = 12
 
 # Points of the path the turn limit samples, from s to s + turn_lookahead_m (ControllerParams).
 TURN_SAMPLES = 6
@@ -444,6 +446,18 @@ def update(
             step = 1.0 - math.exp(-since_s / k[K_SWING_WASHOUT])
             memory[M_SWING + a] += step * (h - memory[M_SWING + a])
         swing[a] = h - memory[M_SWING + a]
+    # h-dot through two first-order stages (objectives.RateLowPass).
+    if k[K_SWING_RATE_FILTER] > 0.0:
+        step = 1.0 - math.exp(-since_s / k[K_SWING_RATE_FILTER])
+        for a in range(3):
+            if not started:
+                memory[M_SWING_RATE + a] = h_rate[a]
+                memory[M_SWING_RATE + 3 + a] = h_rate[a]
+            else:
+                first = memory[M_SWING_RATE + a] + step * (h_rate[a] - memory[M_SWING_RATE + a])
+                memory[M_SWING_RATE + a] = first
+                memory[M_SWING_RATE + 3 + a] += step * (first - memory[M_SWING_RATE + 3 + a])
+            h_rate[a] = memory[M_SWING_RATE + 3 + a]
     memory[M_TIME] = t_s
     memory[M_STARTED] = 1.0
 
@@ -506,7 +520,9 @@ def update(
     speed = k[K_SPEED_MAX] / (1.0 + k[K_SPEED_GAIN_1] * math.tanh(k[K_SPEED_GAIN_2] * path_error))
     speed *= 1.0 - k[K_REDUCTION_MAX] * math.tanh(k[K_REDUCTION_SCALE] * max(0.0, -(frontal / n)))
     if values[PV_CLOSED] == 0.0:
-        speed *= min(1.0, max(0.0, (values[PV_LENGTH] - s_m) / k[K_END_SLOWDOWN]))
+        # objectives.end_slowdown_factor
+        x = min(1.0, max(0.0, (values[PV_LENGTH] - s_m) / k[K_END_SLOWDOWN]))
+        speed *= x * (2.0 - x) if k[K_END_SMOOTH] != 0.0 else x
     speed = min(speed, turn_speed_limit(tangents, ds, k[K_TURN_LOOKAHEAD], k[K_TURN_ACCELERATION]))
     c_climb = math.cos(climb_ref)
     direction = (c_climb * math.cos(heading_ref), c_climb * math.sin(heading_ref), math.sin(climb_ref))

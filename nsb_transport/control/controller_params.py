@@ -13,6 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 LOAD_LAWS = ("scheduled", "paper")
+END_SLOWDOWN_PROFILES = ("smooth", "linear")
+"""Shapes of nu*'s slowdown before an open path's end, see ``ControllerParams.end_slowdown_profile``."""
 """Forms of the load-distribution law (7), see ``ControllerParams.load_law``."""
 TABLE_I_CABLE_STIFFNESS_N_M = 10000.0 / 40.0
 """Axial stiffness of a Table I cable [N/m]: 40 links of 10000 N/m in series."""
@@ -71,6 +73,16 @@ class ControllerParams:
     """Factor of h-dot in the payload demand of (14), h = mean position - payload position [-]. The
     paper prints -h-dot (default); inverting (3) exactly would give +h-dot, but with lagging vehicles
     and a swinging payload +1 is violently unstable and -1 the better choice. 0 drops the term."""
+    swing_rate_filter_s: float = 0.2
+    """Time constant of each of two first-order low-pass stages that h-dot passes before the
+    ``swing_rate_gain`` term of (14) [s] (not in the paper; 0: off, as ``scenarios/paper.yaml``
+    keeps it). The term moves the fleet with the payload's velocity relative to it, which damps
+    the pendulum (0.16-0.27 Hz on 3-10 m cables) but also feeds the payload's fast modes in the
+    web of cables, where the fleet's lag turns it into pumping: six vehicles holding 1.3 kg on
+    9 m cables in hover (issue 9's sample 134) grew a 2.4 Hz sideways oscillation of the payload
+    (4.9 Hz in the cable forces) to 7 N peak to peak, and none with the term filtered (0.003 N).
+    At 0.2 s the two stages pass the pendulum with 11-19 deg of lag and 0.93-0.98 of its gain,
+    and keep 0.1 of it at 2.4 Hz."""
     swing_damping_gain_1_s: float = 1.0
     """g [1/s]: -g (h_xy - its low-pass) joins the payload demand of (14) (not in the paper; 0:
     off, as ``scenarios/paper.yaml`` keeps it). Two vehicles hold the payload as a pendulum
@@ -89,10 +101,19 @@ class ControllerParams:
     """Time constant [s] of the low-pass taken from h_xy in ``swing_damping_gain_1_s``: the
     steady part is removed, the pendulum's (3.5-6.3 s periods for 3-10 m cables) passes with
     less than 25 deg of phase and 3 % of gain lost."""
-    end_slowdown_distance_m: float = 12.0
-    """On open paths nu* is scaled by min(1, (L - s) / this) so the payload stops at the end [m]
-    (not in the paper). The entry deceleration is nu*_max^2 / this (0.5 m/s^2 at 2.5 m/s); at
-    5 m the payload's 1.25 m/s^2 stop swung it into a 6-percentage-point load-share excursion."""
+    end_slowdown_distance_m: float = 36.0
+    """On open paths nu* is scaled down over this distance before the end [m] (not in the paper),
+    in the shape of ``end_slowdown_profile``, so that the payload stops at the end."""
+    end_slowdown_profile: str = "smooth"
+    """Shape of that slowdown: with x = (L - s) / ``end_slowdown_distance_m`` clipped to [0, 1],
+    nu* is scaled by x (2 - x) ("smooth", default) or by x ("linear", session 5's profile at
+    12 m, kept by ``scenarios/paper.yaml``). "linear" brakes hardest at its start, nu*_max^2 / D
+    at once; "smooth" starts braking at zero, peaks at 0.77 nu*_max^2 / D (x = 0.42) and
+    approaches the end at twice the rate (time constant D / (2 nu*)). A stop tilts the payload's
+    apparent weight forward by atan(a / g) and moves the load between the cables faster than (7)
+    follows: issue 9's sweep ended light payloads 5-6 pp off their shares in the last 10 s (12 m
+    linear: 0.29-0.48 m/s^2 at 1.9-2.5 m/s). At 36 m the smooth stop brakes at most 0.12-0.13 m/s^2
+    there and reaches the end with the time constant of 12 m linear at 1.5 x nu*."""
     turn_acceleration_max_m_s2: float = 0.3
     """Largest centripetal acceleration nu*^2 kappa of the payload in turns [m/s^2] (not in the
     paper; 0: off, as ``scenarios/paper.yaml`` keeps it). nu* is capped at
@@ -318,6 +339,11 @@ class ControllerParams:
             )
         if self.force_hold_s < 0.0:
             raise ValueError(f"ControllerParams.force_hold_s must be >= 0, got {self.force_hold_s}")
+        if self.end_slowdown_profile not in END_SLOWDOWN_PROFILES:
+            raise ValueError(
+                f"ControllerParams.end_slowdown_profile must be one of {END_SLOWDOWN_PROFILES}, "
+                f"got {self.end_slowdown_profile!r}"
+            )
         if self.load_law not in LOAD_LAWS:
             raise ValueError(f"ControllerParams.load_law must be one of {LOAD_LAWS}, got {self.load_law!r}")
         for name in ("pinv_damping", "load_stiffness_n_m"):
@@ -327,7 +353,7 @@ class ControllerParams:
             raise ValueError(
                 f"ControllerParams.swing_damping_gain_1_s must be >= 0, got {self.swing_damping_gain_1_s}"
             )
-        for name in ("path_integral_gain_1_s2", "path_integral_limit_m_s"):
+        for name in ("path_integral_gain_1_s2", "path_integral_limit_m_s", "swing_rate_filter_s"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"ControllerParams.{name} must be >= 0, got {getattr(self, name)}")
         if not self.swing_washout_s > 0.0:

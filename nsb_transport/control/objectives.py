@@ -215,6 +215,32 @@ class SwingLowPass:
         return h - self._low
 
 
+class RateLowPass:
+    """``stages`` first-order low-pass stages in series, each with time constant
+    ``time_constant_s`` [s] (0: values pass unchanged), started at the first value
+    (``ControllerParams.swing_rate_filter_s``)."""
+
+    def __init__(self, time_constant_s: float, stages: int) -> None:
+        self.time_constant_s = time_constant_s
+        self._stages: list[np.ndarray] = []
+        self._count = stages
+        self._t_s = 0.0
+
+    def update(self, t_s: float, value: np.ndarray) -> np.ndarray:
+        x = np.asarray(value, dtype=float)
+        if self.time_constant_s <= 0.0:
+            return x
+        if not self._stages:
+            self._stages = [x.copy() for _ in range(self._count)]
+        else:
+            step = 1.0 - math.exp(-(t_s - self._t_s) / self.time_constant_s)
+            for j in range(self._count):
+                self._stages[j] = self._stages[j] + step * (x - self._stages[j])
+                x = self._stages[j]
+        self._t_s = t_s
+        return self._stages[-1].copy()
+
+
 class PathIntegral:
     """The integral term of the payload demand (``ControllerParams.path_integral_gain_1_s2``), in
     the path's frame so that a steady turn is a steady error: K_i times the time integrals of the
@@ -251,6 +277,19 @@ def turn_sample_distances(lookahead_m: float, samples: int) -> np.ndarray:
     return np.linspace(0.0, lookahead_m, samples)
 
 
+END_OF_PATH_TOLERANCE_M = 0.5
+"""A run on an open path has reached its end when s(t) is this close to the path's length and
+the payload this close to the path [m] (``engine.reached_path_end``); nu* slows to zero over
+the path's last metres (``end_slowdown_factor``), so s approaches the end asymptotically."""
+
+
+def end_slowdown_factor(remaining_m: float, distance_m: float, smooth: bool) -> float:
+    """Factor of nu* before an open path's end (``ControllerParams.end_slowdown_profile``):
+    x (2 - x) if ``smooth`` else x, x = ``remaining_m`` / ``distance_m`` clipped to [0, 1]."""
+    x = min(1.0, max(0.0, remaining_m / distance_m))
+    return x * (2.0 - x) if smooth else x
+
+
 def path_arcs(s_m: float, ds_m: float, lookahead_m: float, samples: int) -> np.ndarray:
     """Arc lengths (3 + 2 samples,) [m] an update evaluates: s, s -+ ds, then s + d_j -+ ds."""
     ahead = s_m + turn_sample_distances(lookahead_m, samples)
@@ -279,20 +318,40 @@ def turn_speed_limit(
     return float(np.min(np.sqrt(accel_m_s2 * (1.0 / curvature[bends] + braking_m))))
 
 
-def traversal_time_s(path: object, speed_max_m_s: float, turn_acceleration_max_m_s2: float) -> float:
+def traversal_time_s(
+    path: object,
+    speed_max_m_s: float,
+    turn_acceleration_max_m_s2: float,
+    end_slowdown_distance_m: float = 0.0,
+    end_slowdown_smooth: bool = True,
+) -> float:
     """Time [s] to fly ``path`` (a ``Path``) at nu*_max [m/s] slowed in its turns to
     sqrt(a / kappa) (``ControllerParams.turn_acceleration_max_m_s2``; 0: no slow-down), kappa the
-    horizontal curvature on a 0.25 m grid: the integral of ds / nu*(s). Braking before the turns
-    and the path error's slow-down of (8) are left to the margins of the run's time bound."""
+    horizontal curvature on a 0.25 m grid, and on an open path slowed before its end
+    (``end_slowdown_factor`` over ``end_slowdown_distance_m``; 0: not) up to
+    END_OF_PATH_TOLERANCE_M from it, where a run stops: the integral of ds / nu*(s). Braking
+    before the turns and the path error's slow-down of (8) are left to the margins of the run's
+    time bound."""
     length_m = float(path.length_m)  # type: ignore[attr-defined]
-    if turn_acceleration_max_m_s2 <= 0.0 or length_m <= 0.0:
+    slows_at_end = end_slowdown_distance_m > 0.0 and not bool(path.closed)  # type: ignore[attr-defined]
+    if length_m <= 0.0 or (turn_acceleration_max_m_s2 <= 0.0 and not slows_at_end):
         return length_m / speed_max_m_s
-    arcs = np.linspace(0.0, length_m, max(3, int(length_m / 0.25) + 1))
-    _, tangents = path.position_and_tangent(arcs)  # type: ignore[attr-defined]
-    heading = np.unwrap(np.arctan2(tangents[:, 1], tangents[:, 0]))
-    curvature = np.abs(np.gradient(heading, arcs)) * np.hypot(tangents[:, 0], tangents[:, 1])
-    with np.errstate(divide="ignore"):
-        speed = np.minimum(speed_max_m_s, np.sqrt(turn_acceleration_max_m_s2 / curvature))
+    end_m = length_m - END_OF_PATH_TOLERANCE_M if slows_at_end else length_m
+    if end_m <= 0.0:
+        return 0.0
+    arcs = np.linspace(0.0, end_m, max(3, int(end_m / 0.25) + 1))
+    speed = np.full(arcs.shape, speed_max_m_s)
+    if turn_acceleration_max_m_s2 > 0.0:
+        _, tangents = path.position_and_tangent(arcs)  # type: ignore[attr-defined]
+        heading = np.unwrap(np.arctan2(tangents[:, 1], tangents[:, 0]))
+        curvature = np.abs(np.gradient(heading, arcs)) * np.hypot(tangents[:, 0], tangents[:, 1])
+        with np.errstate(divide="ignore"):
+            speed = np.minimum(speed, np.sqrt(turn_acceleration_max_m_s2 / curvature))
+    if slows_at_end:
+        factor = [
+            end_slowdown_factor(length_m - s, end_slowdown_distance_m, end_slowdown_smooth) for s in arcs
+        ]
+        speed = speed * np.asarray(factor)
     pace = 1.0 / speed
     return float(np.sum(0.5 * (pace[1:] + pace[:-1]) * np.diff(arcs)))
 

@@ -1018,8 +1018,14 @@ def _duration(value: Any, path: Path, path_type: str, controller: ControllerPara
                 "duration", f"end_of_path needs a path with an end; {path_type} has none, give seconds"
             )
         nu_max = controller.speed_max_m_s
-        # At nu*_max, slowed in the turns (controller.turn_acceleration_max_m_s2).
-        flying_s = traversal_time_s(path, nu_max, controller.turn_acceleration_max_m_s2)
+        # At nu*_max, slowed in the turns and before the end (controller's turn and end limits).
+        flying_s = traversal_time_s(
+            path,
+            nu_max,
+            controller.turn_acceleration_max_m_s2,
+            controller.end_slowdown_distance_m,
+            controller.end_slowdown_profile == "smooth",
+        )
         duration_s = flying_s * END_OF_PATH_TIME_FACTOR + END_OF_PATH_MARGIN_S
         if duration_s > MAX_DURATION_S:
             raise _InvalidError(
