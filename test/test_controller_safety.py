@@ -160,6 +160,11 @@ def test_load_stiffness_is_the_held_payload_cable_stiffness():
     assert np.allclose(load_stiffness(vertical, cable, payload), axial, rtol=1e-3)
 
 
+LIGHT_ON_LONG_CABLES = (6, 3.34, 1.28, 9.13, [0.15, 0.16, 0.16, 0.17, 0.18, 0.18])
+"""Issue 9's sample 134 in hover: a light payload whose sideways mode in the web of cables
+(2.4 Hz) the unfiltered h-dot of (14) pumps."""
+
+
 def _hover_case(
     tmp_path: Path, n: int, side_m: float, mass_kg: float, cable_m: float, shares: list[float]
 ) -> Path:
@@ -178,13 +183,14 @@ path: {{type: hover, point: [0.0, 0.0, 12.0], heading: 0}}
     return path
 
 
-def _band_peak_to_peak(scenario_path: Path, load_law: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+def _band_peak_to_peak(scenario_path: Path, **controller: object) -> tuple[np.ndarray, np.ndarray]:
     """Band-passed (0.5-5 Hz) cable-force peak to peak per vehicle [N] over 25-55 s of hover,
-    and the mean measured shares over the last second."""
+    and the mean measured shares over the last second; ``controller``: ControllerParams fields
+    to override."""
     scenario = load_scenario(scenario_path)
-    if load_law is not None:
+    if controller:
         scenario = dataclasses.replace(
-            scenario, controller=dataclasses.replace(scenario.controller, load_law=load_law)
+            scenario, controller=dataclasses.replace(scenario.controller, **controller)
         )
     loop = build_loop(scenario)
     rows = []
@@ -210,6 +216,7 @@ def _band_peak_to_peak(scenario_path: Path, load_law: str | None = None) -> tupl
         (3, 4.0, 8.0, 4.0, [0.45, 0.3, 0.25]),
         (3, 4.0, 2.0, 6.0, [0.45, 0.3, 0.25]),  # light: the static stiffness 10x below S_i
         (8, 3.2, 10.0, 6.0, [0.2, 0.1, 0.1, 0.1, 0.15, 0.1, 0.1, 0.15]),
+        LIGHT_ON_LONG_CABLES,
     ],
 )
 def test_scheduled_law_holds_unequal_shares_without_oscillation(
@@ -218,6 +225,15 @@ def test_scheduled_law_holds_unequal_shares_without_oscillation(
     peak_to_peak, measured = _band_peak_to_peak(_hover_case(tmp_path, n, side_m, mass_kg, cable_m, shares))
     assert peak_to_peak.max() < 0.5
     assert np.abs(measured - np.array(shares)).max() < 0.01
+
+
+def test_unfiltered_h_dot_pumps_a_light_payload_on_long_cables(tmp_path):
+    """``swing_rate_filter_s`` 0: (14)'s h-dot as printed moves the fleet with the payload's fast
+    sideways mode and, lagging, feeds it (measured: 7 N peak to peak in the cable forces)."""
+    peak_to_peak, _ = _band_peak_to_peak(
+        _hover_case(tmp_path, *LIGHT_ON_LONG_CABLES), swing_rate_filter_s=0.0
+    )
+    assert peak_to_peak.max() > 2.0
 
 
 def test_five_vehicles_hold_their_shares_where_the_printed_law_limit_cycles():
@@ -480,7 +496,7 @@ def test_a_smooth_stop_keeps_a_light_payload_on_its_shares(tmp_path):
 
 
 def test_swing_damping_acts_only_where_the_payload_can_swing_about_a_line():
-    """Two vehicles, or more on one line, leave the payload a pendulum; a polygon holds it."""
+    """Two vehicles, or more on one line, leave the payload a pendulum; a polygon holds it..."""
     line = _line()
     gains = {}
     for name, formation in (
@@ -490,8 +506,10 @@ def test_swing_damping_acts_only_where_the_payload_can_swing_about_a_line():
         ("triangle", Formation.regular_polygon(3, 4.0)),
     ):
         n = formation.n_vehicles
-        gains[name] = NsbController(PARAMS, n, line, formation, LoadShares.even(n)).swing_damping_gain_1_s
-    assert gains == {"pair": 1.0, "row": 1.0, "square": 0.0, "triangle": 0.0}
+        controller = NsbController(PARAMS, n, line, formation, LoadShares.even(n))
+        gains[name] = (controller.swing_damping_gain_1_s, controller.swing_rate_filter_s)
+    # ... and h-dot of (14) is low-passed only where the cables make a web (three or more).
+    assert gains == {"pair": (1.0, 0.0), "row": (1.0, 0.0), "square": (0.0, 0.2), "triangle": (0.0, 0.2)}
 
 
 def _circle_path_errors(tmp_path: Path, integral_gain: float) -> tuple[np.ndarray, np.ndarray]:

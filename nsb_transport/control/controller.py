@@ -67,10 +67,14 @@ class ControllerStatus:
 
 
 def kernel_constants(
-    params: ControllerParams, tracker: ClosestPointTracker, swing_damping_gain_1_s: float
+    params: ControllerParams,
+    tracker: ClosestPointTracker,
+    swing_damping_gain_1_s: float,
+    swing_rate_filter_s: float,
 ) -> np.ndarray:
     """The constants array of ``controller_kernel`` (CONSTANTS_SIZE,) from the parameters, the
-    closest-point tracker's settings and the swing damping in use (``NsbController``: 0 off a
+    closest-point tracker's settings, the h-dot filter in use (``NsbController``: 0 on a line) and
+    the swing damping in use (``NsbController``: 0 off a
     line) (units as in ControllerParams)."""
     p = params
     k = np.zeros(ck.CONSTANTS_SIZE)
@@ -82,7 +86,7 @@ def kernel_constants(
     k[ck.K_SWING] = p.swing_rate_gain
     k[ck.K_END_SLOWDOWN] = p.end_slowdown_distance_m
     k[ck.K_END_SMOOTH] = 1.0 if p.end_slowdown_profile == "smooth" else 0.0
-    k[ck.K_SWING_RATE_FILTER] = p.swing_rate_filter_s
+    k[ck.K_SWING_RATE_FILTER] = swing_rate_filter_s
     k[ck.K_HEADING_STEP] = p.heading_rate_step_m
     k[ck.K_FORMATION_GAIN] = p.formation_gain_m_s
     k[ck.K_FORMATION_GAIN_2] = p.formation_gain_2_1_m
@@ -192,6 +196,9 @@ class NsbController:
         spans = np.linalg.svd(start - start.mean(axis=0), compute_uv=False)
         collinear = spans[-1] <= COLLINEAR_SPAN_RATIO * spans[0]
         self.swing_damping_gain_1_s = params.swing_damping_gain_1_s if collinear else 0.0
+        # The fast modes that an unfiltered h-dot feeds are the web of three or more cables; on a
+        # line h-dot is part of the pendulum's damping and passes as printed.
+        self.swing_rate_filter_s = 0.0 if collinear else params.swing_rate_filter_s
         if formation.constant:
             offsets = formation.offsets_m(0.0)
             closest = np.min(np.linalg.norm(offsets[self._pairs[:, 0]] - offsets[self._pairs[:, 1]], axis=1))
@@ -207,7 +214,9 @@ class NsbController:
         self._tracker = ClosestPointTracker(path, params.tracker_window_m, params.tracker_step_m)
         self.kernel = kernel
         if kernel:
-            self._k = kernel_constants(params, self._tracker, self.swing_damping_gain_1_s)
+            self._k = kernel_constants(
+                params, self._tracker, self.swing_damping_gain_1_s, self.swing_rate_filter_s
+            )
             arrays = path.arrays()
             # A path kind the kernel cannot evaluate is tracked and evaluated in Python; the
             # kernel then only reads its length and closedness.
@@ -230,7 +239,7 @@ class NsbController:
             # Held per vehicle: varsigma_i (ENU, 3), varsigma_i without F_lon (ENU, 3), F_lon (1).
             self._force_hold = avoidance.ForceHold(n_vehicles, ck.HOLD_SIZE, params.force_hold_s)
             self._swing_low_pass = objectives.SwingLowPass(params.swing_washout_s)
-            self._swing_rate_low_pass = objectives.RateLowPass(params.swing_rate_filter_s, stages=2)
+            self._swing_rate_low_pass = objectives.RateLowPass(self.swing_rate_filter_s, stages=2)
             self._path_integral = objectives.PathIntegral(
                 params.path_integral_gain_1_s2,
                 params.path_integral_limit_m_s,

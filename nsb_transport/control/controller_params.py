@@ -82,7 +82,10 @@ class ControllerParams:
     9 m cables in hover (issue 9's sample 134) grew a 2.4 Hz sideways oscillation of the payload
     (4.9 Hz in the cable forces) to 7 N peak to peak, and none with the term filtered (0.003 N).
     At 0.2 s the two stages pass the pendulum with 11-19 deg of lag and 0.93-0.98 of its gain,
-    and keep 0.1 of it at 2.4 Hz."""
+    and keep 0.1 of it at 2.4 Hz (0.1 s held that case too, 0.05 s did not). Formations on one
+    line (two vehicles) have no such web and keep h-dot unfiltered: there it is part of the
+    pendulum's damping (sample 2, two vehicles, 7.4 kg on 4.7 m cables: 0.87 N in the cable
+    forces unfiltered, 1.0-1.26 N at 0.05-0.2 s)."""
     swing_damping_gain_1_s: float = 1.0
     """g [1/s]: -g (h_xy - its low-pass) joins the payload demand of (14) (not in the paper; 0:
     off, as ``scenarios/paper.yaml`` keeps it). Two vehicles hold the payload as a pendulum
