@@ -51,7 +51,6 @@ from nsb_transport.vehicles.kind import FusedAdapter
 VelocitySource = Callable[[float, Testbed], np.ndarray]
 
 
-
 def reached_path_end(path_length_m: float, s_m: float, path_error_m: float) -> bool:
     """The payload has arrived at an open path's end: its closest point s(t) [m] within
     END_OF_PATH_TOLERANCE_M of the length and its path error [m] within it too. s alone ended

@@ -574,7 +574,10 @@ payload: {{mass: 5.0}}
 cable: {{length: 5.0}}
 obstacles:
 - cylinder: {{center: [0.07, -25.88], radius: 1.54, height: 27.0}}
-controller: {{path_offset_across_path: {str(across).lower()}}}
+controller:
+  path_offset_across_path: {str(across).lower()}
+  end_slowdown_profile: linear
+  end_slowdown_distance_m: 12.0
 """
     )
     return run_scenario(load_scenario(scenario_path), tmp_path / f"run_{across}", record=False).summary
@@ -583,14 +586,15 @@ controller: {{path_offset_across_path: {str(across).lower()}}}
 def test_the_path_offset_across_the_path_lets_the_fleet_pass_a_tower(tmp_path):
     """(10) as printed saturates the avoidance's lateral force per world axis: on a path off the
     axes part of the offset points back along the path, and the path task holds the fleet back
-    at the tower until the run's time bound. Across the path only, it passes and arrives."""
+    at the tower (measured: arriving at 109 s, 34 s after the offset across the path only; the
+    time bound of 86 s before it counted the end's slowdown stopped it short). Across the path
+    only, it passes and arrives."""
     printed = _line_past_a_tower(tmp_path, across=False)
     across = _line_past_a_tower(tmp_path, across=True)
-    assert printed["checks"]["path_completed"]["status"] == "failed"
-    assert printed["path_end_distance_m"] > 5.0
     assert across["checks"]["path_completed"]["status"] == "passed"
     assert across["contacts"]["count"] == 0
-    assert across["time_to_complete_s"] < 0.9 * printed["sim_time_s"]
+    held_back_s = printed["time_to_complete_s"] or math.inf
+    assert held_back_s > 1.3 * across["time_to_complete_s"]
 
 
 def test_offset_across_path_removes_only_the_along_path_part():

@@ -14,6 +14,7 @@ import yaml
 
 from nsb_transport.cables.cable_params import AirGroundParams, CableParams, CableSystemParams, PayloadParams
 from nsb_transport.control.controller_params import ControllerParams
+from nsb_transport.control.objectives import traversal_time_s
 from nsb_transport.scenario import RecordRates, ScenarioError, load_scenario
 from nsb_transport.scenario.schema import (
     END_OF_PATH_MARGIN_S,
@@ -90,7 +91,10 @@ def test_paper_matches_section_vii(paper):
     assert paper.wind_onsets_s == (150.0,)
     # Run to the end of the path.
     assert paper.ends_at_path_end
-    expected_bound = paper.path.length_m / 2.5 * END_OF_PATH_TIME_FACTOR + END_OF_PATH_MARGIN_S
+    # At nu*_max, slowed over the last 12 m (paper.yaml's linear stop) to 0.5 m from the end.
+    flying_s = traversal_time_s(paper.path, 2.5, 0.0, 12.0, False)
+    assert flying_s > paper.path.length_m / 2.5
+    expected_bound = flying_s * END_OF_PATH_TIME_FACTOR + END_OF_PATH_MARGIN_S
     assert paper.duration_s == pytest.approx(expected_bound)
     assert paper.duration_s > paper.path.length_m / 2.5
 

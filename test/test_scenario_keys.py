@@ -342,6 +342,8 @@ CONTEXT = {
     # Keys that act only together with another setting: both runs of the case get it.
     "controller.force_gain_1_n": {"controller": {"load_law": "paper"}},
     "controller.share_loop_gain_1_s": {"controller": {"share_loop_bounce_fraction": 0.0}},
+    # The probe flies 15 m before the path's end: the default 36 m stop would hide the turn limit.
+    "controller.turn_acceleration_max_m_s2": {"controller": {"end_slowdown_distance_m": 12.0}},
     "controller.swing_damping_gain_1_s": LINE_FORMATION,
     "controller.swing_washout_s": LINE_FORMATION,
     "controller.turn_lookahead_m": {  # a bend ahead of where the probe flies, the limit acting
