@@ -232,13 +232,13 @@ class SimNode(Node):
         """Wait for the graph, run the scenario, write the summary; exit status as the embedded
         CLI's (0 complete, 3 diverged, 130 interrupted, 1 a node stopped answering)."""
         error, complete = None, False
-        t_start = time.perf_counter()
+        self.cpu_start_s = time.process_time()
         try:
             ls.wait_for_nodes(self, executor, self.wait_for_nodes, self.n, self.startup_timeout_s)
         except ForeignRunError as exc:  # another run on this domain: nothing of this one ran
             return self._finish(False, self._foreign(exc), 0.0)
         self.get_logger().info(f"graph up: {self.scenario.name}, {self.mode}, {self.duration_s:g} s")
-        t_start = time.perf_counter()
+        t_start, self.cpu_start_s = time.perf_counter(), time.process_time()
         try:
             complete = self._run_periods(executor)
         except KeyboardInterrupt:
@@ -330,6 +330,7 @@ class SimNode(Node):
         summary = run_summary(
             self.metrics, self.scenario, self.engine, complete=complete, error=error,
             setup_s=self.setup_s, compile_s=self.compile_s, wall_s=wall_s, s_m=self.s_m, run_id=self.run_id,
+            cpu_s=time.process_time() - self.cpu_start_s,  # this process's: the simulator's and recorder's
         )  # fmt: skip
         if self.foreign_run is not None:
             summary["foreign_run"] = self.foreign_run
