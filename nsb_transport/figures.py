@@ -33,6 +33,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Rectangle
 from matplotlib.transforms import blended_transform_factory
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+from mpl_toolkits.mplot3d.axes3d import Axes3D
 
 from nsb_transport.bag import TopicNotFoundError, read_run
 
@@ -160,7 +161,7 @@ def _cylinder_faces(row: np.ndarray) -> list[np.ndarray]:
     return sides + caps
 
 
-def _draw_obstacles_3d(ax: Axes, boxes: np.ndarray, cylinders: np.ndarray) -> None:
+def _draw_obstacles_3d(ax: Axes3D, boxes: np.ndarray, cylinders: np.ndarray) -> None:
     faces = [f for row in boxes for f in _box_faces(row)] + [
         f for row in cylinders for f in _cylinder_faces(row)
     ]
@@ -180,7 +181,13 @@ def _draw_obstacles_3d(ax: Axes, boxes: np.ndarray, cylinders: np.ndarray) -> No
 
 
 def _draw_obstacles_2d(ax: Axes, boxes: np.ndarray, cylinders: np.ndarray, axes: tuple[int, int]) -> None:
-    style = {"facecolor": OBSTACLE_FACE, "edgecolor": "#7b241c", "alpha": 0.45, "lw": 0.8, "zorder": 1}
+    style: dict[str, Any] = {
+        "facecolor": OBSTACLE_FACE,
+        "edgecolor": "#7b241c",
+        "alpha": 0.45,
+        "lw": 0.8,
+        "zorder": 1,
+    }
     a, b = axes
     for row in boxes:
         ax.add_patch(Rectangle((row[a], row[b]), row[a + 3] - row[a], row[b + 3] - row[b], **style))
@@ -294,7 +301,7 @@ def draw_fig5(data: RunData, path: Path, *, formation_every_s: float = 8.0, dpi:
         ax.grid(True, lw=0.4, alpha=0.5)
         ax.set_title(title)
 
-    line = {"xdata": [], "ydata": []}
+    line: dict[str, Any] = {"xdata": [], "ydata": []}
     handles = [
         *(
             [Line2D(**line, color=PATH_COLOR, lw=1.2, ls="--", label="desired path $\\xi^*$")]

@@ -233,16 +233,15 @@ def recover_bag(bag_dir: Path | str) -> Recovery:
                 writer.declare_topic(channel.topic, channel.typename, qos)
             elif op == OP_MESSAGE and writer is not None:
                 channel_id, _, log_ns, _ = _MESSAGE_HEAD.unpack_from(body)
-                channel = channels.get(channel_id)
-                if channel is not None:
-                    writer.write_serialized(
-                        log_ns, channel.topic, channel.typename, body[_MESSAGE_HEAD.size :]
-                    )
+                known = channels.get(channel_id)
+                if known is not None:
+                    writer.write_serialized(log_ns, known.topic, known.typename, body[_MESSAGE_HEAD.size :])
                     written += 1
         if not written:
             raise BagError(
                 f"bag {bag_dir}: no whole chunk with messages to recover ({'; '.join(scan.check.damage)})"
             )
+        assert writer is not None  # it wrote the messages
         vehicles = [int(m.group(1)) for c in channels.values() if (m := re.match(r"/uav(\d+)/", c.topic))]
         writer.set_custom_data(VEHICLES_KEY, str(max(vehicles, default=1)))
         writer.set_custom_data(RECOVERED_KEY, "; ".join(scan.check.damage))

@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from rosbags.typesys.store import Typestore
 
-from nsb_transport.bag.types import MARKER_ARRAY, FixedLayout, default_message, default_typestore
+from nsb_transport.bag.types import MARKER_ARRAY, FixedLayout, Message, default_message, default_typestore
 
 MARKER = "visualization_msgs/msg/Marker"
 WORLD_FRAME = "world"
@@ -65,7 +65,7 @@ def _marker(
     marker_type: int,
     rgba: Sequence[float],
     frame: str = WORLD_FRAME,
-) -> object:
+) -> Message:
     marker = default_message(store, MARKER)
     marker.header.stamp.sec, marker.header.stamp.nanosec = stamp
     marker.header.frame_id = frame
@@ -95,7 +95,7 @@ def cable_markers(cables_m: np.ndarray, stamp: tuple[int, int], store: Typestore
 
 def payload_marker(
     position_m: np.ndarray, edge_m: float, stamp: tuple[int, int], store: Typestore | None = None
-) -> object:
+) -> Message:
     """The payload as a CUBE (ns ``payload``, id 0) of edge ``edge_m`` [m] centred at
     ``position_m`` (3,) [m, ENU]."""
     store = store or default_typestore()
@@ -110,7 +110,7 @@ def payload_marker(
 
 def path_marker(
     points_m: np.ndarray, store: Typestore | None = None, stamp: tuple[int, int] = (0, 0)
-) -> object:
+) -> Message:
     """The reference path as a LINE_STRIP (ns ``path``, id 0) through ``points_m`` (k, 3) [m]."""
     store = store or default_typestore()
     marker = _marker(store, stamp, "path", 0, LINE_STRIP, PATH_RGBA)
@@ -157,7 +157,7 @@ def cylinder_markers(
     return markers
 
 
-def marker_array(markers: Sequence[object], store: Typestore | None = None) -> object:
+def marker_array(markers: Sequence[Message], store: Typestore | None = None) -> Message:
     """A visualization_msgs/MarkerArray of ``markers``."""
     store = store or default_typestore()
     return store.types[MARKER_ARRAY](markers=list(markers))
@@ -187,7 +187,7 @@ QUADROTOR_ARM_WIDTH_M = 0.02
 _QUARTER_TURN_ABOUT_X = (math.sqrt(0.5), math.sqrt(0.5), 0.0, 0.0)  # disc axis z -> y
 
 
-def xcell_body(params: object) -> list[Shape]:
+def xcell_body(params: Any) -> list[Shape]:
     """The X-Cell .60 (``XCellParams``): main-rotor disc (radius R at the hub height h_mr), tail
     rotor disc (radius r in the x-z plane at l_tr behind, h_tr above the c.g.), tail boom and
     fuselage."""
@@ -216,7 +216,7 @@ def xcell_body(params: object) -> list[Shape]:
     ]
 
 
-def quadrotor_body(params: object) -> list[Shape]:
+def quadrotor_body(params: Any) -> list[Shape]:
     """A quadrotor in X (``QuadrotorParams``: hubs at (+-rotor_arm_x_m, +-rotor_arm_y_m,
     rotor_height_m)): the two arms, a disc per rotor (radius 0.9 of the hub spacing's half, so
     neighbours do not overlap) and the body box."""
@@ -234,14 +234,14 @@ def quadrotor_body(params: object) -> list[Shape]:
 
 
 # Vehicle kind (the scenario's ``vehicles.type``) -> its body shapes from its parameter set.
-BODY_SHAPES: dict[str, Callable[[object], list[Shape]]] = {
+BODY_SHAPES: dict[str, Callable[[Any], list[Shape]]] = {
     "xcell60": xcell_body,
     "quadrotor": quadrotor_body,
 }
 
 
 def body_markers(
-    i: int, kind: str, params: object, stamp: tuple[int, int], store: Typestore | None = None
+    i: int, kind: str, params: Any, stamp: tuple[int, int], store: Typestore | None = None
 ) -> list:
     """Vehicle ``i``'s (from 1) body as frame-locked markers in ``uav{i}/base_link`` (ns
     ``uav{i}/body``, ids from 0), drawn by ``BODY_SHAPES[kind]`` from its ``params``."""

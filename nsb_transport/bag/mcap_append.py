@@ -16,8 +16,10 @@ import functools
 import struct
 from collections.abc import Sequence
 from importlib.metadata import version
+from typing import Any
 
 from backports import zstd
+from rosbags.interfaces import Connection
 from rosbags.rosbag2.storage_mcap import McapWriter
 
 SUPPORTED_ROSBAGS = ("0.11.9",)
@@ -26,14 +28,16 @@ CHUNK_SIZE_BYTES = 2**20  # McapWriter closes a chunk once it has grown past thi
 # MCAP message record: opcode, record length, channel id, sequence, log time, publish time.
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")
 _MESSAGE_FIELDS_BYTES = _MESSAGE_HEAD.size - 9  # the record length excludes opcode and length
+# A rosbags storage writer (``Writer.storage``): an McapWriter where ``appender_supported``.
+Storage = Any
 
 
-def appender_supported(storage: object) -> bool:
+def appender_supported(storage: Storage) -> bool:
     """Whether ``storage`` is the MCAP writer of a rosbags version whose internals we mirror."""
     return isinstance(storage, McapWriter) and version("rosbags") in SUPPORTED_ROSBAGS
 
 
-def set_zstd_level(storage: object, level: int) -> None:
+def set_zstd_level(storage: Storage, level: int) -> None:
     """Compress ``storage``'s chunks at zstd ``level`` (rosbags uses the library default, 3).
     Level 1 is ~2.4x faster on our messages for a 1 % larger file; any reader decodes either.
     Ignored where ``appender_supported`` is false or the storage does not compress."""
@@ -47,11 +51,11 @@ class MessageAppender:
 
     __slots__ = ("_fast", "storage")
 
-    def __init__(self, storage: object) -> None:
+    def __init__(self, storage: Storage) -> None:
         self.storage = storage
         self._fast = appender_supported(storage)
 
-    def write(self, connection: object, timestamp_ns: int, data: bytes | bytearray | memoryview) -> None:
+    def write(self, connection: Connection, timestamp_ns: int, data: bytes | bytearray | memoryview) -> None:
         """Append one message of ``connection`` at log and publish time ``timestamp_ns`` [ns]."""
         self.write_many((connection,), (timestamp_ns,), (data,))
 
@@ -89,4 +93,5 @@ class MessageAppender:
                 storage.close_chunk()
                 chunk = None
         if parts:
+            assert chunk is not None  # parts are cleared with the chunk they were for
             chunk.bio.write(b"".join(parts))

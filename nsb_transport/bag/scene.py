@@ -146,8 +146,9 @@ class ViewerStreams:
         if sample.scene:
             out.append(ViewerMessage(TF_STATIC_TOPIC, TF_MESSAGE, ns, self.transforms.static_bytes(ns)))
         if sample.markers:
-            data = self._cable_layouts.pack(ns, sample.chains, sample.payload, self._payload_edge_m)
-            out.append(ViewerMessage(MARKERS_TOPIC, MARKER_ARRAY, ns, bytes(data)))
+            assert sample.chains is not None and sample.payload is not None  # a marker sample has cables
+            markers = self._cable_layouts.pack(ns, sample.chains, sample.payload, self._payload_edge_m)
+            out.append(ViewerMessage(MARKERS_TOPIC, MARKER_ARRAY, ns, bytes(markers)))
         if sample.scene:
             out.append(ViewerMessage(SCENE_TOPIC, MARKER_ARRAY, ns, self.scene_bytes(ns)))
         return out

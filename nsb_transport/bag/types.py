@@ -16,6 +16,7 @@ import struct
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any, TypeAlias
 
 import numpy as np
 from rosbags.interfaces import Nodetype
@@ -23,6 +24,9 @@ from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typest
 from rosbags.typesys.base import normalize_fieldname
 from rosbags.typesys.store import Typestore
 
+# A message of the typestore: its class is made at run time from the message definitions, so a
+# type checker cannot know its fields.
+Message: TypeAlias = Any
 MSG_PACKAGE = "nsb_transport_msgs"
 
 # Type names (rosbags / rosbag2 spelling).
@@ -188,10 +192,11 @@ def _align(pos: int, size: int) -> int:
     return pos + (-pos % size)
 
 
-def _walk(store: Typestore, typename: str, msg: object, pos: int, prefix: str, out: dict) -> int:
+def _walk(store: Typestore, typename: str, msg: Message, pos: int, prefix: str, out: dict) -> int:
     """Record ``path -> (offset, code)`` of every primitive and ``path -> (offset, 'string')`` of
     every string of ``msg`` into ``out``; offsets count from the start of the CDR body.
     Returns the body position after the message."""
+    desc: Any  # rosbags' description, a union tagged by nodetype (no narrowing through unpacking)
     for name, (nodetype, desc) in store.fielddefs[typename][1]:
         value = getattr(msg, normalize_fieldname(name))
         path = prefix + name
@@ -233,7 +238,7 @@ class FixedLayout:
     serialisation of the template and is checked against it.
     """
 
-    def __init__(self, store: Typestore, typename: str, template: object, paths: Sequence[str]) -> None:
+    def __init__(self, store: Typestore, typename: str, template: Message, paths: Sequence[str]) -> None:
         self.typename = typename
         self.template = bytes(store.serialize_cdr(template, typename, little_endian=True))
         offsets: dict = {}
@@ -382,9 +387,10 @@ def fixed_paths(typename: str, command_size: int = 0) -> tuple[str, ...]:
     return stamp_paths(typename) + tuple(p for _, paths in fields for p in paths)
 
 
-def default_message(store: Typestore, typename: str) -> object:
+def default_message(store: Typestore, typename: str) -> Message:
     """A message of ``typename`` with every field zero, empty or default-length."""
-    fields = {}
+    fields: dict[str, Any] = {}
+    desc: Any  # as in _walk
     for name, (nodetype, desc) in store.fielddefs[typename][1]:
         key = normalize_fieldname(name)
         if nodetype == Nodetype.NAME:

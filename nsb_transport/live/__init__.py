@@ -22,12 +22,16 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 from nsb_transport.bag import scene
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # foxglove is imported when a view starts: importing this module stays light
+    from foxglove import Channel
+    from foxglove.websocket import ChannelView, Client, ServerListener
     from rosbags.typesys.store import Typestore
+
+    from nsb_transport.bag.writer import SinkChannel
 
 LIVE_HOST = "127.0.0.1"  # loopback only: the run is not served to the network
 LIVE_PORT = 8765  # Foxglove's default WebSocket port
@@ -65,7 +69,7 @@ class LiveView:
         self._foxglove = foxglove
         self.store = typestore
         self._context = foxglove.Context()  # its own: nothing else logs into this server
-        self._channels: dict[str, tuple[object, int]] = {}  # topic -> (foxglove channel, id)
+        self._channels: dict[str, tuple[Channel, int]] = {}  # topic -> (foxglove channel, id)
         self._subscribed: set[int] = set()  # channel ids with a subscribed client
         self._clients: dict[int, set[int]] = {}  # channel id -> ids of its subscribed clients
         self._latched = frozenset(latched_topics)
@@ -79,7 +83,8 @@ class LiveView:
                 host=host,
                 port=int(port),
                 context=self._context,
-                server_listener=self,
+                # The server calls the listener methods the object has (the Protocol has them all).
+                server_listener=cast("ServerListener", self),
                 message_backlog_size=backlog,
             )
         except RuntimeError as exc:
@@ -102,7 +107,7 @@ class LiveView:
 
     # -- the sink ---------------------------------------------------------------------------
 
-    def write_many(self, channels: Sequence, times_ns: Sequence[int], datas: Sequence) -> None:
+    def write_many(self, channels: Sequence[SinkChannel], times_ns: Sequence[int], datas: Sequence) -> None:
         """Serve one message per (channel, time [ns], CDR data); each channel has ``topic`` and
         ``typename`` (``RunBagWriter``'s sink protocol)."""
         live, subscribed = self._channels, self._subscribed
@@ -116,12 +121,12 @@ class LiveView:
             if channel_id in self._latched_ids:
                 self._last[channel_id] = (time_ns, bytes(data))
 
-    def advertise(self, channel: object) -> None:
+    def advertise(self, channel: SinkChannel) -> None:
         """Offer ``channel`` (``topic``, ``typename``) to the clients before its first message."""
         if channel.topic not in self._channels:
             self._advertise(channel.topic, channel.typename)
 
-    def _advertise(self, topic: str, typename: str) -> tuple[object, int]:
+    def _advertise(self, topic: str, typename: str) -> tuple[Channel, int]:
         foxglove = self._foxglove
         msgdef, _ = self.store.generate_msgdef(typename, ros_version=2)
         schema = foxglove.Schema(name=typename, encoding="ros2msg", data=msgdef.encode())
@@ -133,7 +138,7 @@ class LiveView:
 
     # -- foxglove.websocket.ServerListener ------------------------------------------------------
 
-    def on_subscribe(self, client: object, channel: object) -> None:
+    def on_subscribe(self, client: Client, channel: ChannelView) -> None:
         """A client subscribed ``channel``: send it on; a latched topic's last message again."""
         with self._lock:
             self._clients.setdefault(channel.id, set()).add(client.id)
@@ -143,7 +148,7 @@ class LiveView:
         if last is not None:
             self._channels[channel.topic][0].log(last[1], log_time=last[0])
 
-    def on_unsubscribe(self, client: object, channel: object) -> None:
+    def on_unsubscribe(self, client: Client, channel: ChannelView) -> None:
         """A client unsubscribed (or left): stop copying when nobody else is subscribed."""
         with self._lock:
             clients = self._clients.get(channel.id, set())
