@@ -155,6 +155,7 @@ def run_config(
 
 def _snapshot(testbed: Testbed) -> tuple:
     c = testbed.cables
+    assert c is not None  # the benchmark's testbed carries a payload
     return (
         testbed.states.copy(),
         testbed.cable_force_enu.copy(),
@@ -167,6 +168,7 @@ def _snapshot(testbed: Testbed) -> tuple:
 
 def _restore(testbed: Testbed, snap: tuple) -> None:
     c = testbed.cables
+    assert c is not None  # as in _snapshot
     for target, value in zip(
         (
             testbed.states,

@@ -211,6 +211,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
         f"bag: {bag_dir} ({state}),"
         f" {duration_s:.3f} s of sim time, t = {start_s:.3f} .. {start_s + duration_s:.3f} s"
     )
+    assert check is not None  # read_run found the bag
     print(f"  sound: {check.chunks} chunks, {check.crc_checked} of them with a matching CRC")
     for topic, count in sorted(summary.get("message_counts", {}).items()):
         print(f"  {topic}: {count} messages")

@@ -284,6 +284,8 @@ class LoopEngine:
         """Each cable as a polyline (n, masses + 2, 3) [m, ENU]: joint, point masses, payload."""
         tb = self.testbed
         c = tb.cables
+        if c is None:
+            raise ValueError("the testbed has no cables")
         joints = tb.joint_position_enu()[:, None, :]
         payload = np.broadcast_to(c.payload_pos_enu, (tb.n_vehicles, 1, 3))
         return np.concatenate((joints, c.mass_pos_enu, payload), axis=1)
@@ -322,6 +324,7 @@ class LoopEngine:
             if scans and scans[0].stamp_s > self._controller_scan_s:
                 self._controller_scan_s = scans[0].stamp_s
                 fresh = [(s.range_m, s.azimuth_rad, s.elevation_rad) for s in scans]
+            assert self.controller is not None  # the constructor takes a controller or a velocity source
             v_c, self.status = self.controller.update(*self.controller_inputs(fresh))
             self.v_c = np.array(v_c, dtype=float)
             period.status = self.status

@@ -24,7 +24,7 @@ def fault_message(exc: OSError, what: str) -> str:
 
 def is_fault(error: str | None) -> bool:
     """Whether a summary's ``error`` is a write fault's message."""
-    return bool(error) and error.startswith(FAULT_PREFIX)
+    return error is not None and error.startswith(FAULT_PREFIX)
 
 
 def reserve_disk(run_dir: Path, size_bytes: int = DISK_RESERVE_BYTES) -> None:

@@ -34,7 +34,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, TextIO
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
@@ -158,6 +158,7 @@ class Recorder:
         tb = e.testbed
         t = period.time_s
         if period.status is not None:
+            assert period.v_c is not None  # given with the update
             self._ticks.append((t, period.v_c, period.status))
         if period.state_sample or period.viewer_sample:
             self._samples.append(
@@ -175,6 +176,7 @@ class Recorder:
                 # The commands that flew the period just ended, stamped with its start.
                 self._servo.append((t - e.adaptation_period_s, e.actuator_commands()))
         if period.record_scans:
+            assert period.scans is not None  # record_scans: there are new scans
             self._scans += enumerate(period.scans, start=1)
         if (sample := self.viewer.sample(period)) is not None:
             self._viewer.append(sample)
@@ -251,11 +253,21 @@ class Recorder:
             w.write_vehicle_states(tv, pos[viewer], quat[viewer], vel[viewer], rates[viewer])
 
 
+class ProgressStream(Protocol):
+    """Where a run's progress goes: a text stream (sys.stderr) or a stand-in that drops it."""
+
+    def write(self, text: str, /) -> object: ...
+
+    def flush(self) -> None: ...
+
+    def isatty(self) -> bool: ...
+
+
 class Progress:
     """One-line progress bar on a terminal (sim time, real-time factor, path progress); silent
     when the stream is not a tty."""
 
-    def __init__(self, stream: TextIO, enabled: bool | None = None) -> None:
+    def __init__(self, stream: ProgressStream, enabled: bool | None = None) -> None:
         self.stream = stream
         self.enabled = stream.isatty() if enabled is None else enabled
         self._last_wall = 0.0
@@ -379,7 +391,7 @@ def run_scenario(
     scenario: Scenario,
     run_dir: Path,
     *,
-    progress_stream: TextIO | None = None,
+    progress_stream: ProgressStream | None = None,
     plot: bool = True,
     overwrite: bool = False,
     record: bool = True,
@@ -412,7 +424,7 @@ def run_scenario(
 def _run_scenario(
     scenario: Scenario,
     run_dir: Path,
-    progress_stream: TextIO | None,
+    progress_stream: ProgressStream | None,
     plot: bool,
     overwrite: bool,
     record: bool,
@@ -476,9 +488,10 @@ def _run_scenario(
                 recorder = Recorder(writer, scenario, loop) if writer is not None else None
                 try:
                     loop.run(scenario.duration_s, observer=observe, end_when=at_path_end)
-                    complete = state["done"] or not scenario.ends_at_path_end
+                    complete = bool(state["done"]) or not scenario.ends_at_path_end
                 finally:
                     if writer is not None:  # a signal now waits until the bag is closed
+                        assert recorder is not None  # made with the writer
                         with _interrupts_deferred():
                             recorder.flush()  # what the run reached, also after an error or Ctrl-C
                             counts = dict(writer.message_counts)
@@ -536,7 +549,7 @@ def _run_scenario(
 
 @contextlib.contextmanager
 def _live_view(
-    writer: RunBagWriter | None, live: LiveView | None, wait_s: float, stream: TextIO
+    writer: RunBagWriter | None, live: LiveView | None, wait_s: float, stream: ProgressStream
 ) -> Iterator[None]:
     """``live`` (None: none) fed with ``writer``'s messages while the block runs, after waiting
     up to ``wait_s`` [s] for a client to subscribe."""

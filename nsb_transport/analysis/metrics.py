@@ -76,15 +76,28 @@ _BAND_PERIODS = 2.0
 
 class StatusLike(Protocol):
     """What ``RunMetrics.on_controller`` reads from a controller update
-    (``nsb_transport.control.controller.ControllerStatus`` has it all)."""
+    (``nsb_transport.control.controller.ControllerStatus`` has it all), read only."""
 
-    path_error_m: float
-    formation_error_m: np.ndarray
-    measured_shares: np.ndarray
-    load_shares: np.ndarray
-    pair_distance_m: np.ndarray
-    path_offset_m: np.ndarray
-    fictitious_force_world: np.ndarray
+    @property
+    def path_error_m(self) -> float: ...
+
+    @property
+    def formation_error_m(self) -> np.ndarray: ...
+
+    @property
+    def measured_shares(self) -> np.ndarray: ...
+
+    @property
+    def load_shares(self) -> np.ndarray: ...
+
+    @property
+    def pair_distance_m(self) -> np.ndarray: ...
+
+    @property
+    def path_offset_m(self) -> np.ndarray: ...
+
+    @property
+    def fictitious_force_world(self) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)
@@ -745,7 +758,7 @@ class RunMetrics:
             )
         if outside.any():
             checks["path_rms_outside_zones"] = _check(
-                path_rms_outside <= th.path_rms_max_m, path_rms_outside, th.path_rms_max_m
+                bool(path_rms_outside <= th.path_rms_max_m), path_rms_outside, th.path_rms_max_m
             )
         else:
             checks["path_rms_outside_zones"] = _not_applicable(
@@ -756,7 +769,7 @@ class RunMetrics:
             )
         if t.size:
             checks["formation_rms"] = _check(
-                formation_rms <= th.formation_rms_max_m, formation_rms, th.formation_rms_max_m
+                bool(formation_rms <= th.formation_rms_max_m), formation_rms, th.formation_rms_max_m
             )
         else:
             checks["formation_rms"] = _not_applicable(
@@ -783,6 +796,7 @@ class RunMetrics:
                 th.cable_force_oscillation_max_n,
             )
         else:
+            assert oscillation_none is not None  # no segment was judged: it says why
             checks["cable_force_oscillation"] = _not_applicable(
                 th.cable_force_oscillation_max_n, no_steady if not steady.any() else oscillation_none
             )

@@ -65,7 +65,17 @@ def _smallest_enclosing_radius(anchors: np.ndarray) -> float:
     return float(np.sqrt(max(result.x[3], 0.0)))
 
 
-def _static_forces(x, anchors, cable, k, g, mass_ext, payload_ext, mass_kg, payload_kg):
+def _static_forces(
+    x: np.ndarray,
+    anchors: np.ndarray,
+    cable: CableParams,
+    k: float,
+    g: float,
+    mass_ext: np.ndarray,
+    payload_ext: np.ndarray,
+    mass_kg: float,
+    payload_kg: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Residual forces [N] (n, M, 3) and (3,) and the link geometry, for positions x."""
     n, m_count = anchors.shape[0], cable.n_masses
     mass_pos = x[: n * m_count * 3].reshape(n, m_count, 3)
@@ -84,7 +94,9 @@ def _static_forces(x, anchors, cable, k, g, mass_ext, payload_ext, mass_kg, payl
     return mass_force, payload_force, u, length, tension
 
 
-def _stiffness(u, length, tension, k, n, m_count):
+def _stiffness(
+    u: np.ndarray, length: np.ndarray, tension: np.ndarray, k: float, n: int, m_count: int
+) -> scipy.sparse.csc_matrix:
     """Tangent stiffness -dF/dx (sparse) of all links: k u u^T + (T / l)(I - u u^T) per link."""
     uu = u[..., :, None] * u[..., None, :]
     eye = np.eye(3)
@@ -202,7 +214,7 @@ def hanging_equilibrium(
     payload0 = straight_cable_payload(anchors, cable, payload, env, payload_ext)
     x = np.concatenate([np.vstack([_sagged_chain(a, payload0, cable) for a in anchors]).ravel(), payload0])
 
-    def residual(x_vec: np.ndarray):
+    def residual(x_vec: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         mass_force, payload_force, u, length, tension = _static_forces(
             x_vec, anchors, cable, k, g, mass_ext, payload_ext, cable.link_mass_kg, payload.mass_kg
         )

@@ -26,13 +26,29 @@ end of a sub-step are evaluated with the half-step velocity (one force evaluatio
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 
+if TYPE_CHECKING:
+    from nsb_transport.cables.cable_params import CableKernelParams
+
 
 @njit(cache=True, inline="always")
-def _point_forces(pz, vx, vy, vz, wx, wy, wz, mass, ground_scale, bottom_offset, p):
+def _point_forces(
+    pz: float,
+    vx: float,
+    vy: float,
+    vz: float,
+    wx: float,
+    wy: float,
+    wz: float,
+    mass: float,
+    ground_scale: float,
+    bottom_offset: float,
+    p: CableKernelParams,
+) -> tuple[float, float, float]:
     """Gravity, air friction and ground force [N] on one point mass at height pz [m]."""
     c_air = p.air_friction_n_s_m
     air = p.air_friction_relative_to_air
@@ -50,7 +66,24 @@ def _point_forces(pz, vx, vy, vz, wx, wy, wz, mass, ground_scale, bottom_offset,
 
 
 @njit(cache=True, inline="always")
-def _link_force(ax, ay, az, avx, avy, avz, bx, by, bz, bvx, bvy, bvz, wx, wy, wz, p):
+def _link_force(
+    ax: float,
+    ay: float,
+    az: float,
+    avx: float,
+    avy: float,
+    avz: float,
+    bx: float,
+    by: float,
+    bz: float,
+    bvx: float,
+    bvy: float,
+    bvz: float,
+    wx: float,
+    wy: float,
+    wz: float,
+    p: CableKernelParams,
+) -> tuple[float, float, float, float, float, float]:
     """One link from end a to end b [m, m/s, ENU] in wind (wx, wy, wz) [m/s]: the
     spring-damper force on a (b gets its opposite) and the half of the link's drag (18) that
     each end gets [N]."""
@@ -80,18 +113,18 @@ def _link_force(ax, ay, az, avx, avy, avz, bx, by, bz, bvx, bvy, bvz, wx, wy, wz
 
 @njit(cache=True)
 def compute_forces(
-    anchor_pos,
-    anchor_vel,
-    mass_pos,
-    mass_vel,
-    payload_pos,
-    payload_vel,
-    wind_enu,
-    p,
-    mass_force_out,
-    payload_force_out,
-    anchor_force_out,
-):
+    anchor_pos: np.ndarray,
+    anchor_vel: np.ndarray,
+    mass_pos: np.ndarray,
+    mass_vel: np.ndarray,
+    payload_pos: np.ndarray,
+    payload_vel: np.ndarray,
+    wind_enu: np.ndarray,
+    p: CableKernelParams,
+    mass_force_out: np.ndarray,
+    payload_force_out: np.ndarray,
+    anchor_force_out: np.ndarray,
+) -> None:
     """Total force [N, ENU] on every point mass, on the payload, and of each first link on its
     anchor (the cable-force reading F_i), written into the three ``*_out`` arrays.
 
@@ -188,7 +221,7 @@ def compute_forces(
 
 
 @njit(cache=True)
-def _check_shapes(anchor_pos, mass_pos, p):
+def _check_shapes(anchor_pos: np.ndarray, mass_pos: np.ndarray, p: CableKernelParams) -> None:
     if mass_pos.shape[1] != int(p.n_masses + 0.5):
         raise ValueError("mass_pos.shape[1] must equal the cable's n_masses")
     if anchor_pos.shape[0] != mass_pos.shape[0]:
@@ -197,8 +230,16 @@ def _check_shapes(anchor_pos, mass_pos, p):
 
 @njit(cache=True)
 def first_link_forces(
-    anchor_pos, anchor_vel, mass_pos, mass_vel, payload_pos, payload_vel, wind_enu, p, anchor_force_out
-):
+    anchor_pos: np.ndarray,
+    anchor_vel: np.ndarray,
+    mass_pos: np.ndarray,
+    mass_vel: np.ndarray,
+    payload_pos: np.ndarray,
+    payload_vel: np.ndarray,
+    wind_enu: np.ndarray,
+    p: CableKernelParams,
+    anchor_force_out: np.ndarray,
+) -> None:
     """Force [N, ENU] of each first link on its anchor now (F_i, no stepping), into
     anchor_force_out (n, 3). Arguments as in ``compute_forces``."""
     _check_shapes(anchor_pos, mass_pos, p)
@@ -221,18 +262,18 @@ def first_link_forces(
 
 @njit(cache=True)
 def advance(
-    anchor_pos_start,
-    anchor_pos_end,
-    mass_pos,
-    mass_vel,
-    payload_pos,
-    payload_vel,
-    wind_enu,
-    p,
-    dt,
-    n_substeps,
-    anchor_force_out,
-):
+    anchor_pos_start: np.ndarray,
+    anchor_pos_end: np.ndarray,
+    mass_pos: np.ndarray,
+    mass_vel: np.ndarray,
+    payload_pos: np.ndarray,
+    payload_vel: np.ndarray,
+    wind_enu: np.ndarray,
+    p: CableKernelParams,
+    dt: float,
+    n_substeps: int,
+    anchor_force_out: np.ndarray,
+) -> None:
     """Advance cables and payload by dt [s] in place, with n_substeps velocity-Verlet sub-steps.
 
     The anchors (n, 3) [m, ENU] move linearly from anchor_pos_start to anchor_pos_end over dt
@@ -317,7 +358,14 @@ def advance(
 
 
 @njit(cache=True)
-def energy(anchor_pos, mass_pos, mass_vel, payload_pos, payload_vel, p):
+def energy(
+    anchor_pos: np.ndarray,
+    mass_pos: np.ndarray,
+    mass_vel: np.ndarray,
+    payload_pos: np.ndarray,
+    payload_vel: np.ndarray,
+    p: CableKernelParams,
+) -> float:
     """Mechanical energy [J]: kinetic + link springs + gravity (z = 0 datum) + ground springs.
 
     anchor_pos (n, 3) [m], mass_pos/mass_vel (n, M, 3), payload_pos/payload_vel (3,).

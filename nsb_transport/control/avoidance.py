@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 def beam_magnitudes(
@@ -110,7 +111,7 @@ def lateral_vertical_world(forces_sensor: np.ndarray, yaw_rad: np.ndarray) -> np
 
 
 def path_offset_from_world(
-    lateral_vertical_world_forces: np.ndarray, offset_gain_m: np.ndarray, force_gain: np.ndarray
+    lateral_vertical_world_forces: np.ndarray, offset_gain_m: ArrayLike, force_gain: ArrayLike
 ) -> np.ndarray:
     """K_xi,1 tanh(K_xi,2 varsigma-bar) (3,) [m] of (10) from the per-vehicle forces (n, 3) in ENU
     axes, frontal components already discarded (``lateral_vertical_world``)."""

@@ -182,7 +182,20 @@ def turn_speed_limit(tangents: np.ndarray, ds_m: float, lookahead_m: float, acce
 
 
 @njit(cache=True)
-def _projected(kind, values, grid_pos, grid_tan, point, s, low, high, k, scratch_s, pos, tan):
+def _projected(
+    kind: int,
+    values: np.ndarray,
+    grid_pos: np.ndarray,
+    grid_tan: np.ndarray,
+    point: np.ndarray,
+    s: float,
+    low: float,
+    high: float,
+    k: np.ndarray,
+    scratch_s: np.ndarray,
+    pos: np.ndarray,
+    tan: np.ndarray,
+) -> tuple[float, bool]:
     """Projection iterations s <- s + t(s) . (p - xi*(s)) kept in [low, high]
     (``ClosestPointTracker._projected``); (s, settled)."""
     for _ in range(int(k[K_TRACKER_ITERATIONS])):
@@ -198,7 +211,16 @@ def _projected(kind, values, grid_pos, grid_tan, point, s, low, high, k, scratch
 
 
 @njit(cache=True)
-def _sampled(kind, values, grid_pos, grid_tan, point, low, high, k):
+def _sampled(
+    kind: int,
+    values: np.ndarray,
+    grid_pos: np.ndarray,
+    grid_tan: np.ndarray,
+    point: np.ndarray,
+    low: float,
+    high: float,
+    k: np.ndarray,
+) -> float:
     """Closest of samples every tracker step in [low, high], refined on the parabola through it
     and its neighbours (``ClosestPointTracker._sampled``)."""
     count = max(3, int(math.ceil((high - low) / k[K_TRACKER_STEP])) + 1)
@@ -652,11 +674,11 @@ def update(
                 task1_rate[r] += jacobian1[r, c] * v_task2[c]
         for c in range(4 * n):
             v1 = 0.0
-            correction = 0.0
+            task1_correction = 0.0  # a float: ``correction`` above is the path integral's array
             for r in range(n_active):
                 v1 += jacobian1_pinv[c, r] * error1[r]
-                correction += jacobian1_pinv[c, r] * task1_rate[r]
-            v_c[c // 4, c % 4] = v1 + v_task2[c] - correction
+                task1_correction += jacobian1_pinv[c, r] * task1_rate[r]
+            v_c[c // 4, c % 4] = v1 + v_task2[c] - task1_correction
     _saturate(v_c, k[K_SPEED_LIMIT], k[K_YAW_RATE_LIMIT])
 
     r_force, r_shares = r_filtered_force(n), r_measured_shares(n)

@@ -234,7 +234,7 @@ def check_yaml_structure(text: str) -> None:
     microseconds; libyaml's composer recurses in C and crashes the process at ~1e5 levels."""
     depth = 0
     nodes = 0
-    sizes: dict[str, int] = {}  # nodes under each anchor, aliases expanded
+    sizes: dict[str | None, int] = {}  # nodes under each anchor, aliases expanded
     starts: list[tuple[str | None, int]] = []
     for event in yaml.parse(text, Loader=yaml.CSafeLoader):
         if isinstance(event, yaml.CollectionStartEvent):
@@ -243,7 +243,7 @@ def check_yaml_structure(text: str) -> None:
             if depth > MAX_YAML_DEPTH:
                 raise YamlLimitError(
                     problem=f"nested deeper than {MAX_YAML_DEPTH} levels (MAX_YAML_DEPTH)",
-                    problem_mark=event.start_mark,
+                    problem_mark=event.start_mark,  # type: ignore[arg-type]  # libyaml's Mark, as its errors'
                 )
             starts.append((event.anchor, nodes))
         elif isinstance(event, yaml.CollectionEndEvent):
@@ -260,7 +260,7 @@ def check_yaml_structure(text: str) -> None:
         if nodes > MAX_YAML_NODES:
             raise YamlLimitError(
                 problem=f"more than {MAX_YAML_NODES} values with aliases expanded (MAX_YAML_NODES)",
-                problem_mark=event.start_mark,
+                problem_mark=event.start_mark,  # type: ignore[arg-type]  # libyaml's Mark, as above
             )
 
 
@@ -286,14 +286,14 @@ class StrictYamlLoader(yaml.CSafeLoader):
             seen[key] = key_node
         return super().construct_mapping(node, deep=deep)
 
-    def construct_yaml_int(self, node: yaml.ScalarNode) -> int | OversizeInteger:
+    def construct_checked_int(self, node: yaml.ScalarNode) -> int | OversizeInteger:
         digits = len(re.sub(r"[^0-9a-fA-F]", "", self.construct_scalar(node)))
         if digits > MAX_INTEGER_DIGITS:
             return OversizeInteger(digits)
         return super().construct_yaml_int(node)
 
 
-StrictYamlLoader.add_constructor("tag:yaml.org,2002:int", StrictYamlLoader.construct_yaml_int)
+StrictYamlLoader.add_constructor("tag:yaml.org,2002:int", StrictYamlLoader.construct_checked_int)
 StrictYamlLoader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
     re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
@@ -725,7 +725,7 @@ def _formation(value: Any, n: int, d_min_m: float) -> tuple[Formation, TimedValu
     polygon = {"side": 4.0, "orientation": math.pi / max(n, 1)}
     initial = _polygon_or_offsets(section, "formation", n, polygon)
     keys = ["formation"]
-    changes = []
+    changes: list[TimedChange] = []
     for entry, at_s, ramp_s in _timed_changes(
         section.get("changes"), "formation.changes", FORMATION_CHANGE_KEYS[2:], (), FORMATION_RAMP_S
     ):
@@ -835,6 +835,7 @@ def _vehicles_start(
         horizontal_max = float(np.max(np.linalg.norm(formation_offsets, axis=1)))
         # Each c.g. its own joint offset above the cable's reach (a mixed fleet's differ).
         hang_m = math.sqrt(max(length**2 - horizontal_max**2, 0.0)) + joint
+        height: float | np.ndarray  # given: one for all; else each vehicle's reach
         if "height_above_payload" in value:
             key = "vehicles.height_above_payload"
             height = _length(value["height_above_payload"], key)
@@ -947,7 +948,7 @@ def _wind(value: Any) -> tuple[Any, tuple[float, ...]]:
     if value is None:
         return NoWind(), ()
     section = _mapping(value, "wind", WIND_KEYS)
-    parts = []
+    parts: list[ConstantWind | DiscreteGust] = []
     onsets = []
     start_s = _time(section.get("start", 0.0), "wind.start")
     end_s = math.inf

@@ -36,7 +36,9 @@ _PARALLEL_EPS = 1e-12
 
 
 @njit(cache=True)
-def _slab(origin: float, direction: float, low: float, high: float, t_enter: float, t_exit: float):
+def _slab(
+    origin: float, direction: float, low: float, high: float, t_enter: float, t_exit: float
+) -> tuple[float, float]:
     """Clip the ray-parameter interval [t_enter, t_exit] to the slab low <= x <= high.
     An empty result (t_enter > t_exit) means a miss."""
     if abs(direction) < _PARALLEL_EPS:
@@ -113,7 +115,21 @@ def ray_sphere(ox: float, oy: float, oz: float, dx: float, dy: float, dz: float,
 
 
 @njit(cache=True)
-def _add_candidate(candidates, n, kind, index, ox, oy, oz, cx, cy, cz, bound_radius, gap, range_max):
+def _add_candidate(
+    candidates: np.ndarray,
+    n: int,
+    kind: int,
+    index: int,
+    ox: float,
+    oy: float,
+    oz: float,
+    cx: float,
+    cy: float,
+    cz: float,
+    bound_radius: float,
+    gap: float,
+    range_max: float,
+) -> int:
     """Append a target to the broad-phase table when its surface gap [m] from the sensor is
     within range. Row: kind, index, unit direction to the bounding-sphere centre, cosine of the
     sphere's angular radius (-2 when the sensor is inside it: every beam must be tested)."""

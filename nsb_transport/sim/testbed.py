@@ -177,7 +177,8 @@ class Testbed:
     wind: WindModel = field(default_factory=NoWind)
     params: TestbedParams = field(default_factory=TestbedParams)
     time_s: float = 0.0
-    servo_cmd: np.ndarray = field(default=None)  # (n, C), held between steps
+    # (n, C), held between steps; None: zeros, set by __post_init__ (never None after it)
+    servo_cmd: np.ndarray = field(default=None)  # type: ignore[arg-type]
     latest_scans: list[LidarScan] = field(default_factory=list)
 
     def __post_init__(self) -> None:

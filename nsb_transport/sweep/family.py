@@ -329,4 +329,7 @@ def gain_default(dotted: str) -> Any:
     field = next(f for f in dataclasses.fields(GAIN_SECTIONS[section]) if f.name == name)
     if field.default is not dataclasses.MISSING:
         return field.default
-    return field.default_factory()  # type: ignore[misc]
+    factory = field.default_factory
+    if not callable(factory):
+        raise ValueError(f"{dotted} has no library default")
+    return factory()

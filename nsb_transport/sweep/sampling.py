@@ -397,6 +397,7 @@ def _obstacle_draws(
     placements = []
     for _ in range(count):
         v = _draw_all({k: d for k, d in spec.items() if k != "count"}, rng)
+        size: tuple[float, ...]
         if v["kind"] == "box":
             size = (float(v["box_length"]), float(v["box_width"]), float(v["box_height"]))
         else:

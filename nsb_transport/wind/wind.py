@@ -79,7 +79,7 @@ class ConstantWind:
         if speed_m_s < 0.0:
             raise ValueError(f"wind speed_m_s must be >= 0, got {speed_m_s}")
         velocity = unit / norm * speed_m_s
-        return cls(tuple(float(c) for c in velocity), start_s, end_s)
+        return cls((float(velocity[0]), float(velocity[1]), float(velocity[2])), start_s, end_s)
 
     def velocity_enu(self, t_s: float) -> np.ndarray:
         """Air velocity [m/s, ENU] at time t_s [s]."""

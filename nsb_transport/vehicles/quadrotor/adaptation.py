@@ -174,13 +174,13 @@ class QuadrotorAdaptation:
         m = self.memory
         thrusts = m[ak.M_ROTOR_THRUST : ak.M_ROTOR_THRUST + ROTOR_COUNT]
         return QuadrotorCommand(
-            motor_commands=tuple(float(c) for c in m[ak.M_MOTOR_CMD : ak.M_MOTOR_CMD + ROTOR_COUNT]),
-            rotor_thrusts_n=tuple(float(t) for t in thrusts),
+            motor_commands=tuple(m[ak.M_MOTOR_CMD : ak.M_MOTOR_CMD + ROTOR_COUNT].tolist()),
+            rotor_thrusts_n=tuple(thrusts.tolist()),
             collective_thrust_n=float(m[ak.M_THRUST_N]),
             roll_des_rad=float(m[ak.M_ROLL_DES]),
             pitch_des_rad=float(m[ak.M_PITCH_DES]),
-            body_rates_des_rad_s=tuple(float(r) for r in m[ak.M_RATES_DES : ak.M_RATES_DES + 3]),
-            torque_des_n_m=tuple(float(t) for t in m[ak.M_TORQUE_DES : ak.M_TORQUE_DES + 3]),
+            body_rates_des_rad_s=tuple(m[ak.M_RATES_DES : ak.M_RATES_DES + 3].tolist()),
+            torque_des_n_m=tuple(m[ak.M_TORQUE_DES : ak.M_TORQUE_DES + 3].tolist()),
             saturated=bool(m[ak.M_SATURATED]),
         )
 

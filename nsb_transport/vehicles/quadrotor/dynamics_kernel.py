@@ -78,7 +78,7 @@ def rotor_speed_demand(command: float, p: QuadrotorKernel) -> float:
 
 
 @njit(cache=True)
-def _rotation(qw: float, qx: float, qy: float, qz: float):
+def _rotation(qw: float, qx: float, qy: float, qz: float) -> tuple[float, ...]:
     """Entries (row-major, 9 floats) of frames.quat_to_rotmat for the normalised quaternion."""
     n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
     w, x, y, z = qw / n, qx / n, qy / n, qz / n
@@ -96,7 +96,16 @@ def _rotation(qw: float, qx: float, qy: float, qz: float):
 
 
 @njit(cache=True)
-def _evaluate(state, cmd, wind_ned, load_force_ned, p, dx, out, want_out):
+def _evaluate(
+    state: np.ndarray,
+    cmd: np.ndarray,
+    wind_ned: np.ndarray,
+    load_force_ned: np.ndarray,
+    p: QuadrotorKernel,
+    dx: np.ndarray,
+    out: np.ndarray,
+    want_out: bool,
+) -> None:
     """Fill dx (STATE_SIZE,) with the state derivative and, if want_out, out (N_OUTPUTS,)."""
     qw, qx, qy, qz = state[I_QUAT], state[I_QUAT + 1], state[I_QUAT + 2], state[I_QUAT + 3]
     R00, R01, R02, R10, R11, R12, R20, R21, R22 = _rotation(qw, qx, qy, qz)

@@ -17,9 +17,11 @@ def vehicle_state(state: np.ndarray) -> VehicleState:
     euler_ned = quat_to_euler(q)
     roll, pitch, yaw = euler_flu_enu(euler_ned, yaw_ned_to_enu(euler_ned[2])).tolist()
     p, q_rate, r = state[qk.I_RATES : qk.I_RATES + 3]
+    position = ned_to_enu(state[qk.I_POS : qk.I_POS + 3])
+    velocity = ned_to_enu(quat_to_rotmat(q) @ state[qk.I_VEL : qk.I_VEL + 3])
     return VehicleState(
-        position_m=tuple(float(x) for x in ned_to_enu(state[qk.I_POS : qk.I_POS + 3])),
-        velocity_m_s=tuple(float(x) for x in ned_to_enu(quat_to_rotmat(q) @ state[qk.I_VEL : qk.I_VEL + 3])),
+        position_m=(float(position[0]), float(position[1]), float(position[2])),
+        velocity_m_s=(float(velocity[0]), float(velocity[1]), float(velocity[2])),
         roll_rad=roll,
         pitch_rad=pitch,
         yaw_rad=yaw,

@@ -131,7 +131,7 @@ def _interp(x: float, xs: np.ndarray, ys: np.ndarray) -> float:
 
 
 @njit(cache=True)
-def _inflow_residual(lam: float, c_pitch: float, mu: float, mu_z: float, a_sigma: float, eta: float):
+def _inflow_residual(lam: float, c_pitch: float, mu: float, mu_z: float, a_sigma: float, eta: float) -> float:
     """g(lambda) = 2 eta lambda sqrt(mu^2 + (lambda - mu_z)^2) - C_T(lambda) (Eqs. 15.3-15.5)."""
     ct = 0.5 * a_sigma * (c_pitch + 0.5 * (mu_z - lam))
     return 2.0 * eta * lam * math.sqrt(mu * mu + (lam - mu_z) ** 2) - ct
@@ -196,7 +196,7 @@ def inflow(theta0_rad: float, mu: float, mu_z: float, p: XCellKernel) -> tuple[f
 
 
 @njit(cache=True)
-def _saturated(cmd: np.ndarray, p) -> tuple[float, float, float, float, float]:
+def _saturated(cmd: np.ndarray, p: XCellKernel) -> tuple[float, float, float, float, float]:
     """Commands saturated at the input ranges of [H] 15.5 (ref 6), as five floats."""
     col = _clip(cmd[C_COLLECTIVE], -p.collective_limit_rad, p.collective_limit_rad)
     lon = _clip(cmd[C_LON_CYCLIC], -p.cyclic_limit_rad, p.cyclic_limit_rad)
@@ -218,7 +218,7 @@ def saturate_command(cmd: np.ndarray, p: XCellKernel) -> np.ndarray:
 
 
 @njit(cache=True)
-def _rotation(qw: float, qx: float, qy: float, qz: float):
+def _rotation(qw: float, qx: float, qy: float, qz: float) -> tuple[float, ...]:
     """Entries (row-major, 9 floats) of frames.quat_to_rotmat for the normalised quaternion,
     without allocating (the derivative is the hot path)."""
     n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
@@ -237,7 +237,7 @@ def _rotation(qw: float, qx: float, qy: float, qz: float):
 
 
 @njit(cache=True)
-def _servo3(state: np.ndarray, dx: np.ndarray, i: int, u: float, p) -> float:
+def _servo3(state: np.ndarray, dx: np.ndarray, i: int, u: float, p: XCellKernel) -> float:
     """Collective/cyclic servo ([H] 15.5): omega_n^2/(s^2 + 2 zeta omega_n s + omega_n^2) then
     the lag network (s/T_z + 1)/(s/T_p + 1), T_z, T_p in rad/s ([H] 4.7). Returns the surface."""
     if p.servo_dynamics_enabled < 0.5:
@@ -254,7 +254,16 @@ def _servo3(state: np.ndarray, dx: np.ndarray, i: int, u: float, p) -> float:
 
 
 @njit(cache=True)
-def _evaluate(state, cmd, wind_ned, load_force_ned, p, dx, out, want_out):
+def _evaluate(
+    state: np.ndarray,
+    cmd: np.ndarray,
+    wind_ned: np.ndarray,
+    load_force_ned: np.ndarray,
+    p: XCellKernel,
+    dx: np.ndarray,
+    out: np.ndarray,
+    want_out: bool,
+) -> None:
     """Fill dx (STATE_SIZE,) with the state derivative and, if want_out, out (N_OUTPUTS,)."""
     c_col, c_lon, c_lat, c_tail, c_rotor = _saturated(cmd, p)
 

@@ -18,7 +18,7 @@ from scipy.optimize import least_squares, root
 
 from nsb_transport.frames import euler_to_quat, quat_to_rotmat
 from nsb_transport.vehicles.xcell60 import dynamics_kernel as xk
-from nsb_transport.vehicles.xcell60.params import XCellParams
+from nsb_transport.vehicles.xcell60.params import XCellKernel, XCellParams
 
 # Residual rows: accelerations (6), flapping rates (2), rotor acceleration (1).
 _RESIDUAL_ROWS = np.array(
@@ -68,7 +68,9 @@ class Trim:
     residual: float
 
 
-def _build(x: np.ndarray, kp, velocity_ned: np.ndarray, yaw_rad: float, governor: bool, omega: float):
+def _build(
+    x: np.ndarray, kp: XCellKernel, velocity_ned: np.ndarray, yaw_rad: float, governor: bool, omega: float
+) -> tuple[np.ndarray, np.ndarray]:
     roll, pitch, a1, b1, col, lon, lat, tail, throttle = x
     state = np.zeros(xk.STATE_SIZE)
     q = euler_to_quat(roll, pitch, yaw_rad)
