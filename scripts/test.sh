@@ -10,4 +10,5 @@ PACKAGES=(nsb_transport nsb_ros sim_node controller_node adaptation_node launch 
 .venv/bin/ruff check "${PACKAGES[@]}"
 .venv/bin/ruff format --check --quiet "${PACKAGES[@]}"
 .venv/bin/lint-imports --no-cache --config .importlinter
+.venv/bin/mypy --config-file mypy.ini  # nsb_transport (mypy.ini: files)
 exec .venv/bin/python -m pytest "$@"

@@ -9,6 +9,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from nsb_transport.paths.paths import Path
+
 
 def validate_load_shares(shares: np.ndarray, n_vehicles: int, sum_tolerance: float = 1e-6) -> np.ndarray:
     """Check rho (n,): finite, every share > 0, sum 1 within ``sum_tolerance``; returns a copy."""
@@ -319,7 +321,7 @@ def turn_speed_limit(
 
 
 def traversal_time_s(
-    path: object,
+    path: Path,
     speed_max_m_s: float,
     turn_acceleration_max_m_s2: float,
     end_slowdown_distance_m: float = 0.0,
@@ -332,8 +334,8 @@ def traversal_time_s(
     END_OF_PATH_TOLERANCE_M from it, where a run stops: the integral of ds / nu*(s). Braking
     before the turns and the path error's slow-down of (8) are left to the margins of the run's
     time bound."""
-    length_m = float(path.length_m)  # type: ignore[attr-defined]
-    slows_at_end = end_slowdown_distance_m > 0.0 and not bool(path.closed)  # type: ignore[attr-defined]
+    length_m = float(path.length_m)
+    slows_at_end = end_slowdown_distance_m > 0.0 and not bool(path.closed)
     if length_m <= 0.0 or (turn_acceleration_max_m_s2 <= 0.0 and not slows_at_end):
         return length_m / speed_max_m_s
     end_m = length_m - END_OF_PATH_TOLERANCE_M if slows_at_end else length_m
@@ -342,7 +344,7 @@ def traversal_time_s(
     arcs = np.linspace(0.0, end_m, max(3, int(end_m / 0.25) + 1))
     speed = np.full(arcs.shape, speed_max_m_s)
     if turn_acceleration_max_m_s2 > 0.0:
-        _, tangents = path.position_and_tangent(arcs)  # type: ignore[attr-defined]
+        _, tangents = path.position_and_tangent(arcs)
         heading = np.unwrap(np.arctan2(tangents[:, 1], tangents[:, 0]))
         curvature = np.abs(np.gradient(heading, arcs)) * np.hypot(tangents[:, 0], tangents[:, 1])
         with np.errstate(divide="ignore"):
