@@ -18,6 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 PACKAGES = ("nsb_transport", "nsb_ros", "sim_node", "controller_node", "adaptation_node")
 TIMEOUT_S = 300
+RUN_TIMEOUT_S = 900  # a run compiles the numba kernels when their cache is cold (changed sources)
 # nsb-transport with every rclpy import failing as it does where ROS is not installed.
 WITHOUT_ROS = (
     "import sys; sys.modules['rclpy'] = None; "
@@ -78,9 +79,13 @@ def test_the_ros_commands_come_from_the_installed_entry_points():
         assert subcommands[name].get_default("func").args == (name, module.run)
 
 
-def _without_ros(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
+def _without_ros(*args: str, timeout_s: float = TIMEOUT_S) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-c", WITHOUT_ROS, *args], cwd=cwd, capture_output=True, text=True, timeout=TIMEOUT_S
+        [sys.executable, "-c", WITHOUT_ROS, *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
     )
 
 
@@ -91,7 +96,9 @@ def test_without_ros_the_cli_runs_and_the_ros_commands_say_so_in_one_line(tmp_pa
         "rho: even\npath:\n  type: hover\n  point: [0.0, 0.0, 10.0]\n"
     )
     run_dir = tmp_path / "run"
-    done = _without_ros("run", str(scenario), "--out", str(run_dir), "--no-plot", "--quiet")
+    done = _without_ros(
+        "run", str(scenario), "--out", str(run_dir), "--no-plot", "--quiet", timeout_s=RUN_TIMEOUT_S
+    )
     assert done.returncode in (0, 1), done.stderr  # 1: a 1 s hover may miss a check
     assert (run_dir / "summary.json").is_file() and (run_dir / "bag").is_dir()
 

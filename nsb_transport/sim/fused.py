@@ -26,6 +26,7 @@ from collections.abc import Sequence
 from functools import cache
 from pathlib import Path
 from types import ModuleType
+from typing import NamedTuple
 
 import numpy as np
 
@@ -256,7 +257,7 @@ def kernel_sources_digest(package: Path = PACKAGE_DIR) -> str:
     return digest.hexdigest()[:16]
 
 
-def kernel_params_type(kind: VehicleKind) -> type:
+def kernel_params_type(kind: VehicleKind) -> type[NamedTuple]:
     """The NamedTuple class of ``kind``'s kernel parameters."""
     return type(kind.kernel_params(kind.params_type()))
 

@@ -11,7 +11,7 @@ parameters.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -43,7 +43,7 @@ class VehicleKind(ABC):
     fixed_params: dict[str, str]
 
     @abstractmethod
-    def kernel_params(self, params: Any) -> tuple:
+    def kernel_params(self, params: Any) -> NamedTuple:
         """The float-only NamedTuple of ``params`` that its kernels take."""
 
     @abstractmethod

@@ -11,7 +11,7 @@ from nsb_transport.vehicles.quadrotor import dynamics_kernel as qk
 from nsb_transport.vehicles.quadrotor import messages
 from nsb_transport.vehicles.quadrotor.adaptation import QuadrotorAdaptation, QuadrotorAdaptationParams
 from nsb_transport.vehicles.quadrotor.observation import vehicle_state
-from nsb_transport.vehicles.quadrotor.params import QuadrotorParams
+from nsb_transport.vehicles.quadrotor.params import QuadrotorKernel, QuadrotorParams
 from nsb_transport.vehicles.quadrotor.trim import hover_trim
 
 THRUST_USABLE_FRACTION = 1.0 / 1.3
@@ -36,7 +36,7 @@ class Quadrotor(VehicleKind):
         "rotors_enabled": "cannot be set: every run starts from a hover trim, which needs the rotors' thrust"
     }
 
-    def kernel_params(self, params: QuadrotorParams) -> tuple:
+    def kernel_params(self, params: QuadrotorParams) -> QuadrotorKernel:
         return params.kernel()
 
     def joint_offset_m(self, params: QuadrotorParams) -> float:

@@ -11,7 +11,7 @@ from nsb_transport.vehicles.xcell60 import dynamics_kernel as xk
 from nsb_transport.vehicles.xcell60 import messages
 from nsb_transport.vehicles.xcell60.adaptation import XCellAdaptation, XCellAdaptationParams
 from nsb_transport.vehicles.xcell60.observation import vehicle_state
-from nsb_transport.vehicles.xcell60.params import XCellParams
+from nsb_transport.vehicles.xcell60.params import XCellKernel, XCellParams
 from nsb_transport.vehicles.xcell60.trim import hover_trim
 
 THRUST_USABLE_FRACTION = 0.65
@@ -48,7 +48,7 @@ class XCell60(VehicleKind):
         "aero_enabled": "cannot be set: every run starts from a hover trim, which needs the aerodynamics"
     }
 
-    def kernel_params(self, params: XCellParams) -> tuple:
+    def kernel_params(self, params: XCellParams) -> XCellKernel:
         return params.kernel()
 
     def joint_offset_m(self, params: XCellParams) -> float:
