@@ -54,6 +54,7 @@ from nsb_transport.bag.types import (
     TWIST_STAMPED,
     BagError,
     FixedLayout,
+    Message,
     default_typestore,
     fixed_fields,
     fixed_paths,
@@ -164,7 +165,7 @@ class Scan(NamedTuple):
     elevation_rad: np.ndarray
 
 
-def decode_scan(cloud: object) -> Scan:
+def decode_scan(cloud: Message) -> Scan:
     """The arrays of a sensor_msgs/PointCloud2 with fields x, y, z, range, azimuth and elevation,
     each float32 or float64 (``clouds.CLOUD_FIELDS``; bags before it had all six float32), as
     float64. BagError if a field is missing."""
@@ -185,12 +186,12 @@ def decode_scan(cloud: object) -> Scan:
     return Scan(points, column("range"), column("azimuth"), column("elevation"))
 
 
-def _command_size(message: object) -> int:
+def _command_size(message: Message) -> int:
     command = getattr(message, "command", None)
     return 0 if command is None else len(command)
 
 
-def _get(message: object, path: str) -> float:
+def _get(message: Message, path: str) -> float:
     for name in path.split("."):
         if name.endswith("]"):
             name, index = name[:-1].split("[")
@@ -261,7 +262,7 @@ _STATUS_SCALARS = ("path_error_m", "s_m", "nu_m_s", "min_distance_m", "min_obsta
 _STATUS_VECTORS = ("formation_error_m", "load_share", "load_share_target")
 
 
-def _content_header(message: object) -> object | None:
+def _content_header(message: Message) -> Message | None:
     """The header that stamps a message: its own, or that of the first transform of a
     TFMessage or the first marker of a MarkerArray; None if it has none."""
     header = getattr(message, "header", None)
@@ -277,7 +278,7 @@ def _message_series(
     messages = tuple(store.deserialize_cdr(r, typename) for r in raws)
     headers = [_content_header(m) for m in messages]
     if all(h is not None for h in headers):
-        stamp_s = np.array([h.stamp.sec + 1e-9 * h.stamp.nanosec for h in headers])
+        stamp_s = np.array([h.stamp.sec + 1e-9 * h.stamp.nanosec for h in headers if h is not None])
     else:
         stamp_s = log_ns * 1e-9
     fields: dict[str, np.ndarray] = {}

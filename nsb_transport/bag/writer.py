@@ -50,11 +50,12 @@ from collections.abc import Sequence
 from io import BytesIO
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Protocol
+from typing import Any, Final, Protocol, TypeVar, cast
 
 import numpy as np
 from rosbags.interfaces import (
     Connection,
+    ConnectionExtRosbag2,
     Qos,
     QosDurability,
     QosHistory,
@@ -92,7 +93,7 @@ from nsb_transport.bag.types import (
     fixed_paths,
 )
 
-BAG_VERSION = 9
+BAG_VERSION: Final = 9
 COMPRESSIONS = ("none", "zstd")
 ZSTD_LEVEL = 1  # chunk compression level: as small as rosbags' default 3 within 1 %, 2.4x faster
 COMPLETE_KEY = "nsb_transport.complete"
@@ -153,15 +154,27 @@ LATCHED_OFFERED_QOS = (
 )
 
 
+class SinkChannel(Protocol):
+    """What a sink reads of a channel: its topic and type name."""
+
+    @property
+    def topic(self) -> str: ...
+
+    @property
+    def typename(self) -> str: ...
+
+
 class MessageSink(Protocol):
     """A second consumer of the writer's stream. ``advertise``: a topic the writer may write
     (each channel has ``topic`` and ``typename``), before its first message; ``write_many``: one
     call per batch of messages, their channels, log times [ns] and CDR bytes (valid during the
     call)."""
 
-    def advertise(self, channel: object) -> None: ...
+    def advertise(self, channel: SinkChannel) -> None: ...
 
-    def write_many(self, channels: Sequence, times_ns: Sequence[int], datas: Sequence) -> None: ...
+    def write_many(
+        self, channels: Sequence[SinkChannel], times_ns: Sequence[int], datas: Sequence
+    ) -> None: ...
 
 
 class BagExistsError(BagError, FileExistsError):
@@ -186,8 +199,18 @@ class _Channel:
         self.typename = typename
         self.layout = layout
         self.offered_qos: tuple[Qos, ...] = GRAPH_OFFERED_QOS
-        self.connection = None
+        self.connection: Connection | None = None
         self.written = 0
+
+
+class _FixedChannel(_Channel):
+    """A topic of fixed-size messages, packed by its layout."""
+
+    __slots__ = ()
+    layout: FixedLayout
+
+
+ChannelT = TypeVar("ChannelT", bound=_Channel)
 
 
 class _Rosbag2McapWriter(McapWriter):
@@ -203,7 +226,8 @@ class _Rosbag2McapWriter(McapWriter):
         ):
             write_string(metadata, key)
             write_string(metadata, value)
-        ext = connection.ext  # a ConnectionExtRosbag2: Writer.add_connection makes it
+        ext = connection.ext
+        assert isinstance(ext, ConnectionExtRosbag2)  # what a rosbag2 Writer.add_connection makes
         channel = Channel(
             connection.id, connection.msgtype, connection.topic, ext.serialization_format, metadata.getvalue()
         )
@@ -387,11 +411,11 @@ class RunBagWriter:
         frame: str = WORLD_FRAME,
         kind: str | None = None,
         command_size: int = 0,
-    ) -> _Channel:
+    ) -> _FixedChannel:
         template = message_template(
             self.store, typename, frame, child_frame, run_id=self.run_id, kind=kind, command_size=command_size
         )
-        channel = _Channel(
+        channel = _FixedChannel(
             topic, typename, FixedLayout(self.store, typename, template, fixed_paths(typename, command_size))
         )
         self._add_topic(channel)
@@ -511,19 +535,21 @@ class RunBagWriter:
                 self._append((channel,), (time_ns,), (data,))
 
     def _append(self, channels: Sequence[_Channel], times_ns: Sequence[int], datas: Sequence) -> None:
-        self._bag.append_many([c.connection for c in channels], times_ns, datas)
+        assert self._bag is not None  # open: every write method checks it
+        # A channel is appended to only after its first writes, which made its connection.
+        self._bag.append_many(cast(list[Connection], [c.connection for c in channels]), times_ns, datas)
         for channel in channels:
             channel.written += 1
 
-    def _vehicle(self, channels: list[_Channel], i: int) -> _Channel:
+    def _vehicle(self, channels: list[ChannelT], i: int) -> ChannelT:
         if not 1 <= i <= self.n_vehicles:
             raise ValueError(f"vehicle index i must be in 1..{self.n_vehicles}, got {i}")
         return channels[i - 1]
 
     @staticmethod
     def _rows(
-        channels: list[_Channel], t_s: float | np.ndarray, *columns: tuple[str, object, int]
-    ) -> tuple[list[_Channel], list[int], list[tuple[int, int]], list[list[float]]]:
+        channels: list[ChannelT], t_s: float | np.ndarray, *columns: tuple[str, object, int]
+    ) -> tuple[list[ChannelT], list[int], list[tuple[int, int]], list[list[float]]]:
         """One message per channel at the time t_s [s], or per channel and time for k times
         t_s (k,) (``columns`` then hold (k, n, width) numbers): the channels, log times [ns],
         (sec, nanosec) stamps and rows of numbers of the messages, time-major."""
@@ -561,7 +587,7 @@ class RunBagWriter:
 
     def write_vehicle_states(
         self,
-        t_s: float,
+        t_s: float | np.ndarray,
         pos_enu: np.ndarray,
         quat_wxyz_enu_flu: np.ndarray,
         vel_enu: np.ndarray,
@@ -572,7 +598,13 @@ class RunBagWriter:
         self._vehicle_states(self._state, t_s, pos_enu, quat_wxyz_enu_flu, vel_enu, rates_flu)
 
     def _vehicle_states(
-        self, channels: list[_Channel], t_s: float, pos: object, quat: object, vel: object, rates: object
+        self,
+        channels: list[_FixedChannel],
+        t_s: float | np.ndarray,
+        pos: object,
+        quat: object,
+        vel: object,
+        rates: object,
     ) -> None:
         columns = (
             ("pos_enu", pos, 3),
@@ -612,7 +644,7 @@ class RunBagWriter:
 
     def write_compact_states(
         self,
-        t_s: float,
+        t_s: float | np.ndarray,
         pos_enu: np.ndarray,
         vel_enu: np.ndarray,
         quat_wxyz_enu_flu: np.ndarray,
@@ -631,8 +663,8 @@ class RunBagWriter:
 
     def _compact_states(
         self,
-        channels: list[_Channel],
-        t_s: float,
+        channels: list[_FixedChannel],
+        t_s: float | np.ndarray,
         pos: object,
         vel: object,
         quat: object,
@@ -689,7 +721,7 @@ class RunBagWriter:
 
     def write_cable_forces(
         self,
-        t_s: float,
+        t_s: float | np.ndarray,
         force_enu: np.ndarray,
         norm: np.ndarray,
         filtered: np.ndarray,
@@ -705,7 +737,7 @@ class RunBagWriter:
     def _cable_forces(
         self,
         vehicles: slice,
-        t_s: float,
+        t_s: float | np.ndarray,
         force: object,
         norm: object,
         filtered: object,
@@ -730,12 +762,12 @@ class RunBagWriter:
         [rad/s]] as linear x, y, z and angular z."""
         self._cmd_vels([self._vehicle(self._cmd_vel, i)], t_s, vc4)
 
-    def write_cmd_vels(self, t_s: float, v_c: np.ndarray) -> None:
+    def write_cmd_vels(self, t_s: float | np.ndarray, v_c: np.ndarray) -> None:
         """``write_cmd_vel`` for every vehicle at once: v_c (n, 4); or for k samples at once: t_s
         (k,), v_c (k, n, 4)."""
         self._cmd_vels(self._cmd_vel, t_s, v_c)
 
-    def _cmd_vels(self, channels: list[_Channel], t_s: float, v_c: object) -> None:
+    def _cmd_vels(self, channels: list[_FixedChannel], t_s: float | np.ndarray, v_c: object) -> None:
         channels, times, stamps, rows = self._rows(channels, t_s, ("vc4", v_c, 4))
         datas = [
             c.layout.pack((*st, r[0], r[1], r[2], 0.0, 0.0, r[3]))
@@ -750,14 +782,16 @@ class RunBagWriter:
         size = len(channel.layout.paths) - 2
         self._actuator_cmds([channel], t_s, np.asarray(command, dtype=float).reshape(-1), size)
 
-    def write_actuator_cmds(self, t_s: float, commands: np.ndarray) -> None:
+    def write_actuator_cmds(self, t_s: float | np.ndarray, commands: np.ndarray) -> None:
         """``write_actuator_cmd`` for every vehicle at once: commands (n, width), width the
         fleet's longest kind's (each vehicle's row cut to its own kind's); or for k samples at
         once: t_s (k,), commands (k, n, width)."""
         commands = np.asarray(commands, dtype=float)
         self._actuator_cmds(self._actuator, t_s, commands, commands.shape[-1])
 
-    def _actuator_cmds(self, channels: list[_Channel], t_s: float, commands: np.ndarray, width: int) -> None:
+    def _actuator_cmds(
+        self, channels: list[_FixedChannel], t_s: float | np.ndarray, commands: np.ndarray, width: int
+    ) -> None:
         channels, times, stamps, rows = self._rows(channels, t_s, ("commands", commands, width))
         datas = []
         for c, st, r in zip(channels, stamps, rows, strict=True):
@@ -824,7 +858,7 @@ class RunBagWriter:
         load_share_target: np.ndarray,
         active_pairs: np.ndarray,
         min_distance_m: float,
-        obstacle_active_vehicles: np.ndarray = (),
+        obstacle_active_vehicles: np.ndarray | Sequence[int] = (),
         min_obstacle_distance_m: float = math.inf,
     ) -> None:
         """/controller/status (ControllerStatus): payload path error [m], per-vehicle formation
@@ -853,11 +887,11 @@ class RunBagWriter:
                 f"obstacle_active_vehicles must be vehicle numbers in 1..{n}, got {vehicles.tolist()}"
             )
         layout = self._status_layout(pairs.size, vehicles.size)
-        values = [*divmod(ns, _NS_PER_S), float(path_error_m), *per_vehicle["formation_error_m"].tolist()]
-        values += (float(s_m), float(nu_m_s), *per_vehicle["load_share"].tolist())
-        values += (*per_vehicle["load_share_target"].tolist(), *pairs.tolist(), float(min_distance_m))
-        values += (*vehicles.tolist(), float(min_obstacle_distance_m))
-        self._emit(self._status, ns, layout.pack(values))
+        fields = [*divmod(ns, _NS_PER_S), float(path_error_m), *per_vehicle["formation_error_m"].tolist()]
+        fields += (float(s_m), float(nu_m_s), *per_vehicle["load_share"].tolist())
+        fields += (*per_vehicle["load_share_target"].tolist(), *pairs.tolist(), float(min_distance_m))
+        fields += (*vehicles.tolist(), float(min_obstacle_distance_m))
+        self._emit(self._status, ns, layout.pack(fields))
 
     def _status_layout(self, pair_numbers: int, obstacle_vehicles: int) -> FixedLayout:
         """Layout of a ControllerStatus with these sequence lengths; every number is packed, in
