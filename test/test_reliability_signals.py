@@ -1,10 +1,11 @@
 """Issue 13, item 6: Ctrl-C (SIGINT) and SIGTERM in every phase of `nsb-transport run` (set-up,
-run, figures) and of `launch` (set-up, drain; the run phase: test_reliability_launch.py) exit
+run, figures) and of `launch` (set-up, drain, figures; the run phase: test_reliability_launch.py) exit
 130 with no traceback and leave nothing (set-up) or a consistent run directory: a summary.json
 that parses, a sound bag, no half-drawn figure; the sim node keeps its summary under repeated
 SIGINTs. Each phase is found by what the run leaves on disk: scenario.yaml (set-up starts), the
 bag's first chunk (the loop runs), summary.json (the figures, or the launcher's drain, are
-next), the simulator's "graph up" log line."""
+next), summary.json with the recorder's counts merged (the launcher's figures are next), the
+simulator's "graph up" log line."""
 
 import json
 import os
@@ -166,3 +167,24 @@ def test_the_sim_node_keeps_its_summary_under_repeated_ctrl_c(tmp_path):
     assert 0.0 <= summary["sim_time_s"] < 600.0 and summary["graph"]["mode"] == "lockstep"
     assert summary["n_vehicles"] == 4 and "checks" in summary and "rates_hz" in summary
     assert status == 130 and "Traceback" not in stderr
+
+
+def _counts_merged(run_dir: Path) -> bool:
+    """The launcher has merged the recorder's counts into summary.json: its figures come next."""
+    try:
+        return bool(json.loads((run_dir / "summary.json").read_text()).get("message_counts"))
+    except (OSError, ValueError):  # not written yet, or being replaced
+        return False
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_an_interrupt_while_the_launcher_draws_the_figures_exits_130_and_leaves_the_whole_run(tmp_path, sig):
+    launcher, run_dir = _launch_until(tmp_path, _counts_merged, 3.0)
+    launcher.send_signal(sig)
+    status, stderr = _finish(launcher)
+    assert status == 130 and "Traceback" not in stderr
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["complete"] is True and summary["sim_time_s"] == pytest.approx(3.0, abs=0.01)
+    assert sum(summary["message_counts"].values()) > 0
+    assert check_bag(run_dir / "bag").damage == []
+    assert not list(run_dir.glob("*.png"))  # none half drawn: `plot` draws them
