@@ -237,6 +237,9 @@ class SimNode(Node):
             ls.wait_for_nodes(self, executor, self.wait_for_nodes, self.n, self.startup_timeout_s)
         except ForeignRunError as exc:  # another run on this domain: nothing of this one ran
             return self._finish(False, self._foreign(exc), 0.0)
+        except TimeoutError as exc:  # a node never came up: one line naming what is missing
+            self.get_logger().error(str(exc))
+            return self._finish(False, str(exc), 0.0)
         self.get_logger().info(f"graph up: {self.scenario.name}, {self.mode}, {self.duration_s:g} s")
         t_start, self.cpu_start_s = time.perf_counter(), time.process_time()
         try:

@@ -3,6 +3,7 @@ a SingleThreadedExecutor, the EventsExecutor and the nodes' own WaitSetExecutor,
 equal to the embedded loop."""
 
 import itertools
+import json
 import math
 import os
 import signal
@@ -300,3 +301,28 @@ def test_wait_set_executor_serves_set_parameters_from_another_process(context):
         child.terminate()
         child.wait(timeout=20)
         node.destroy_node()
+
+
+def test_a_graph_that_never_comes_up_ends_with_a_summary_naming_what_is_missing(context, tmp_path):
+    """The simulator waits ``startup_timeout_s`` for its nodes; past it the run ends with exit
+    status 1 and a summary whose error names the missing subscriptions (it was a traceback)."""
+    sim = SimNode(
+        context=context,
+        parameter_overrides=[
+            _param("scenario", SCENARIO),
+            _param("duration_s", RUN_S),
+            _param("wait_for_nodes", [ls.CONTROLLER_NODE]),
+            _param("startup_timeout_s", 1.0),
+            _param("run_dir", str(tmp_path)),
+        ],
+    )
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(sim)
+    try:
+        assert sim.run(executor) == 1
+    finally:
+        executor.shutdown()
+        sim.destroy_node()
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["complete"] is False and summary["sim_time_s"] == 0.0
+    assert "did not come up within 1 s" in summary["error"] and ls.CONTROLLER_NODE in summary["error"]
