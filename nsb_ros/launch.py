@@ -295,13 +295,22 @@ def node_command(module: str, ros_args: list[str], extra: list[str] | None = Non
     return [sys.executable, "-c", code, *(extra or []), "--ros-args", *ros_args]
 
 
+def _yaml_string(text: str) -> str:
+    """``text`` as a single-quoted YAML scalar: ROS reads `-p key:=value` as YAML, so an unquoted
+    run id of decimal digits only ("26670651", 2 % of them) arrived as an integer and every node
+    failed to declare its string parameter."""
+    return "'" + text.replace("'", "''") + "'"
+
+
 def _params(**values: object) -> list[str]:
     out = []
     for key, value in values.items():
         if isinstance(value, bool):
             value = "true" if value else "false"
         elif isinstance(value, (list, tuple)):
-            value = "[" + ",".join(f"'{v}'" for v in value) + "]"
+            value = "[" + ",".join(_yaml_string(str(v)) for v in value) + "]"
+        elif isinstance(value, str):
+            value = _yaml_string(value)
         out += ["-p", f"{key}:={value}"]
     return out
 

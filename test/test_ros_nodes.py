@@ -326,3 +326,26 @@ def test_a_graph_that_never_comes_up_ends_with_a_summary_naming_what_is_missing(
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["complete"] is False and summary["sim_time_s"] == 0.0
     assert "did not come up within 1 s" in summary["error"] and ls.CONTROLLER_NODE in summary["error"]
+
+
+@pytest.mark.parametrize("run_id", ["26670651", "1234e567", "ab12cd34"])
+def test_the_launchers_parameters_reach_a_node_with_their_types(run_id, tmp_path):
+    """rclpy reads `-p key:=value` as YAML: the launcher quotes strings, so a run id of digits
+    (or digits around an e) stays a string, and numbers, booleans and lists keep their types."""
+    from nsb_ros.launch import _params
+
+    scenario = str(tmp_path / "it's here.yaml")
+    values = {"run_id": run_id, "scenario": scenario, "duration_s": 2.5, "clock_hz": 50, "record": True}
+    values["wait_for_nodes"] = ["/controller", "/uav1/adaptation"]
+    ctx = rclpy.Context()
+    rclpy.init(args=["probe", "--ros-args", *_params(**values)], context=ctx, domain_id=next(_DOMAINS))
+    try:
+        node = rclpy.create_node("probe", context=ctx)
+        got = {
+            key: node.declare_parameter(key, type(value)() if not isinstance(value, list) else [""]).value
+            for key, value in values.items()
+        }
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    assert got == values
