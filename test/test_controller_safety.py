@@ -458,13 +458,13 @@ def test_traversal_time_includes_the_end_slowdown(smooth):
     assert traversal_time_s(line, speed, 0.0, distance_m, smooth) == pytest.approx(expected, rel=5e-3)
 
 
-def _stop_share_error_pp(tmp_path: Path, controller: str) -> float:
+def _stop_share_error_pp(tmp_path: Path, name: str, controller: str) -> float:
     """The load-share check's value [pp] of three vehicles stopping with 1.13 kg on 5 m cables at
     the end of an 80 m line at 1.9 m/s in a 9.8 m/s crosswind (issue 9's sample 131, whose shares
     left their targets in the stop)."""
     from nsb_transport.cli import main
 
-    scenario_path = tmp_path / f"stop_{abs(hash(controller))}.yaml"
+    scenario_path = tmp_path / f"stop_{name}.yaml"
     scenario_path.write_text(
         f"""
 name: light_stop
@@ -478,7 +478,7 @@ cable: {{length: 5.0}}
 controller: {controller}
 """
     )
-    out = tmp_path / f"run_{abs(hash(controller))}"
+    out = tmp_path / f"run_{name}"
     assert main(["run", str(scenario_path), "--out", str(out), "--quiet", "--no-bag"]) in (0, 1)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"]
@@ -489,8 +489,10 @@ def test_a_smooth_stop_keeps_a_light_payload_on_its_shares(tmp_path):
     """The default stop (x (2 - x) over 36 m) brakes from zero and at most 0.77 nu*^2 / D; the
     linear 12 m stop brakes at nu*^2 / D at once, swings the payload forward and moves its load
     between the cables faster than (7) follows (measured: 3.2 pp against 6.1 pp)."""
-    smooth = _stop_share_error_pp(tmp_path, "{}")
-    linear = _stop_share_error_pp(tmp_path, "{end_slowdown_profile: linear, end_slowdown_distance_m: 12.0}")
+    smooth = _stop_share_error_pp(tmp_path, "smooth", "{}")
+    linear = _stop_share_error_pp(
+        tmp_path, "linear", "{end_slowdown_profile: linear, end_slowdown_distance_m: 12.0}"
+    )
     assert smooth <= 5.0 < linear
     assert smooth < 0.7 * linear
 
