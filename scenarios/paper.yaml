@@ -33,6 +33,9 @@ controller:
   path_integral_gain_1_s2: 0.0
   # (14) as printed: h-dot unfiltered (the default low-passes it: light payloads on long cables).
   swing_rate_filter_s: 0.0
+  # (7) as printed: no tilt term (the default tops (7)'s gain on the formation's tilt up to 1 1/s;
+  # here (7)'s own is already close to it: shares 4.28 pp instead of 4.34, path RMS 0.348 m).
+  share_tilt_gain_1_s: 0.0
   # Not in the paper: nu* slows linearly over the last 12 m, the stop its figures were measured
   # with (the default, a smooth stop over 36 m, is gentler on light payloads).
   end_slowdown_profile: linear

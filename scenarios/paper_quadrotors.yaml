@@ -2,14 +2,14 @@
 # nsb_transport/vehicles/quadrotor/params.py) carry a 1.2 kg payload on the paper's 6 m cables
 # along its upward figure-eight xi* = [r cos t, r sin 2t, r t/(2 pi) + 8], r = 60 m, in a 4 m
 # square with equal load shares, past the same two obstacles, in the same 8.5 m/s wind from
-# t = 150 s. Only the vehicles and the payload change: the kinematic controller is the paper's,
+# t = 150 s. Only the vehicles and the payload change: the kinematic controller is the X-Cells',
 # the adaptation stage the quadrotor's (the paper's claim that only that stage is vehicle-
 # specific). Payload: 0.25 x (1.2 + 4 x 0.13 kg) = 0.43 kg per vehicle leaves the X500 a thrust
 # margin of 1.40 (quadrotor-x500.md: 1.3 or more; the loader's check allows 1.5 kg at 1.36, but
 # then the fleet saturates in the windy lobes: vehicles 2.46 m apart, 2.4 s inside d_min, cable
-# forces 1.4 N peak to peak). At 1.2 kg every check passes but load_shares: 12.4 pp in the
-# figure-eight's lobes (threshold 5 pp; 1.0 kg: 14 pp, 1.5 kg: 8 pp), the light-payload share
-# excursions of issue 9's sweep (README), which the load-sharing law (7) has for X-Cells too.
+# forces 1.4 N peak to peak). The wind drags the paper's 1 cm cables hard: 15.5 N sideways
+# against 17 N of weight, so the formation flies tilted by up to 42 deg, and each lobe turns that
+# tilt with the airspeed; the tilt term of (7) follows it (below).
 # Keys and units: scenarios/README.md.
 name: paper_quadrotors
 duration: end_of_path          # ~569 m at nu_max 2.5 m/s; stops when the payload reaches the end
@@ -28,10 +28,10 @@ formation:
 rho: [0.25, 0.25, 0.25, 0.25]
 
 controller:
-  # (7) as printed, with its fixed k_w2: on this scenario (4 vehicles, even shares) it has more
-  # low-frequency gain than the default and keeps the shares within 5 pp in the windy lobes. The
-  # default, "scheduled", is stable for any fleet and load but slower here (6.5 pp at 180 s).
-  load_law: paper
+  # The tilt term of (7) three times as fast as the default 1 1/s: the load is light and its
+  # cables drag hard, so its swing is damped and takes the faster tilt, which the windy lobes
+  # need (shares 3.5 pp; 8.5 pp at the default, 12.2 pp without the term).
+  share_tilt_gain_1_s: 3.0
   # (8) as printed: nu* does not slow for turns (the default caps the turns' centripetal
   # acceleration at 0.3 m/s^2; this path's r / 8 = 7.5 m lobes take 0.83 m/s^2 at 2.5 m/s).
   turn_acceleration_max_m_s2: 0.0

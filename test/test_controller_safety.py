@@ -354,7 +354,7 @@ def test_the_payload_slows_before_tight_turns_and_keeps_its_centripetal_accelera
 
 
 def _two_vehicle_swing(
-    tmp_path: Path, damping_gain_1_s: float, integral_gain: float = 0.05
+    tmp_path: Path, damping_gain_1_s: float, integral_gain: float = 0.05, tilt_gain: float | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Path error [m] over 0-70 s of two helicopters carrying 4.7 kg on 7.4 m cables along a
     calm line (issue 9's sweep sample 62 without its wind), and its times [s]."""
@@ -367,8 +367,12 @@ rho: [0.566, 0.434]
 payload: {{mass: 4.67}}
 cable: {{length: 7.42}}
 path: {{type: line, start: [0.0, 0.0, 14.3], end: [-73.3, 139.3, 18.8], nu_max: 1.93}}
-controller: {{swing_damping_gain_1_s: {damping_gain_1_s}, path_integral_gain_1_s2: {integral_gain}}}
+controller:
+  swing_damping_gain_1_s: {damping_gain_1_s}
+  path_integral_gain_1_s2: {integral_gain}
 """
+    if tilt_gain is not None:
+        text += f"  share_tilt_gain_1_s: {tilt_gain}\n"
     scenario_path = tmp_path / f"swing_{damping_gain_1_s}.yaml"
     scenario_path.write_text(text)
     return _path_errors(scenario_path, 70.0)
@@ -392,8 +396,10 @@ def _path_errors(scenario_path: Path, duration_s: float) -> tuple[np.ndarray, np
 def test_two_vehicles_damp_the_payload_swing_that_the_printed_payload_task_pumps(tmp_path):
     """Two vehicles hold the payload as a pendulum about the line through their joints. Without
     the swing damping the payload task as printed (no integral term) pumps it (the swing grows
-    every period, ~5.5 s); with it the path error settles within a few periods."""
-    t, undamped = _two_vehicle_swing(tmp_path, 0.0, integral_gain=0.0)
+    every period, ~5.5 s); with it the path error settles within a few periods. The printed
+    task is flown without the tilt term of (7) too, which damps the swing along the line a little
+    (at b = 3 the growth over 10-70 s was 1.9x instead of 2.1x)."""
+    t, undamped = _two_vehicle_swing(tmp_path, 0.0, integral_gain=0.0, tilt_gain=0.0)
     t_damped, damped = _two_vehicle_swing(tmp_path, 1.0)
     early, late = (t > 10.0) & (t < 25.0), t > 55.0
     assert undamped[late].max() > 2.0 * undamped[early].max()  # growing
@@ -485,16 +491,31 @@ controller: {controller}
     return float(summary["checks"]["load_shares"]["value"])
 
 
+LINEAR_STOP = "end_slowdown_profile: linear, end_slowdown_distance_m: 12.0"
+
+
 def test_a_smooth_stop_keeps_a_light_payload_on_its_shares(tmp_path):
     """The default stop (x (2 - x) over 36 m) brakes from zero and at most 0.77 nu*^2 / D; the
     linear 12 m stop brakes at nu*^2 / D at once, swings the payload forward and moves its load
-    between the cables faster than (7) follows (measured: 3.2 pp against 6.1 pp)."""
-    smooth = _stop_share_error_pp(tmp_path, "smooth", "{}")
-    linear = _stop_share_error_pp(
-        tmp_path, "linear", "{end_slowdown_profile: linear, end_slowdown_distance_m: 12.0}"
-    )
+    between the cables faster than (7) follows (measured without the tilt term of (7): 3.2 pp
+    against 6.1 pp)."""
+    smooth = _stop_share_error_pp(tmp_path, "smooth", "{share_tilt_gain_1_s: 0.0}")
+    linear = _stop_share_error_pp(tmp_path, "linear", f"{{{LINEAR_STOP}, share_tilt_gain_1_s: 0.0}}")
     assert smooth <= 5.0 < linear
     assert smooth < 0.7 * linear
+
+
+def test_the_tilt_term_of_the_load_law_follows_the_payload_through_a_hard_stop(tmp_path):
+    """A stop swings the payload forward in a 9.8 m/s crosswind: the tilt the shares ask for
+    turns faster than (7)'s own term, sized for the stiff held-payload stiffness, moves the
+    formation. Its tilt term follows it (measured: the linear stop 6.1 -> 3.9 pp, the smooth stop
+    3.2 -> 1.1 pp)."""
+    without = _stop_share_error_pp(tmp_path, "without", f"{{{LINEAR_STOP}, share_tilt_gain_1_s: 0.0}}")
+    with_tilt = _stop_share_error_pp(tmp_path, "with", f"{{{LINEAR_STOP}}}")
+    assert with_tilt < 5.0 < without
+    assert with_tilt < 0.75 * without
+    smooth = _stop_share_error_pp(tmp_path, "smooth", "{}")
+    assert smooth < 0.5 * _stop_share_error_pp(tmp_path, "smooth_without", "{share_tilt_gain_1_s: 0.0}")
 
 
 def test_swing_damping_acts_only_where_the_payload_can_swing_about_a_line():

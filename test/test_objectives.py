@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from nsb_transport.cables.cable import TABLE_I_CABLE, straight_cable_payload
 from nsb_transport.control import ControllerParams, Formation, LoadShares, NsbController, objectives
 from nsb_transport.paths import LinePath
 
@@ -124,14 +125,76 @@ def test_bad_parameters_raise(field, value):
         ControllerParams(**{field: value})
 
 
+def _tilted_forces(offsets_m: np.ndarray, slope: np.ndarray) -> tuple[np.ndarray, float]:
+    """Cable tensions (n,) [N] of the Table I payload hanging in equilibrium from anchors at
+    ``offsets_m`` (n, 2) [m], 20 m up and raised by r_i . ``slope``, and its depth below their mean
+    [m] (straight cables of the chains' axial stiffness)."""
+    anchors = np.column_stack((offsets_m, 20.0 + offsets_m @ slope))
+    payload = straight_cable_payload(anchors)
+    stretch_m = np.linalg.norm(anchors - payload, axis=1) - TABLE_I_CABLE.length_m
+    axial_n_m = TABLE_I_CABLE.spring_rate_n_m / (TABLE_I_CABLE.n_masses + 1)
+    return axial_n_m * np.maximum(stretch_m, 0.0), float(anchors[:, 2].mean() - payload[2])
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 6])
+def test_the_tilt_slope_reads_back_how_far_the_formation_is_tilted(n):
+    """Tilting a formation moves load to its raised side; ``tilt_slope`` inverts that to the tilt
+    (on a line, the part along it) within the straight-cable model's error (measured 6-13 %),
+    and the tilt term's rates lower the raised side."""
+    offsets = Formation.regular_polygon(n, 4.0, 0.3).offsets_m(0.0)
+    shares = np.full(n, 1.0 / n)
+    level, _ = _tilted_forces(offsets, np.zeros(2))
+    assert np.allclose(level / level.sum(), shares, atol=1e-6)
+    for slope in (np.array([0.04, -0.02]), np.array([-0.1, 0.05])):
+        force, depth_m = _tilted_forces(offsets, slope)
+        read = objectives.tilt_slope(force, shares, offsets, depth_m)
+        expected = slope
+        if n == 2:
+            along = (offsets[0] - offsets[1]) / np.linalg.norm(offsets[0] - offsets[1])
+            expected = (slope @ along) * along
+        assert np.linalg.norm(read - expected) < 0.15 * np.linalg.norm(expected)
+        rates = objectives.tilt_altitude_rates(offsets, read, 3.0, 1.0)
+        raised = offsets @ slope
+        assert np.all(np.sign(rates[np.abs(raised) > 1e-9]) == -np.sign(raised[np.abs(raised) > 1e-9]))
+        assert np.abs(rates).max() < 1.0  # bounded by K_r,1
+    assert np.array_equal(objectives.tilt_slope(np.zeros(n), shares, offsets, 5.0), np.zeros(2))
+
+
+def test_the_tilt_term_tops_up_the_load_laws_own_gain_on_the_tilt():
+    """(7)'s own term acts on a tilt through the tilt's static stiffness: measured on the cable
+    model (vehicle i raised by r_i . s, the payload balanced again), K_r1 K_r2 k_w1 k_w2,i
+    d f_i / d z_i / rho_i is the gain that ``tilt_gain_top_up`` subtracts, and the rest of b is the
+    tilt term's."""
+    n = 4
+    offsets = Formation.regular_polygon(n, 4.0, math.pi / 4).offsets_m(0.0)
+    shares = np.full(n, 0.25)
+    slope = np.array([0.01, 0.0])
+    level, _ = _tilted_forces(offsets, np.zeros(2))
+    tilted, depth_m = _tilted_forces(offsets, slope)
+    raised_m = offsets @ slope
+    stiffness_n_m = (tilted - level)[np.abs(raised_m) > 1e-9] / raised_m[np.abs(raised_m) > 1e-9]
+    force_gains = np.full(n, 0.06)  # (7) as printed on the paper's testbed
+    measured_own = 1.0 * 0.2 * 0.06 * float(np.mean(stiffness_n_m)) / 0.25
+
+    def top_up(gain_1_s: float) -> float:
+        total_n = level.sum()
+        return objectives.tilt_gain_top_up(gain_1_s, force_gains, shares, offsets, total_n, depth_m, 1.0, 0.2)
+
+    assert 0.3 < measured_own < 3.0  # the Table I payload's tilt is not negligible for (7)
+    assert 3.0 - top_up(3.0) == pytest.approx(measured_own, rel=0.15)
+    assert top_up(0.5 * measured_own) == 0.0
+
+
 def test_kinematic_load_distribution_converges_to_the_shares():
     """Perfect vehicles; a load model where a higher vehicle carries more (f_i = W/n + c dz_i),
-    c = 330 N/m as the Table I cables give on the testbed."""
+    c = 330 N/m as the Table I cables give on the testbed. That model has no payload to move, so
+    a tilt is as stiff as the rest: (7)'s tilt term, sized for the soft tilt of a hanging payload
+    (``share_tilt_gain_1_s``), is off."""
     n, weight_n, stiffness_n_m, dt = 4, 49.1, 330.0, 1.0 / 60.0
     shares = LoadShares(lambda t: np.full(4, 0.25) if t < 30.0 else np.array([0.4, 0.2, 0.2, 0.2]), n)
     formation = Formation.regular_polygon(n, 4.0, math.pi / 4)
     path = LinePath(np.array([0.0, 0.0, 10.0]), np.array([1000.0, 0.0, 10.0]))
-    controller = NsbController(ControllerParams(), n, path, formation, shares)
+    controller = NsbController(ControllerParams(share_tilt_gain_1_s=0.0), n, path, formation, shares)
     pos = np.column_stack((formation.offsets_m(0.0), 16.0 + np.array([0.03, -0.02, 0.01, -0.02])))
     measured = {}
     for k in range(int(70.0 / dt)):

@@ -87,6 +87,8 @@ def kernel_constants(
     k[ck.K_END_SLOWDOWN] = p.end_slowdown_distance_m
     k[ck.K_END_SMOOTH] = 1.0 if p.end_slowdown_profile == "smooth" else 0.0
     k[ck.K_SWING_RATE_FILTER] = swing_rate_filter_s
+    k[ck.K_TILT_GAIN] = p.share_tilt_gain_1_s
+    k[ck.K_TILT_FILTER] = p.share_tilt_filter_s
     k[ck.K_HEADING_STEP] = p.heading_rate_step_m
     k[ck.K_FORMATION_GAIN] = p.formation_gain_m_s
     k[ck.K_FORMATION_GAIN_2] = p.formation_gain_2_1_m
@@ -240,6 +242,7 @@ class NsbController:
             self._force_hold = avoidance.ForceHold(n_vehicles, ck.HOLD_SIZE, params.force_hold_s)
             self._swing_low_pass = objectives.SwingLowPass(params.swing_washout_s)
             self._swing_rate_low_pass = objectives.RateLowPass(self.swing_rate_filter_s, stages=2)
+            self._tilt_low_pass = objectives.RateLowPass(params.share_tilt_filter_s, stages=2)
             self._path_integral = objectives.PathIntegral(
                 params.path_integral_gain_1_s2,
                 params.path_integral_limit_m_s,
@@ -547,7 +550,32 @@ class NsbController:
             self._force_gains(rho),
         )
         relative_ref = np.column_stack((offsets, altitude))
-        relative_rate_ref = np.column_stack((self.formation.rates_m_s(t_s), np.zeros(n)))
+        altitude_rate = np.zeros(n)
+        if p.share_tilt_gain_1_s > 0.0:
+            formation_offsets = self.formation.offsets_m(t_s)
+            depth_m = max(float(pos[:, 2].mean() - payload[2]), ck.TILT_DEPTH_MIN_M)
+            slope = self._tilt_low_pass.update(
+                t_s, objectives.tilt_slope(force, rho, formation_offsets, depth_m)
+            )
+            total_n = float(force.sum())
+            tilt_gain = (
+                objectives.tilt_gain_top_up(
+                    p.share_tilt_gain_1_s,
+                    self._force_gains(rho),
+                    rho,
+                    formation_offsets,
+                    total_n,
+                    depth_m,
+                    p.formation_gain_m_s * p.formation_gain_2_1_m,
+                    p.altitude_gain_m,
+                )
+                if total_n > 0.0
+                else 0.0
+            )
+            altitude_rate = objectives.tilt_altitude_rates(
+                formation_offsets, slope, tilt_gain, p.formation_gain_m_s
+            )
+        relative_rate_ref = np.column_stack((self.formation.rates_m_s(t_s), altitude_rate))
         relative_error = relative_ref - relative
         relative_demand = relative_rate_ref + p.formation_gain_m_s * np.tanh(
             p.formation_gain_2_1_m * relative_error

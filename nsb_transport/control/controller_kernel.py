@@ -30,16 +30,22 @@ K_TRACKER_WINDOW, K_TRACKER_STEP, K_TRACKER_ITERATIONS, K_TRACKER_TOLERANCE = 37
 K_SPEED_LIMIT, K_YAW_RATE_LIMIT, K_TEAMMATE_RADIUS, K_NEAR_WEIGHT = 41, 42, 43, 44
 K_TURN_ACCELERATION, K_TURN_LOOKAHEAD, K_SWING_DAMPING, K_SWING_WASHOUT = 45, 46, 47, 48
 K_PATH_INTEGRAL, K_PATH_INTEGRAL_LIMIT, K_OFFSET_ACROSS, K_END_SMOOTH = 49, 50, 51, 52
-K_SWING_RATE_FILTER = 53
-CONSTANTS_SIZE = 54
+K_SWING_RATE_FILTER, K_TILT_GAIN, K_TILT_FILTER = 53, 54, 55
+CONSTANTS_SIZE = 56
 
 # What an update keeps for the next (MEMORY_SIZE floats): the swing damping's low-passed h_x,
 # h_y [m] (ControllerParams.swing_damping_gain_1_s), the time of the last update [s], 1.0 once
 # started, the path error's integral across the path, horizontal and vertical [m s]
 # (ControllerParams.path_integral_gain_1_s2), h-dot after the first and the second stage of its
-# low-pass, 3 each [m/s] (ControllerParams.swing_rate_filter_s).
-M_SWING, M_TIME, M_STARTED, M_PATH_INTEGRAL, M_SWING_RATE = 0, 2, 3, 4, 6
-MEMORY_SIZE = 12
+# low-pass, 3 each [m/s] (ControllerParams.swing_rate_filter_s), the tilt slope s after the first
+# and the second stage of its low-pass, x and y each [-] (ControllerParams.share_tilt_gain_1_s).
+M_SWING, M_TIME, M_STARTED, M_PATH_INTEGRAL, M_SWING_RATE, M_TILT = 0, 2, 3, 4, 6, 12
+MEMORY_SIZE = 16
+
+# Smallest depth of the payload below the vehicles' mean taken by the tilt term of (7) [m]
+# (objectives.tilt_slope): a payload lifted level with the fleet (at the start, on the ground) has
+# no tilt to read.
+TILT_DEPTH_MIN_M = 0.5
 
 # Points of the path the turn limit samples, from s to s + turn_lookahead_m (ControllerParams).
 TURN_SAMPLES = 6
@@ -593,8 +599,48 @@ def update(
             - k[K_SWING_DAMPING] * swing[a]
         )
 
+    # The tilt term of (7) (objectives.tilt_slope): the slope s the share errors ask for,
+    # low-passed from its first value (objectives.RateLowPass, two stages).
+    tilt_x, tilt_y = 0.0, 0.0
+    tilt_gain = 0.0
+    if k[K_TILT_GAIN] > 0.0:
+        slope_x, slope_y = 0.0, 0.0
+        if force_total > 0.0:
+            depth = max(mean[2] - payload[2], TILT_DEPTH_MIN_M)
+            # (7)'s own low-frequency gain on the tilt (objectives.tilt_gain_top_up).
+            m_xx, m_yy, m_xy = 0.0, 0.0, 0.0
+            own = 0.0
+            for i in range(n):
+                m_xx += rho[i] * offsets_m[i, 0] * offsets_m[i, 0]
+                m_yy += rho[i] * offsets_m[i, 1] * offsets_m[i, 1]
+                m_xy += rho[i] * offsets_m[i, 0] * offsets_m[i, 1]
+                own += force_gain_n[i]
+            half_gap = 0.5 * (m_xx - m_yy)
+            widest = 0.5 * (m_xx + m_yy) + math.sqrt(half_gap * half_gap + m_xy * m_xy)
+            own *= k[K_FORMATION_GAIN] * k[K_FORMATION_GAIN_2] * k[K_ALTITUDE_GAIN] * force_total * depth
+            own /= n * widest
+            tilt_gain = max(0.0, k[K_TILT_GAIN] - own)
+            for i in range(n):
+                excess = force[i] - rho[i] * force_total
+                slope_x += excess * offsets_m[i, 0]
+                slope_y += excess * offsets_m[i, 1]
+            slope_x /= force_total * depth
+            slope_y /= force_total * depth
+        if not started:
+            memory[M_TILT], memory[M_TILT + 1] = slope_x, slope_y
+            memory[M_TILT + 2], memory[M_TILT + 3] = slope_x, slope_y
+        else:
+            tau = k[K_TILT_FILTER]
+            step = 1.0 - math.exp(-since_s / tau) if tau > 0.0 else 1.0
+            memory[M_TILT] += step * (slope_x - memory[M_TILT])
+            memory[M_TILT + 1] += step * (slope_y - memory[M_TILT + 1])
+            memory[M_TILT + 2] += step * (memory[M_TILT] - memory[M_TILT + 2])
+            memory[M_TILT + 3] += step * (memory[M_TILT + 1] - memory[M_TILT + 3])
+        tilt_x, tilt_y = memory[M_TILT + 2], memory[M_TILT + 3]
+
     # Formation (IV-B) with flex (11) and load distribution (7). The desired relative altitude
-    # of (7) moves with xi_r,z itself; its rate is taken as 0 (its error drives it).
+    # of (7) moves with xi_r,z itself; its rate is taken as 0 (its error drives it) but for the
+    # tilt term, K_r,1 tanh(-b r_i . s-bar / K_r,1).
     r_form, r_alt, r_head = r_formation_error(n), r_altitude_error(n), r_heading_error(n)
     gain, gain_2 = k[K_FORMATION_GAIN], k[K_FORMATION_GAIN_2]
     for i in range(n):
@@ -609,7 +655,11 @@ def update(
         error_z = altitude - relative[i, 2]
         demand[3 * i] = offset_rates_m_s[i, 0] + gain * math.tanh(gain_2 * error_x)
         demand[3 * i + 1] = offset_rates_m_s[i, 1] + gain * math.tanh(gain_2 * error_y)
-        demand[3 * i + 2] = 0.0 + gain * math.tanh(gain_2 * error_z)
+        tilt_rate = 0.0
+        if tilt_gain > 0.0:
+            lean = offsets_m[i, 0] * tilt_x + offsets_m[i, 1] * tilt_y
+            tilt_rate = gain * math.tanh(-tilt_gain * lean / gain)
+        demand[3 * i + 2] = tilt_rate + gain * math.tanh(gain_2 * error_z)
         result[r_form + i] = math.sqrt(error_x * error_x + error_y * error_y)
         result[r_alt + i] = error_z
         heading_error = _wrap(heading_ref - yaw[i])

@@ -182,6 +182,36 @@ class ControllerParams:
     share_loop_gain_max_1_s: float = 12.0
     """Upper bound of the raised a [1/s] (``share_loop_bounce_fraction``): the vehicles' own
     vertical lag, not the bounce, limits a beyond it (tried up to 12 on 1.2-2 kg payloads)."""
+    share_tilt_gain_1_s: float = 1.0
+    """b [1/s]: the gain the load-distribution law (7) has on the formation's tilt at low
+    frequency, its own term topped up by a tilt term (not in the paper; 0: off, as
+    ``scenarios/paper.yaml`` keeps it). Each vehicle's altitude rate in (14) gets
+    K_r1 tanh(-b' r_i . s-bar / K_r1), r_i its formation offset (x, y) [m] and s-bar the low-passed
+    (``share_tilt_filter_s``) slope s = sum_j (f_j - rho_j F) r_j / (F h) [-] (F the sum of the
+    filtered force norms [N], h the payload's depth below the vehicles' mean [m]).
+    Why: tilting the formation by s (vehicle i raised by r_i . s) shifts load to its raised side
+    by f_i - rho_i F = rho_i F h r_i^T M^-1 s, M = sum_j rho_j r_j r_j^T, once the payload has
+    moved to balance it; s is the tilt the share errors ask for, and the term closes a loop on it.
+    (7)'s own term, sized for the stiff, payload-held stiffness S_i (``load_law``), meets this
+    soft path with the small-signal gain K_r1 K_r2 k_w1 k_w2,i F h / m (m the largest eigenvalue of
+    M): 0.3 1/s for four X500s holding 1.2 kg on 6 m cables (a time constant of 10-30 s), 0.4-0.9
+    for 7-9 kg on X-Cells; b' = b less that, at least 0 (``objectives.tilt_gain_top_up``). A turn, a
+    stop or a change of heading in wind turns the payload's apparent weight (its drag and the
+    cables' change with the airspeed) by up to tens of degrees, and the formation must tilt with
+    it. Issue 9's sweep (session 8, 200 samples): 170 -> 177 pass at b = 1 (ten light payloads
+    hold their shares, three marginal samples fail); 172 at b = 2, 174 at 1.5. A faster tilt
+    moves the payload at its swing frequency (1-1.4 rad/s): added without the top-up at b = 3,
+    twelve samples of 5.6-9 kg lost their path accuracy or grew cable-force oscillations (three
+    X-Cells with 8.3 kg on 10 m cables: 3.0 N at 1.3 rad/s), while light, drag-damped loads take
+    it: ``scenarios/paper_quadrotors.yaml`` sets 3 (shares in its windy lobes 12.2 pp -> 3.5 pp; 8.5 pp
+    at b = 1)."""
+    share_tilt_filter_s: float = 1.0
+    """Time constant of each of the two first-order low-pass stages that the tilt slope s passes
+    (``share_tilt_gain_1_s``) [s]: a tilt first stretches the raised cables with the payload
+    still (the stiff S_i, ~50x the static tilt stiffness), so unfiltered the term would put ~50 b
+    on the payload's bounce and web modes (10-25 rad/s). Two 1 s stages divide that by 100-600;
+    one 1 s stage let six vehicles with 1.3 kg on 9 m cables limit-cycle at 5.5 N (b = 1).
+    0.5 s: 178 of the 200 sweep samples pass instead of 177."""
     force_gain_1_n: float = 0.06
     """k_w,2 [1/N] of (7) with ``load_law: paper`` only. The Table I cables are stiff: on the
     testbed a vehicle 1 cm above the others takes ~3.3 N more (df_i/dz_i ~ 330 N/m), so the loop
@@ -356,7 +386,13 @@ class ControllerParams:
             raise ValueError(
                 f"ControllerParams.swing_damping_gain_1_s must be >= 0, got {self.swing_damping_gain_1_s}"
             )
-        for name in ("path_integral_gain_1_s2", "path_integral_limit_m_s", "swing_rate_filter_s"):
+        for name in (
+            "path_integral_gain_1_s2",
+            "path_integral_limit_m_s",
+            "swing_rate_filter_s",
+            "share_tilt_gain_1_s",
+            "share_tilt_filter_s",
+        ):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"ControllerParams.{name} must be >= 0, got {getattr(self, name)}")
         if not self.swing_washout_s > 0.0:

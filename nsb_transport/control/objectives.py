@@ -122,6 +122,58 @@ def share_force_gains(
     return share_loop_gain_1_s * rho / (formation_gain_1_s * altitude_gain_m * np.asarray(load_stiffness_n_m))
 
 
+def tilt_slope(
+    filtered_force_n: np.ndarray, load_shares: np.ndarray, offsets_m: np.ndarray, depth_m: float
+) -> np.ndarray:
+    """The formation tilt s (2,) [-] the share errors ask for (``share_tilt_gain_1_s``):
+    sum_j (f_j - rho_j F) r_j / (F h), ``filtered_force_n`` f (n,) [N], rho ``load_shares`` (n,),
+    r ``offsets_m`` (n, 2) [m] about the formation centre, h ``depth_m`` the payload's depth
+    below the vehicles' mean [m]. Tilting the formation by s (vehicle i raised by r_i . s) moves
+    the payload until the cables balance again and shifts rho_i F h r_i^T M^-1 s onto vehicle i,
+    M = sum_j rho_j r_j r_j^T; this is the rho-weighted least-squares inverse of that (on a line,
+    the part of s along it). Zeros without load (F = 0)."""
+    f = np.asarray(filtered_force_n, dtype=float)
+    total_n = float(f.sum())
+    if total_n <= 0.0:
+        return np.zeros(2)
+    excess_n = f - np.asarray(load_shares, dtype=float) * total_n
+    return np.asarray(excess_n @ np.asarray(offsets_m, dtype=float) / (total_n * depth_m))
+
+
+def tilt_gain_top_up(
+    gain_1_s: float,
+    force_gains_1_n: np.ndarray,
+    load_shares: np.ndarray,
+    offsets_m: np.ndarray,
+    total_force_n: float,
+    depth_m: float,
+    formation_gain_1_s: float,
+    altitude_gain_m: float,
+) -> float:
+    """b of the tilt term [1/s]: ``gain_1_s`` less (7)'s own low-frequency gain on the tilt, at
+    least 0 (``share_tilt_gain_1_s``). Through the tilt's stiffness S_tilt,i = rho_i F h / m
+    (m the largest eigenvalue of M = sum_j rho_j r_j r_j^T [m^2]), (7)'s term
+    K_r1 K_r2 k_w1 tanh(k_w2,i (f_i / rho_i - F)) has the small-signal gain
+    K_r1 K_r2 k_w1 k_w2,i F h / m; its mean over the fleet is subtracted. ``force_gains_1_n``
+    k_w2 (n,) [1/N], F ``total_force_n`` [N], h ``depth_m`` [m], K_r1 K_r2
+    ``formation_gain_1_s`` [1/s], k_w1 ``altitude_gain_m`` [m]."""
+    r = np.asarray(offsets_m, dtype=float)
+    moment = (np.asarray(load_shares, dtype=float)[:, None] * r).T @ r
+    widest_m2 = float(np.linalg.eigvalsh(moment)[-1])
+    own = formation_gain_1_s * altitude_gain_m * float(np.mean(force_gains_1_n)) * total_force_n * depth_m
+    return max(0.0, gain_1_s - own / widest_m2)
+
+
+def tilt_altitude_rates(
+    offsets_m: np.ndarray, slope: np.ndarray, gain_1_s: float, rate_bound_m_s: float
+) -> np.ndarray:
+    """Relative altitude rates (n,) [m/s] of the tilt term of (7): K tanh(-b r_i . s / K), b
+    ``gain_1_s`` [1/s], K ``rate_bound_m_s`` (K_r,1 of (14)) [m/s], r ``offsets_m`` (n, 2) [m],
+    s ``slope`` (2,) [-] (low-passed ``tilt_slope``): a vehicle on the side carrying too much sinks."""
+    lean_m = np.asarray(offsets_m, dtype=float) @ np.asarray(slope, dtype=float)
+    return rate_bound_m_s * np.tanh(-gain_1_s * lean_m / rate_bound_m_s)
+
+
 class Formation:
     """Desired relative x-y positions xi*_r,i,xy (Section IV-B), ENU world axes [m].
 
