@@ -154,12 +154,16 @@ def test_recover_rebuilds_the_bag_of_a_simulator_killed_with_9(tmp_path):
     assert check_bag(run_dir / "bag").damage == []
     bag = read_run(run_dir / "bag")
     assert not bag.complete and bag.n_vehicles == 4
-    # Every message of the whole chunks is back: the periods from the start, none missing.
-    counts = {len(bag[f"/uav{i}/state_compact"]) for i in range(1, 5)}
-    periods = max(counts)
-    assert periods > 100 and min(counts) >= periods - 1
-    stamps = np.round(bag["/uav1/state_compact"].stamp_s * 1e9).astype(np.int64)
-    assert np.all(np.diff(stamps) == 2_000_000)
+    # Every message of the whole chunks is back: each vehicle's periods from the start, none
+    # missing. The recorder drains its subscriptions in any order, so where the kill cut the
+    # chunks one vehicle's states may end a few periods before another's (3 seen).
+    starts = set()
+    for i in range(1, 5):
+        stamps = np.round(bag[f"/uav{i}/state_compact"].stamp_s * 1e9).astype(np.int64)
+        assert len(stamps) > 100
+        assert np.all(np.diff(stamps) == 2_000_000)
+        starts.add(int(stamps[0]))
+    assert len(starts) == 1
     meta = yaml.safe_load((run_dir / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["message_count"] == sum(len(series) for series in bag.values())
     # Every message the killed writer had put in a whole chunk is back.
