@@ -9,7 +9,8 @@
 # then the fleet saturates in the windy lobes: vehicles 2.46 m apart, 2.4 s inside d_min, cable
 # forces 1.4 N peak to peak). The wind drags the paper's 1 cm cables hard: 15.5 N sideways
 # against 17 N of weight, so the formation flies tilted by up to 42 deg, and each lobe turns that
-# tilt with the airspeed; the tilt term of (7) follows it (below).
+# tilt with the airspeed. The tilt term of (7) follows it (its defaults; the 1.37 kg load is
+# light, so b = 2.2 1/s): shares within 3.9 pp (12.2 pp without the term).
 # Keys and units: scenarios/README.md.
 name: paper_quadrotors
 duration: end_of_path          # ~569 m at nu_max 2.5 m/s; stops when the payload reaches the end
@@ -28,10 +29,6 @@ formation:
 rho: [0.25, 0.25, 0.25, 0.25]
 
 controller:
-  # The tilt term of (7) three times as fast as the default 1 1/s: the load is light and its
-  # cables drag hard, so its swing is damped and takes the faster tilt, which the windy lobes
-  # need (shares 3.5 pp; 8.5 pp at the default, 12.2 pp without the term).
-  share_tilt_gain_1_s: 3.0
   # (8) as printed: nu* does not slow for turns (the default caps the turns' centripetal
   # acceleration at 0.3 m/s^2; this path's r / 8 = 7.5 m lobes take 0.83 m/s^2 at 2.5 m/s).
   turn_acceleration_max_m_s2: 0.0

@@ -518,6 +518,24 @@ def test_the_tilt_term_of_the_load_law_follows_the_payload_through_a_hard_stop(t
     assert smooth < 0.5 * _stop_share_error_pp(tmp_path, "smooth_without", "{share_tilt_gain_1_s: 0.0}")
 
 
+def test_a_light_load_raises_the_tilt_terms_gain_up_to_its_bound():
+    """b times 3 kg / m for loads under 3 kg, at most 3 b; none without the load's mass."""
+    square = Formation.regular_polygon(4, 4.0)
+
+    def tilt_gain(load_mass_kg: float | None, **params: float) -> float:
+        p = dataclasses.replace(PARAMS, **params)
+        return NsbController(
+            p, 4, _line(), square, LoadShares.even(4), load_mass_kg=load_mass_kg
+        ).share_tilt_gain_1_s
+
+    b = PARAMS.share_tilt_gain_1_s
+    assert tilt_gain(None) == tilt_gain(6.0) == tilt_gain(3.0) == b
+    assert tilt_gain(1.5) == pytest.approx(2.0 * b)
+    assert tilt_gain(0.5) == pytest.approx(3.0 * b)
+    assert tilt_gain(0.5, share_tilt_raise_max=4.0) == pytest.approx(4.0 * b)
+    assert tilt_gain(1.5, share_tilt_light_load_kg=0.0) == b
+
+
 def test_swing_damping_acts_only_where_the_payload_can_swing_about_a_line():
     """Two vehicles, or more on one line, leave the payload a pendulum; a polygon holds it..."""
     line = _line()

@@ -344,6 +344,9 @@ CONTEXT = {
     "controller.share_loop_gain_1_s": {"controller": {"share_loop_bounce_fraction": 0.0}},
     # The probe flies 15 m before the path's end: the default 36 m stop would hide the turn limit.
     "controller.turn_acceleration_max_m_s2": {"controller": {"end_slowdown_distance_m": 12.0}},
+    # The tilt term's b is raised for loads lighter than share_tilt_light_load_kg (3 kg).
+    "controller.share_tilt_light_load_kg": {"payload": {"mass": 1.0}},
+    "controller.share_tilt_raise_max": {"payload": {"mass": 1.0}},
     "controller.swing_damping_gain_1_s": LINE_FORMATION,
     "controller.swing_washout_s": LINE_FORMATION,
     "controller.turn_lookahead_m": {  # a bend ahead of where the probe flies, the limit acting

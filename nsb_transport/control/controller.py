@@ -71,11 +71,12 @@ def kernel_constants(
     tracker: ClosestPointTracker,
     swing_damping_gain_1_s: float,
     swing_rate_filter_s: float,
+    tilt_gain_1_s: float,
 ) -> np.ndarray:
     """The constants array of ``controller_kernel`` (CONSTANTS_SIZE,) from the parameters, the
-    closest-point tracker's settings, the h-dot filter in use (``NsbController``: 0 on a line) and
-    the swing damping in use (``NsbController``: 0 off a
-    line) (units as in ControllerParams)."""
+    closest-point tracker's settings, the h-dot filter in use (``NsbController``: 0 on a line),
+    the swing damping in use (``NsbController``: 0 off a line) and the tilt term's b in use
+    (``NsbController``: raised for light loads) (units as in ControllerParams)."""
     p = params
     k = np.zeros(ck.CONSTANTS_SIZE)
     k[ck.K_SPEED_MAX] = p.speed_max_m_s
@@ -87,7 +88,7 @@ def kernel_constants(
     k[ck.K_END_SLOWDOWN] = p.end_slowdown_distance_m
     k[ck.K_END_SMOOTH] = 1.0 if p.end_slowdown_profile == "smooth" else 0.0
     k[ck.K_SWING_RATE_FILTER] = swing_rate_filter_s
-    k[ck.K_TILT_GAIN] = p.share_tilt_gain_1_s
+    k[ck.K_TILT_GAIN] = tilt_gain_1_s
     k[ck.K_TILT_FILTER] = p.share_tilt_filter_s
     k[ck.K_HEADING_STEP] = p.heading_rate_step_m
     k[ck.K_FORMATION_GAIN] = p.formation_gain_m_s
@@ -143,7 +144,9 @@ class NsbController:
     overrides it, and without either straight vertical Table I cables' k / (M + 1) is used.
     ``load_mass_kg`` [kg]: the mass the cables hold (payload and a third of the cables' own), for
     the bounce frequency that sets a (``ControllerParams.share_loop_bounce_fraction``); without
-    it a is ``share_loop_gain_1_s``. The a in use is ``share_loop_gain_1_s`` (attribute).
+    it a is ``share_loop_gain_1_s``, and the tilt term's b is not raised for a light load
+    (``ControllerParams.share_tilt_light_load_kg``). The a and b in use are
+    ``share_loop_gain_1_s`` and ``share_tilt_gain_1_s`` (attributes).
 
     ``kernel`` True runs each update in ``controller_kernel``; False in the plain numpy form
     (tasks, objectives, nullspace, avoidance), kept as its reference. Both give the same numbers.
@@ -192,6 +195,11 @@ class NsbController:
             bounce_rad_s = float(np.sqrt(stiffness.sum() / load_mass_kg))
             raised = max(params.share_loop_gain_1_s, params.share_loop_bounce_fraction * bounce_rad_s)
             self.share_loop_gain_1_s = min(params.share_loop_gain_max_1_s, raised)
+        # A light load's swing is drag-damped and takes a faster tilt (share_tilt_light_load_kg).
+        self.share_tilt_gain_1_s = params.share_tilt_gain_1_s
+        if load_mass_kg is not None and params.share_tilt_light_load_kg > 0.0:
+            lightness = max(1.0, params.share_tilt_light_load_kg / load_mass_kg)
+            self.share_tilt_gain_1_s *= min(params.share_tilt_raise_max, lightness)
         # The payload swings as a pendulum about the joints' line only where they lie on one line
         # (two vehicles); elsewhere the damping would only drag the fleet toward a trailing payload.
         start = formation.offsets_m(0.0)
@@ -217,7 +225,11 @@ class NsbController:
         self.kernel = kernel
         if kernel:
             self._k = kernel_constants(
-                params, self._tracker, self.swing_damping_gain_1_s, self.swing_rate_filter_s
+                params,
+                self._tracker,
+                self.swing_damping_gain_1_s,
+                self.swing_rate_filter_s,
+                self.share_tilt_gain_1_s,
             )
             arrays = path.arrays()
             # A path kind the kernel cannot evaluate is tracked and evaluated in Python; the
@@ -551,7 +563,7 @@ class NsbController:
         )
         relative_ref = np.column_stack((offsets, altitude))
         altitude_rate = np.zeros(n)
-        if p.share_tilt_gain_1_s > 0.0:
+        if self.share_tilt_gain_1_s > 0.0:
             formation_offsets = self.formation.offsets_m(t_s)
             depth_m = max(float(pos[:, 2].mean() - payload[2]), ck.TILT_DEPTH_MIN_M)
             slope = self._tilt_low_pass.update(
@@ -560,7 +572,7 @@ class NsbController:
             total_n = float(force.sum())
             tilt_gain = (
                 objectives.tilt_gain_top_up(
-                    p.share_tilt_gain_1_s,
+                    self.share_tilt_gain_1_s,
                     self._force_gains(rho),
                     rho,
                     formation_offsets,

@@ -203,8 +203,19 @@ class ControllerParams:
     moves the payload at its swing frequency (1-1.4 rad/s): added without the top-up at b = 3,
     twelve samples of 5.6-9 kg lost their path accuracy or grew cable-force oscillations (three
     X-Cells with 8.3 kg on 10 m cables: 3.0 N at 1.3 rad/s), while light, drag-damped loads take
-    it: ``scenarios/paper_quadrotors.yaml`` sets 3 (shares in its windy lobes 12.2 pp -> 3.5 pp; 8.5 pp
-    at b = 1)."""
+    it (``share_tilt_light_load_kg`` raises b for them)."""
+    share_tilt_light_load_kg: float = 3.0
+    """Loads lighter than this [kg] get b (``share_tilt_gain_1_s``) raised by this / m, m the
+    mass the cables hold (the payload and a third of the cables: ``NsbController``'s
+    ``load_mass_kg``), up to ``share_tilt_raise_max`` times (0: never raised). A light load's
+    swing is damped by its and its cables' drag against little inertia, and takes a faster tilt
+    than a heavy one, whose swing a fast tilt drives (b = 3 for all: 165 of issue 9's 200 samples,
+    twelve of 5.6-9 kg failing). Session 8's sweep: 179 pass with 3 kg (1.0-3.0 kg loads at
+    b = 1-3), 177 with none and with 5 kg up to 4x (two light eight-vehicle figure-eights then
+    swing off their path); ``scenarios/paper_quadrotors.yaml`` (1.37 kg: b = 2.2) holds its shares
+    within 3.9 pp in its windy lobes (8.5 pp at b = 1)."""
+    share_tilt_raise_max: float = 3.0
+    """Largest factor by which a light load raises b (``share_tilt_light_load_kg``) [-]."""
     share_tilt_filter_s: float = 1.0
     """Time constant of each of the two first-order low-pass stages that the tilt slope s passes
     (``share_tilt_gain_1_s``) [s]: a tilt first stretches the raised cables with the payload
@@ -392,6 +403,7 @@ class ControllerParams:
             "swing_rate_filter_s",
             "share_tilt_gain_1_s",
             "share_tilt_filter_s",
+            "share_tilt_light_load_kg",
         ):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"ControllerParams.{name} must be >= 0, got {getattr(self, name)}")
@@ -404,6 +416,10 @@ class ControllerParams:
             )
         if not self.turn_lookahead_m >= 0.0:
             raise ValueError(f"ControllerParams.turn_lookahead_m must be >= 0, got {self.turn_lookahead_m}")
+        if not self.share_tilt_raise_max >= 1.0:
+            raise ValueError(
+                f"ControllerParams.share_tilt_raise_max must be >= 1, got {self.share_tilt_raise_max}"
+            )
         if not self.share_loop_bounce_fraction >= 0.0:
             raise ValueError(
                 "ControllerParams.share_loop_bounce_fraction must be >= 0, got "
