@@ -551,20 +551,21 @@ class NsbController:
 
         # Formation (IV-B) with flex (11) and load distribution (7). The desired relative
         # altitude of (7) moves with xi_r,z itself; its rate is taken as 0 (its error drives it).
+        formation_offsets = self.formation.offsets_m(t_s)
+        force_gains = self._force_gains(rho)
         offsets, flexed = avoidance.formation_flex(
-            self.formation.offsets_m(t_s), force_world, relative[:, :2], p.flex_gain_m
+            formation_offsets, force_world, relative[:, :2], p.flex_gain_m
         )
         altitude = objectives.desired_relative_altitudes(
             relative[:, 2],
             force,
             rho,
             p.altitude_gain_m,
-            self._force_gains(rho),
+            force_gains,
         )
         relative_ref = np.column_stack((offsets, altitude))
         altitude_rate = np.zeros(n)
         if self.share_tilt_gain_1_s > 0.0:
-            formation_offsets = self.formation.offsets_m(t_s)
             depth_m = max(float(pos[:, 2].mean() - payload[2]), ck.TILT_DEPTH_MIN_M)
             slope = self._tilt_low_pass.update(
                 t_s, objectives.tilt_slope(force, rho, formation_offsets, depth_m)
@@ -573,7 +574,7 @@ class NsbController:
             tilt_gain = (
                 objectives.tilt_gain_top_up(
                     self.share_tilt_gain_1_s,
-                    self._force_gains(rho),
+                    force_gains,
                     rho,
                     formation_offsets,
                     total_n,

@@ -222,7 +222,8 @@ class ControllerParams:
     still (the stiff S_i, ~50x the static tilt stiffness), so unfiltered the term would put ~50 b
     on the payload's bounce and web modes (10-25 rad/s). Two 1 s stages divide that by 100-600;
     one 1 s stage let six vehicles with 1.3 kg on 9 m cables limit-cycle at 5.5 N (b = 1).
-    0.5 s: 178 of the 200 sweep samples pass instead of 177."""
+    0.5 s: 178 of the 200 sweep samples pass instead of 177 at b = 1 alone, 179 either way with
+    the light-load raise (``share_tilt_light_load_kg``)."""
     force_gain_1_n: float = 0.06
     """k_w,2 [1/N] of (7) with ``load_law: paper`` only. The Table I cables are stiff: on the
     testbed a vehicle 1 cm above the others takes ~3.3 N more (df_i/dz_i ~ 330 N/m), so the loop
